@@ -44,10 +44,13 @@ find_package(spdlog REQUIRED)
 find_package(CLI11 CONFIG REQUIRED)
 find_package(nlohmann_json 3 REQUIRED)
 
+# The model shipped in the repository; binaries fall back to it when no model is named.
+set(LPRNET_DEFAULT_MODEL_DIR ${CMAKE_SOURCE_DIR}/models/default/1)
 add_subdirectory(core)
 if(LPRNET_BUILD_SERVICE)
   find_package(Protobuf REQUIRED)
   find_package(gRPC CONFIG REQUIRED)
+  find_package(prometheus-cpp CONFIG REQUIRED)
   add_subdirectory(proto)
   add_subdirectory(server)
   add_subdirectory(client)

@@ -1,9 +1,11 @@
 add_library(lprnet_client client.cc)
 add_library(lprnet::client ALIAS lprnet_client)
 target_include_directories(lprnet_client PUBLIC $<BUILD_INTERFACE:${CMAKE_CURRENT_SOURCE_DIR}/include>)
-target_link_libraries(lprnet_client PUBLIC lprnet::proto)
+target_link_libraries(lprnet_client PUBLIC lprnet::proto lprnet::cloud Eigen3::Eigen
+                                    PRIVATE lprnet::wire)
 lprnet_set_warnings(lprnet_client)
 
 add_executable(lprnet-client main.cc)
-target_link_libraries(lprnet-client PRIVATE lprnet::client CLI11::CLI11)
+target_link_libraries(lprnet-client PRIVATE lprnet::client lprnet::io CLI11::CLI11
+                                            nlohmann_json::nlohmann_json)
 lprnet_set_warnings(lprnet-client)

@@ -61,9 +61,10 @@ target_include_directories(lprnet_solve PRIVATE ${PCL_INCLUDE_DIRS})
 target_compile_definitions(lprnet_solve PRIVATE ${PCL_DEFINITIONS})
 lprnet_set_warnings(lprnet_solve)
 
-add_library(lprnet_pipeline src/pipeline/register.cc)
+add_library(lprnet_pipeline src/pipeline/register.cc src/pipeline/report.cc)
 add_library(lprnet::pipeline ALIAS lprnet_pipeline)
 target_link_libraries(lprnet_pipeline PUBLIC lprnet_solve lprnet_preprocess lprnet_model lprnet_cloud
+                                             nlohmann_json::nlohmann_json
                                       PRIVATE lprnet_eval lprnet_io)
 lprnet_set_warnings(lprnet_pipeline)
 

@@ -22,9 +22,18 @@ function(lprnet_protoc root rel)
 endfunction()
 
 lprnet_protoc(${CMAKE_CURRENT_SOURCE_DIR} lprnet/v1/points.proto)
+lprnet_protoc(${CMAKE_CURRENT_SOURCE_DIR} lprnet/v1/service.proto)
 lprnet_protoc(${LPRNET_GRPC_PROTO_DIR} grpc/health/v1/health.proto)
 
 add_library(lprnet_proto ${LPRNET_PROTO_SOURCES})
 add_library(lprnet::proto ALIAS lprnet_proto)
 target_link_libraries(lprnet_proto PUBLIC protobuf::libprotobuf gRPC::grpc++)
 target_include_directories(lprnet_proto PUBLIC $<BUILD_INTERFACE:${LPRNET_PROTO_OUT}>)
+
+# Chunk encoding and assembly shared by server and client (links the core's cloud and CRS code,
+# never the model).
+add_library(lprnet_wire wire.cc)
+add_library(lprnet::wire ALIAS lprnet_wire)
+target_include_directories(lprnet_wire PUBLIC $<BUILD_INTERFACE:${CMAKE_CURRENT_SOURCE_DIR}/include>)
+target_link_libraries(lprnet_wire PUBLIC lprnet_proto lprnet::cloud PRIVATE lprnet::io)
+lprnet_set_warnings(lprnet_wire)

@@ -1,14 +1,14 @@
-// lprnet-server: the gRPC front end. Serves grpc.health.v1 and reflection, logs
-// "listening on HOST:PORT" once ready, and drains gracefully on SIGTERM / SIGINT.
-#include <grpcpp/ext/proto_server_reflection_plugin.h>
-#include <grpcpp/grpcpp.h>
-#include <grpcpp/health_check_service_interface.h>
+// lprnet-server: the gRPC front end. Serves Registration, Training and Models with the weights
+// resident, grpc.health.v1 and reflection; logs "listening on HOST:PORT" once ready, drains
+// gracefully on SIGTERM / SIGINT.
 #include <signal.h>
 #include <spdlog/spdlog.h>
 
 #include <CLI/CLI.hpp>
-#include <chrono>
+#include <cstdlib>
 #include <thread>
+
+#include "server.h"
 
 namespace {
 
@@ -23,11 +23,32 @@ std::string WithPort(const std::string& listen, int port) {
 
 int main(int argc, char** argv) {
   CLI::App app{"lprnet-server: point-cloud registration over gRPC"};
-  std::string listen = "0.0.0.0:50051";
+  lprnet::server::ServerOptions o;
+  const char* env_model = std::getenv("LPRNET_DEFAULT_MODEL");
+  o.embedded_model = env_model && *env_model ? env_model : LPRNET_DEFAULT_MODEL;
   double drain_s = 10.0;
   std::string log_level = "info";
-  app.add_option("--listen", listen, "HOST:PORT to serve on (port 0 picks a free one)");
-  app.add_option("--drain-seconds", drain_s, "Grace period for in-flight calls on shutdown");
+  app.add_option("--listen", o.listen, "HOST:PORT to serve on (port 0 picks a free one)")
+      ->capture_default_str();
+  app.add_option("--model-root", o.model_root,
+                 "Model repository <root>/<name>/<version>/ (training writes there)");
+  app.add_option("--embedded-model", o.embedded_model, "The built-in default model directory")
+      ->capture_default_str();
+  app.add_option("--data-root", o.data_root, "Clients may name server files below this folder");
+  app.add_option("--metrics-listen", o.metrics_listen, "HOST:PORT for Prometheus /metrics");
+  app.add_option("--token-file", o.token_file,
+                 "Bearer tokens: '<token> register|train[,..]' per line");
+  app.add_option("--tls-cert", o.tls_cert, "Server certificate (PEM)");
+  app.add_option("--tls-key", o.tls_key, "Server private key (PEM)");
+  app.add_option("--tls-client-ca", o.tls_client_ca,
+                 "Require client certificates signed by these roots (mutual TLS)");
+  app.add_option("--max-points", o.max_points, "Largest cloud accepted")->capture_default_str();
+  app.add_option("--max-concurrent", o.max_concurrent, "Registrations served at once")
+      ->capture_default_str();
+  app.add_option("--max-jobs", o.max_jobs, "Training jobs queued or running")
+      ->capture_default_str();
+  app.add_option("--drain-seconds", drain_s, "Grace period for in-flight calls on shutdown")
+      ->capture_default_str();
   app.add_option("--log-level", log_level, "trace, debug, info, warn, error");
   CLI11_PARSE(app, argc, argv);
   spdlog::set_level(spdlog::level::from_str(log_level));
@@ -39,29 +60,27 @@ int main(int argc, char** argv) {
   sigaddset(&signals, SIGINT);
   pthread_sigmask(SIG_BLOCK, &signals, nullptr);
 
-  grpc::EnableDefaultHealthCheckService(true);
-  grpc::reflection::InitProtoReflectionServerBuilderPlugin();
-  grpc::ServerBuilder builder;
-  int port = 0;
-  builder.AddListeningPort(listen, grpc::InsecureServerCredentials(), &port);
-  std::unique_ptr<grpc::Server> server = builder.BuildAndStart();
-  if (!server || port == 0) {
-    spdlog::error("cannot listen on {}", listen);
+  std::unique_ptr<lprnet::server::Server> server;
+  try {
+    server = std::make_unique<lprnet::server::Server>(o);
+  } catch (const std::exception& e) {
+    spdlog::error("cannot start: {}", e.what());
     return 1;
   }
-  server->GetHealthCheckService()->SetServingStatus(true);
-  spdlog::info("listening on {}", WithPort(listen, port));
+  if (server->metrics_port() > 0) {
+    spdlog::info("metrics on {}", WithPort(o.metrics_listen, server->metrics_port()));
+  }
+  spdlog::info("listening on {}", WithPort(o.listen, server->port()));
 
   std::thread waiter([&] {
     int sig = 0;
     sigwait(&signals, &sig);
     spdlog::info("signal {}: draining (up to {} s)", sig, drain_s);
-    server->GetHealthCheckService()->SetServingStatus(false);
-    server->Shutdown(std::chrono::system_clock::now() +
-                     std::chrono::milliseconds(static_cast<long>(drain_s * 1000)));
+    server->Shutdown(drain_s);
   });
   server->Wait();
   waiter.join();
+  server.reset();  // stops the job worker (a running job is checkpointed)
   spdlog::info("stopped");
   return 0;
 }

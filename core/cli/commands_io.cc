@@ -162,10 +162,10 @@ void AddIoCommands(CLI::App& app) {
       const cloud::PointCloud lidar = io::ReadCloud((folder / "lidar.las").string());
       const pipeline::RegisterResult reg =
           pipeline::Register(photo, lidar, model::Model::Load(DefaultModelDir()), {});
-      MetricsOptions o;
+      pipeline::MetricsSettings o;
       o.transform = reg.transform;
       o.gt = scene.gt;
-      json j = ComputeMetrics(photo, lidar, o);
+      json j = pipeline::ComputeMetrics(photo, lidar, o);
       const Eigen::Matrix4d identity = Eigen::Matrix4d::Identity();
       const Eigen::Vector3d pivot = cloud::Centroid(photo);
       j["misalignment"] = {{"rotation_deg", eval::RotationErrorDeg(identity, scene.gt)},

@@ -12,52 +12,15 @@
 #include "lprnet/io/formats.h"
 #include "lprnet/model/model.h"
 #include "lprnet/pipeline/register.h"
+#include "lprnet/pipeline/report.h"
 
 namespace lprnet::cli {
-namespace {
 
 using nlohmann::json;
-
-json TileJson(const pipeline::TileResult& t) {
-  return {{"rect", {t.rect.xmin, t.rect.ymin, t.rect.xmax, t.rect.ymax}},
-          {"source_points", t.source_points},
-          {"target_points", t.target_points},
-          {"iterations", t.iterations},
-          {"converged", t.converged},
-          {"mismatch_initial", t.mismatch_initial},
-          {"mismatch_final", t.mismatch_final},
-          {"inlier", t.inlier},
-          {"transform", MatrixJson(t.transform)}};
-}
-
-}  // namespace
 
 std::string DefaultModelDir() {
   if (const char* env = std::getenv("LPRNET_DEFAULT_MODEL"); env && *env) return env;
   return LPRNET_DEFAULT_MODEL;
-}
-
-json RegisterJson(const pipeline::RegisterResult& r) {
-  json tiles = json::array();
-  for (const auto& t : r.tiles) tiles.push_back(TileJson(t));
-  json stages = json::object();
-  for (const auto& [name, ms] : r.stage_ms) stages[name] = ms;
-  return {{"transform", MatrixJson(r.transform)},
-          {"transform_unrefined", MatrixJson(r.transform_unrefined)},
-          {"transform_learned", MatrixJson(r.transform_learned)},
-          {"converged", r.converged},
-          {"iterations", r.iterations},
-          {"rmse", r.rmse},
-          {"rmse_initial", r.rmse_initial},
-          {"rmse_unrefined", r.rmse_unrefined},
-          {"reprojected", r.reprojected},
-          {"learned_accepted", r.learned_accepted},
-          {"ground_source", r.ground_source},
-          {"ground_target", r.ground_target},
-          {"ground_kept", r.ground_kept},
-          {"tiles", tiles},
-          {"stage_ms", stages},
-          {"ms", r.ms}};
 }
 
 void AddRegisterCommand(CLI::App& app) {
@@ -97,7 +60,7 @@ void AddRegisterCommand(CLI::App& app) {
     const cloud::PointCloud src = io::ReadCloud(*source);
     const cloud::PointCloud dst = io::ReadCloud(*target, {}, &target_meta);
     const pipeline::RegisterResult r = pipeline::Register(src, dst, m, *s);
-    json j = RegisterJson(r);
+    json j = pipeline::RegisterJson(r);
     if (!fused->empty()) {
       const bool las = io::FormatFromPath(*target) == io::Format::kLas;
       io::WriteCloud(*fused, pipeline::Fuse(src, dst, r.transform, *s),

@@ -101,17 +101,22 @@ RegisterResult Register(const cloud::PointCloud& source_in, const cloud::PointCl
   source.crs = source_in.crs;
   target.xyz = target_in.xyz;
   target.crs = target_in.crs;
+  const auto check = [&s] {
+    if (s.cancel && s.cancel->load()) throw Cancelled();
+  };
   auto t = Clock::now();
   const preprocess::UnifyReport unify = preprocess::UnifyCrs(source, target, s.unify);
   r.reprojected = unify.reprojected;
   r.stage_ms.emplace_back("unify", MsSince(t));
   r.rmse_initial = eval::NearestNeighbourRmse(source, target, 1.0).rmse;
+  check();
   if (s.crop_to_overlap) {
     t = Clock::now();
     preprocess::CropToOverlap(source, target, s.overlap);
     r.stage_ms.emplace_back("crop", MsSince(t));
   }
   const std::size_t min_points = static_cast<std::size_t>(model.config().input_points);
+  check();
   if (s.remove_ground) {
     t = Clock::now();
     cloud::PointCloud source_ng = source, target_ng = target;
@@ -144,6 +149,7 @@ RegisterResult Register(const cloud::PointCloud& source_in, const cloud::PointCl
   std::vector<Eigen::Vector3d> centres;
   auto solve_tile = [&](const cloud::PointCloud& src, const cloud::PointCloud& dst,
                         const preprocess::TileRect& rect) {
+    check();
     const solve::IclkResult tile =
         solve::RegisterIclk(model, src, dst, Eigen::Matrix4d::Identity(), s.iclk);
     TileResult tr;
@@ -159,12 +165,12 @@ RegisterResult Register(const cloud::PointCloud& source_in, const cloud::PointCl
     r.tiles.push_back(tr);
     centres.push_back(cloud::Centroid(dst));
   };
-  for (std::size_t k = 0; k < rects.size(); ++k) {
+  for (std::size_t k = 0; s.learned && k < rects.size(); ++k) {
     if (target_members[k].size() < min_points || source_members[k].size() < min_points) continue;
     solve_tile(preprocess::Subset(source, source_members[k]),
                preprocess::Subset(target, target_members[k]), rects[k]);
   }
-  if (r.tiles.empty()) {
+  if (s.learned && r.tiles.empty()) {
     // Too small to tile: one solve over everything.
     const cloud::Bounds b = target.ComputeBounds();
     preprocess::TileRect whole;
@@ -174,10 +180,12 @@ RegisterResult Register(const cloud::PointCloud& source_in, const cloud::PointCl
     whole.ymax = b.max.y();
     solve_tile(source, target, whole);
   }
-  Eigen::Matrix4d metric = CombineTiles(r.tiles, centres, s.consensus_deg, s.consensus_m);
+  Eigen::Matrix4d metric = s.learned
+                               ? CombineTiles(r.tiles, centres, s.consensus_deg, s.consensus_m)
+                               : Eigen::Matrix4d::Identity();
   r.converged = std::all_of(r.tiles.begin(), r.tiles.end(),
                             [](const TileResult& x) { return !x.inlier || x.converged; });
-  r.stage_ms.emplace_back("solve", MsSince(t));
+  if (s.learned) r.stage_ms.emplace_back("solve", MsSince(t));
   cloud::PointCloud moved = source;
   cloud::TransformInPlace(moved, metric);
   r.rmse_unrefined = eval::NearestNeighbourRmse(moved, target, 1.0).rmse;
@@ -186,10 +194,12 @@ RegisterResult Register(const cloud::PointCloud& source_in, const cloud::PointCl
   const std::size_t inliers = static_cast<std::size_t>(
       std::count_if(r.tiles.begin(), r.tiles.end(), [](const TileResult& x) { return x.inlier; }));
   const double rmse_start = eval::NearestNeighbourRmse(source, target, 1.0).rmse;
-  r.learned_accepted = 2 * inliers > r.tiles.size() && r.rmse_unrefined <= rmse_start;
+  r.learned_accepted =
+      s.learned && 2 * inliers > r.tiles.size() && r.rmse_unrefined <= rmse_start;
   r.transform_learned = ToUnits(metric, unify.target_units);
   if (!r.learned_accepted) metric = Eigen::Matrix4d::Identity();
   r.transform_unrefined = ToUnits(metric, unify.target_units);
+  check();
   if (s.refine) {
     t = Clock::now();
     const solve::IcpResult icp = solve::RefineIcp(source, target, metric, s.icp);

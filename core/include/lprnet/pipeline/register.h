@@ -3,6 +3,8 @@
 // tiles, optional ICP refinement — and the fused output.
 #pragma once
 
+#include <atomic>
+#include <stdexcept>
 #include <string>
 #include <vector>
 
@@ -32,6 +34,13 @@ struct RegisterSettings {
   double consensus_m = 1.0;
   bool refine = true;
   solve::IcpSettings icp;
+  /// Checked between stages and tiles; when it becomes true, Register throws Cancelled.
+  const std::atomic<bool>* cancel = nullptr;
+};
+
+/// Thrown when RegisterSettings::cancel was raised (a client went away, a deadline passed).
+struct Cancelled : std::runtime_error {
+  Cancelled() : std::runtime_error("registration cancelled") {}
 };
 
 /// One tile's solve.

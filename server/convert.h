@@ -1,0 +1,25 @@
+// The one place where proto messages meet core settings and results.
+#pragma once
+
+#include <google/protobuf/repeated_field.h>
+
+#include <optional>
+
+#include <Eigen/Core>
+
+#include "lprnet/pipeline/register.h"
+#include "lprnet/v1/service.pb.h"
+
+namespace lprnet::server {
+
+/// Core settings from the request's (unset fields keep the CLI's defaults).
+pipeline::RegisterSettings ToCore(const v1::RegisterSettings& settings);
+/// The response, report_json included.
+void ToProto(const pipeline::RegisterResult& result, v1::RegisterResponse* response);
+/// 16 row-major doubles; empty gives nullopt; another length or a non-finite value throws
+/// std::invalid_argument naming `what`.
+std::optional<Eigen::Matrix4d> MatrixFromProto(const google::protobuf::RepeatedField<double>& m,
+                                               const char* what);
+void MatrixToProto(const Eigen::Matrix4d& m, google::protobuf::RepeatedField<double>* out);
+
+}  // namespace lprnet::server

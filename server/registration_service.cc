@@ -1,0 +1,332 @@
+// Register, RegisterFused and Evaluate: ingest two clouds, run the core, answer.
+#include <algorithm>
+#include <thread>
+
+#include "convert.h"
+#include "lprnet/cloud/transform.h"
+#include "lprnet/eval/metrics.h"
+#include "lprnet/io/crs.h"
+#include "lprnet/pipeline/report.h"
+#include "lprnet/sim/scene.h"
+#include "services.h"
+
+namespace lprnet::server {
+namespace {
+
+// Both clouds of a request, ingested.
+struct Pair {
+  cloud::PointCloud source, target;
+  uint64_t points = 0;
+};
+
+template <typename Stream, typename Request>
+grpc::Status IngestPair(Shared& shared, grpc::ServerContext* context, Stream* stream,
+                        const v1::CloudHeader& source_header,
+                        const v1::CloudHeader& target_header, Pair* pair) {
+  CloudInput source, target;
+  if (std::string why = source.Open(shared, source_header, v1::ROLE_SOURCE); !why.empty())
+    return Invalid(why);
+  if (std::string why = target.Open(shared, target_header, v1::ROLE_TARGET); !why.empty())
+    return Invalid(why);
+  const auto route = [&](const v1::PointChunk& c, std::string* why) -> CloudInput* {
+    if (c.role() == v1::ROLE_SOURCE) return &source;
+    if (c.role() == v1::ROLE_TARGET) return &target;
+    *why = "chunk " + std::to_string(c.sequence()) + " has unknown role " +
+           std::to_string(static_cast<int>(c.role())) + " (ROLE_SOURCE or ROLE_TARGET)";
+    return nullptr;
+  };
+  grpc::Status status =
+      ReadChunks<Stream, Request>(shared, context, stream, route, &pair->points);
+  if (!status.ok()) return status;
+  if (std::string why = source.Finish(&pair->source); !why.empty()) return Invalid(why);
+  if (std::string why = target.Finish(&pair->target); !why.empty()) return Invalid(why);
+  return grpc::Status::OK;
+}
+
+// A CRS on one side only is refused unless forced (the core would refuse it too, later and
+// less clearly).
+grpc::Status CheckCrs(const cloud::PointCloud& source, const cloud::PointCloud& target,
+                      bool force) {
+  if (!force && source.crs.Empty() != target.crs.Empty()) {
+    return Invalid(std::string("the ") + (source.crs.Empty() ? "target" : "source") +
+                   " cloud has a CRS and the other has none; set force_crs to register anyway");
+  }
+  return grpc::Status::OK;
+}
+
+// Runs fn with settings.cancel raised as soon as the client leaves or the deadline passes.
+template <typename Fn>
+grpc::Status WithCancellation(grpc::ServerContext* context, std::atomic<bool>& cancel, Fn fn) {
+  std::atomic<bool> done{false};
+  std::thread watcher([&] {
+    while (!done) {
+      if (context->IsCancelled() || std::chrono::system_clock::now() > context->deadline()) {
+        cancel = true;
+        return;
+      }
+      std::this_thread::sleep_for(std::chrono::milliseconds(20));
+    }
+  });
+  grpc::Status status = grpc::Status::OK;
+  try {
+    fn();
+  } catch (const pipeline::Cancelled&) {
+    status = std::chrono::system_clock::now() > context->deadline()
+                 ? grpc::Status(grpc::StatusCode::DEADLINE_EXCEEDED, "deadline passed")
+                 : grpc::Status(grpc::StatusCode::CANCELLED, "cancelled by the client");
+  } catch (const std::invalid_argument& e) {
+    status = Invalid(e.what());
+  } catch (const std::exception& e) {
+    status = {grpc::StatusCode::INTERNAL, e.what()};
+  }
+  done = true;
+  watcher.join();
+  return status;
+}
+
+// Reads the header and both clouds, then registers. The common part of Register and
+// RegisterFused.
+template <typename Stream, typename Request>
+grpc::Status DoRegister(Shared& shared, grpc::ServerContext* context, Stream* stream,
+                        RpcLog& log, v1::RegisterResponse* response, Pair* pair,
+                        pipeline::RegisterSettings* settings) {
+  if (grpc::Status s = shared.auth.Check(*context, "register"); !s.ok()) return s;
+  if (grpc::Status s = CheckReady(shared); !s.ok()) return s;
+  Request first;
+  if (!stream->Read(&first)) return Invalid("the stream ended before a header");
+  if (!first.has_header()) return Invalid("the first message must be the header, not a chunk");
+  const v1::RegisterHeader& header = first.header();
+  try {
+    *settings = ToCore(header.settings());
+  } catch (const std::invalid_argument& e) {
+    return Invalid(e.what());
+  }
+  std::shared_ptr<const LoadedModel> model;
+  if (grpc::Status s = ResolveModel(shared, header.model(), &model); !s.ok()) return s;
+  if (grpc::Status s = IngestPair<Stream, Request>(shared, context, stream, header.source(),
+                                                    header.target(), pair);
+      !s.ok()) {
+    return s;
+  }
+  log.Note("model=" + model->name + "/" + model->version);
+  log.Note("source_points=" + std::to_string(pair->source.size()));
+  log.Note("target_points=" + std::to_string(pair->target.size()));
+  const std::size_t needed = static_cast<std::size_t>(model->model.config().input_points);
+  for (const auto* c : {&pair->source, &pair->target}) {
+    if (c->size() < needed) {
+      return Invalid(std::string("the ") + (c == &pair->source ? "source" : "target") +
+                     " cloud has " + std::to_string(c->size()) +
+                     " points; registration needs at least " + std::to_string(needed));
+    }
+  }
+  try {
+    if (!settings->unify.source_crs.empty())
+      pair->source.crs = io::CrsFromUserString(settings->unify.source_crs);
+    if (!settings->unify.target_crs.empty())
+      pair->target.crs = io::CrsFromUserString(settings->unify.target_crs);
+  } catch (const std::exception& e) {
+    return Invalid(e.what());
+  }
+  if (grpc::Status s = CheckCrs(pair->source, pair->target, settings->unify.force); !s.ok())
+    return s;
+  std::atomic<bool> cancel{false};
+  settings->cancel = &cancel;
+  pipeline::RegisterResult result;
+  grpc::Status status = WithCancellation(context, cancel, [&] {
+    result = pipeline::Register(pair->source, pair->target, model->model, *settings);
+  });
+  settings->cancel = nullptr;
+  if (!status.ok()) return status;
+  ToProto(result, response);
+  response->set_model(model->name + "/" + model->version);
+  response->set_request_id(log.id());
+  log.Note("rmse=" + std::to_string(result.rmse));
+  return grpc::Status::OK;
+}
+
+double Median(std::vector<double> v) {
+  if (v.empty()) return 0;
+  std::sort(v.begin(), v.end());
+  const std::size_t n = v.size();
+  return n % 2 ? v[n / 2] : 0.5 * (v[n / 2 - 1] + v[n / 2]);
+}
+
+}  // namespace
+
+grpc::Status RegistrationService::Register(grpc::ServerContext* context,
+                                           grpc::ServerReader<v1::RegisterRequest>* reader,
+                                           v1::RegisterResponse* response) {
+  RpcLog log(shared_, "Register", *context);
+  Slot slot(shared_);
+  if (!slot.ok()) return log.Done(slot.Refusal());
+  Pair pair;
+  pipeline::RegisterSettings settings;
+  return log.Done(DoRegister<grpc::ServerReader<v1::RegisterRequest>, v1::RegisterRequest>(
+      shared_, context, reader, log, response, &pair, &settings));
+}
+
+grpc::Status RegistrationService::RegisterFused(
+    grpc::ServerContext* context,
+    grpc::ServerReaderWriter<v1::RegisterReply, v1::RegisterRequest>* stream) {
+  using Stream = grpc::ServerReaderWriter<v1::RegisterReply, v1::RegisterRequest>;
+  RpcLog log(shared_, "RegisterFused", *context);
+  Slot slot(shared_);
+  if (!slot.ok()) return log.Done(slot.Refusal());
+  Pair pair;
+  pipeline::RegisterSettings settings;
+  v1::RegisterReply reply;
+  grpc::Status s = DoRegister<Stream, v1::RegisterRequest>(
+      shared_, context, stream, log, reply.mutable_result(), &pair, &settings);
+  if (!s.ok()) return log.Done(s);
+  Eigen::Matrix4d transform;
+  for (int i = 0; i < 16; ++i) transform(i / 4, i % 4) = reply.result().transform(i);
+  if (!stream->Write(reply)) return log.Done({grpc::StatusCode::CANCELLED, "client went away"});
+  cloud::PointCloud fused;
+  try {
+    fused = pipeline::Fuse(pair.source, pair.target, transform, settings);
+  } catch (const std::exception& e) {
+    return log.Done(Invalid(e.what()));
+  }
+  reply.Clear();
+  *reply.mutable_fused_header() = wire::MakeHeader(fused, v1::ROLE_TARGET, "fused");
+  if (!stream->Write(reply)) return log.Done({grpc::StatusCode::CANCELLED, "client went away"});
+  const bool sent = wire::EncodeCloud(fused, v1::ROLE_TARGET, 0, [&](const v1::PointChunk& c) {
+    reply.Clear();
+    *reply.mutable_fused_chunk() = c;
+    return !context->IsCancelled() && stream->Write(reply);
+  });
+  log.Note("fused_points=" + std::to_string(fused.size()));
+  if (!sent) return log.Done({grpc::StatusCode::CANCELLED, "client went away"});
+  return log.Done(grpc::Status::OK);
+}
+
+grpc::Status RegistrationService::Evaluate(grpc::ServerContext* context,
+                                           grpc::ServerReader<v1::EvaluateRequest>* reader,
+                                           v1::EvaluateResponse* response) {
+  using Reader = grpc::ServerReader<v1::EvaluateRequest>;
+  RpcLog log(shared_, "Evaluate", *context);
+  if (grpc::Status s = shared_.auth.Check(*context, "register"); !s.ok()) return log.Done(s);
+  if (grpc::Status s = CheckReady(shared_); !s.ok()) return log.Done(s);
+  Slot slot(shared_);
+  if (!slot.ok()) return log.Done(slot.Refusal());
+  response->set_request_id(log.id());
+  v1::EvaluateRequest first;
+  if (!reader->Read(&first)) return log.Done(Invalid("the stream ended before a header"));
+  if (!first.has_header())
+    return log.Done(Invalid("the first message must be the header, not a chunk"));
+  const v1::EvaluateHeader& h = first.header();
+
+  if (h.has_benchmark()) {
+    const v1::BenchmarkRequest& b = h.benchmark();
+    if (b.pairs() < 1 || b.pairs() > 64) return log.Done(Invalid("benchmark pairs must be 1..64"));
+    std::vector<std::string> methods(b.methods().begin(), b.methods().end());
+    if (methods.empty()) methods = {"lprnet", "icp"};
+    for (const auto& m : methods) {
+      if (m != "lprnet" && m != "icp")
+        return log.Done(Invalid("unknown benchmark method '" + m + "' (lprnet, icp)"));
+    }
+    std::shared_ptr<const LoadedModel> model;
+    if (grpc::Status s = ResolveModel(shared_, b.model(), &model); !s.ok()) return log.Done(s);
+    std::atomic<bool> cancel{false};
+    nlohmann::json rows = nlohmann::json::array();
+    grpc::Status s = WithCancellation(context, cancel, [&] {
+      std::map<std::string, std::vector<double>> rre, rte, ms;
+      std::map<std::string, std::vector<Eigen::Matrix4d>> est, gts;
+      std::map<std::string, std::vector<Eigen::Vector3d>> pivots;
+      for (uint32_t i = 0; i < b.pairs(); ++i) {
+        sim::SceneSettings ss;
+        ss.seed = (b.seed() > 0 ? b.seed() : 1) + i;
+        if (b.scene_size_m() > 0) ss.size_m = b.scene_size_m();
+        const sim::Scene scene = sim::MakeScene(ss);
+        for (const auto& m : methods) {
+          pipeline::RegisterSettings rs;
+          rs.learned = m == "lprnet";
+          rs.cancel = &cancel;
+          const auto r = pipeline::Register(scene.photo, scene.lidar, model->model, rs);
+          const Eigen::Vector3d pivot = cloud::Centroid(scene.photo);
+          rre[m].push_back(eval::RotationErrorDeg(r.transform, scene.gt));
+          rte[m].push_back(eval::TranslationErrorM(r.transform, scene.gt, pivot));
+          ms[m].push_back(r.ms);
+          est[m].push_back(r.transform);
+          gts[m].push_back(scene.gt);
+          pivots[m].push_back(pivot);
+        }
+      }
+      for (const auto& m : methods) {
+        v1::BenchmarkRow* row = response->add_rows();
+        row->set_method(m);
+        row->set_pairs(b.pairs());
+        double strict = 0, loose = 0, total_ms = 0;
+        for (std::size_t k = 0; k < rre[m].size(); ++k) {
+          strict += eval::Success(rre[m][k], rte[m][k], true);
+          loose += eval::Success(rre[m][k], rte[m][k], false);
+          total_ms += ms[m][k];
+        }
+        row->set_strict(strict / b.pairs());
+        row->set_loose(loose / b.pairs());
+        row->set_median_rre_deg(Median(rre[m]));
+        row->set_median_rte_m(Median(rte[m]));
+        row->set_rmse_t(eval::RmseT(est[m], gts[m], pivots[m]));
+        row->set_mean_ms(total_ms / b.pairs());
+        rows.push_back({{"method", m},
+                        {"pairs", b.pairs()},
+                        {"strict", row->strict()},
+                        {"loose", row->loose()},
+                        {"median_rre_deg", row->median_rre_deg()},
+                        {"median_rte_m", row->median_rte_m()},
+                        {"rmse_t", row->rmse_t()},
+                        {"mean_ms", row->mean_ms()}});
+      }
+    });
+    if (!s.ok()) return log.Done(s);
+    response->set_report_json(nlohmann::json{{"benchmark", rows}}.dump());
+    log.Note("benchmark_pairs=" + std::to_string(b.pairs()));
+    return log.Done(grpc::Status::OK);
+  }
+
+  pipeline::MetricsSettings ms;
+  try {
+    ms.transform = MatrixFromProto(h.transform(), "transform");
+    ms.gt = MatrixFromProto(h.ground_truth(), "ground_truth");
+  } catch (const std::invalid_argument& e) {
+    return log.Done(Invalid(e.what()));
+  }
+  if (h.dsm_cell_m() < 0) return log.Done(Invalid("dsm_cell_m must be positive"));
+  if (h.dsm_cell_m() > 0) ms.cell = h.dsm_cell_m();
+  ms.unify.force = h.force_crs();
+  Pair pair;
+  if (grpc::Status s =
+          IngestPair<Reader, v1::EvaluateRequest>(shared_, context, reader, h.source(), h.target(),
+                                                  &pair);
+      !s.ok()) {
+    return log.Done(s);
+  }
+  if (grpc::Status s = CheckCrs(pair.source, pair.target, ms.unify.force); !s.ok())
+    return log.Done(s);
+  std::atomic<bool> cancel{false};
+  nlohmann::json j;
+  grpc::Status s = WithCancellation(context, cancel, [&] {
+    j = pipeline::ComputeMetrics(pair.source, pair.target, ms);
+  });
+  if (!s.ok()) return log.Done(s);
+  const auto number = [](const nlohmann::json& v) {
+    return v.is_number() ? v.get<double>() : std::numeric_limits<double>::quiet_NaN();
+  };
+  response->set_nn_rmse_before(number(j["before"]["nn_rmse"]));
+  response->set_dsm_diff_before(number(j["before"]["dsm_diff"]));
+  if (j.contains("after")) {
+    response->set_nn_rmse_after(number(j["after"]["nn_rmse"]));
+    response->set_dsm_diff_after(number(j["after"]["dsm_diff"]));
+  }
+  if (j.contains("gt")) {
+    response->set_has_ground_truth(true);
+    response->set_rre_deg(j["gt"]["rre_deg"].get<double>());
+    response->set_rte_m(j["gt"]["rte_m"].get<double>());
+    response->set_rmse_t(j["gt"]["rmse_t"].get<double>());
+  }
+  response->set_report_json(j.dump());
+  log.Note("source_points=" + std::to_string(pair.source.size()));
+  return log.Done(grpc::Status::OK);
+}
+
+}  // namespace lprnet::server
