@@ -32,8 +32,7 @@ void MatrixToProto(const Eigen::Matrix4d& m, google::protobuf::RepeatedField<dou
 
 }  // namespace
 
-RpcError::RpcError(int c, const std::string& message)
-    : std::runtime_error(message), code(c) {}
+RpcError::RpcError(int c, const std::string& message) : std::runtime_error(message), code(c) {}
 
 std::vector<std::string> SplitAddresses(const std::string& list) {
   std::vector<std::string> out;

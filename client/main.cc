@@ -117,7 +117,8 @@ int main(int argc, char** argv) {
   reg->add_option("--report", report, "Write the JSON report to this file");
   reg->add_flag("--json", as_json, "Print one JSON object (as lprnet register --json)");
   reg->callback([&] {
-    if (refine && no_refine) throw CLI::ValidationError("--refine and --no-refine exclude each other");
+    if (refine && no_refine)
+      throw CLI::ValidationError("--refine and --no-refine exclude each other");
     lprnet::client::RegisterOptions ro;
     if (no_refine) ro.settings.set_refine(false);
     if (no_learned) ro.settings.set_learned(false);
@@ -252,8 +253,8 @@ int main(int argc, char** argv) {
       if (j.steps() > 0) {
         char tail[96];
         std::snprintf(tail, sizeof tail, "step %lld/%lld loss %.4f eta %.0fs",
-                      static_cast<long long>(j.step()), static_cast<long long>(j.steps()),
-                      j.loss(), j.eta_s());
+                      static_cast<long long>(j.step()), static_cast<long long>(j.steps()), j.loss(),
+                      j.eta_s());
         Bar("train ", double(j.step()) / j.steps(), tail);
       }
     });
@@ -298,8 +299,7 @@ int main(int argc, char** argv) {
       } else {
         std::printf("%s/%s%s%s  %s %lld steps  %s\n", m.name().c_str(), m.version().c_str(),
                     m.is_default() ? " (default)" : "", m.resident() ? " [resident]" : "",
-                    m.objective().c_str(), static_cast<long long>(m.steps()),
-                    m.created().c_str());
+                    m.objective().c_str(), static_cast<long long>(m.steps()), m.created().c_str());
       }
     }
   });
@@ -309,8 +309,8 @@ int main(int argc, char** argv) {
   set_default->callback([&] {
     Client client = make();
     const auto slash = spec.find('/');
-    const auto m = client.SetDefaultModel(
-        spec.substr(0, slash), slash == std::string::npos ? "" : spec.substr(slash + 1));
+    const auto m = client.SetDefaultModel(spec.substr(0, slash),
+                                          slash == std::string::npos ? "" : spec.substr(slash + 1));
     std::printf("default: %s/%s\n", m.name().c_str(), m.version().c_str());
   });
 

@@ -42,8 +42,9 @@ const char* RoleName(v1::Role role) {
 v1::CloudHeader MakeHeader(const cloud::PointCloud& c, v1::Role role, const std::string& name) {
   v1::CloudHeader h;
   h.set_role(role);
-  h.set_crs(!c.crs.wkt.empty() ? c.crs.wkt : c.crs.epsg > 0 ? "EPSG:" + std::to_string(c.crs.epsg)
-                                                           : std::string());
+  h.set_crs(!c.crs.wkt.empty() ? c.crs.wkt
+            : c.crs.epsg > 0   ? "EPSG:" + std::to_string(c.crs.epsg)
+                               : std::string());
   if (c.crs.vertical_epsg > 0) h.set_vertical_crs("EPSG:" + std::to_string(c.crs.vertical_epsg));
   h.set_linear_unit_m(c.crs.linear_unit_m);
   h.set_expected_points(c.size());
@@ -104,13 +105,14 @@ CloudAssembler::CloudAssembler(const v1::CloudHeader& header, std::size_t max_po
     : header_(header), max_points_(max_points) {
   cloud_.crs = CrsFromHeader(header);
   if (header.expected_points() > 0) {
-    cloud_.Reserve(static_cast<std::size_t>(std::min<uint64_t>(header.expected_points(),
-                                                               max_points)));
+    cloud_.Reserve(
+        static_cast<std::size_t>(std::min<uint64_t>(header.expected_points(), max_points)));
   }
 }
 
 std::string CloudAssembler::Add(const v1::PointChunk& c) {
-  const std::string who = std::string(RoleName(c.role())) + " chunk " + std::to_string(c.sequence());
+  const std::string who =
+      std::string(RoleName(c.role())) + " chunk " + std::to_string(c.sequence());
   if (c.sequence() != next_sequence_) {
     return who + (c.sequence() < next_sequence_ ? " is a duplicate" : " is out of order") +
            " (expected sequence " + std::to_string(next_sequence_) + ")";

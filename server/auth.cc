@@ -35,8 +35,8 @@ Auth Auth::FromFile(const std::string& path) {
     std::stringstream list(scopes);
     for (std::string scope; std::getline(list, scope, ',');) {
       if (scope != "register" && scope != "train") {
-        throw std::runtime_error(path + ":" + std::to_string(number) + ": unknown scope '" +
-                                 scope + "' (register, train)");
+        throw std::runtime_error(path + ":" + std::to_string(number) + ": unknown scope '" + scope +
+                                 "' (register, train)");
       }
       auth.tokens_[token].insert(scope);
     }
@@ -54,8 +54,7 @@ grpc::Status Auth::Check(const grpc::ServerContext& context, const std::string& 
       std::string(it->second.data(), prefix.size()) != prefix) {
     return {grpc::StatusCode::UNAUTHENTICATED, "missing 'authorization: Bearer <token>'"};
   }
-  const std::string presented(it->second.data() + prefix.size(),
-                              it->second.size() - prefix.size());
+  const std::string presented(it->second.data() + prefix.size(), it->second.size() - prefix.size());
   const std::set<std::string>* scopes = nullptr;
   for (const auto& [token, granted] : tokens_) {
     if (SameSecret(token, presented)) scopes = &granted;

@@ -89,7 +89,8 @@ JobManager::JobManager(ModelRegistry& registry, Metrics& metrics, std::size_t ma
     : registry_(registry),
       metrics_(metrics),
       max_jobs_(std::max<std::size_t>(1, max_jobs)),
-      dir_(registry.root().empty() ? std::string() : (fs::path(registry.root()) / ".jobs").string()) {
+      dir_(registry.root().empty() ? std::string()
+                                   : (fs::path(registry.root()) / ".jobs").string()) {
   if (!dir_.empty()) {
     fs::create_directories(dir_);
     Recover();
@@ -107,7 +108,9 @@ JobManager::~JobManager() {
   worker_.join();
 }
 
-std::string JobManager::Folder(const std::string& id) const { return (fs::path(dir_) / id).string(); }
+std::string JobManager::Folder(const std::string& id) const {
+  return (fs::path(dir_) / id).string();
+}
 
 void JobManager::Recover() {
   for (const auto& d : fs::directory_iterator(dir_)) {
@@ -129,6 +132,7 @@ void JobManager::Recover() {
                                      std::to_string(e->job.step())
                                : "re-queued after a server restart");
         e->job.set_state(v1::JOB_QUEUED);
+        e->recovered = e->job.message();
         queue_.push_back(e->job.id());
       }
       e->job.set_updated(UtcNow());
@@ -244,8 +248,8 @@ void JobManager::Touch(Entry& e) {
 
 void JobManager::UpdateGauges() {
   std::map<std::string, double> counts;
-  for (auto s : {v1::JOB_QUEUED, v1::JOB_RUNNING, v1::JOB_SUCCEEDED, v1::JOB_FAILED,
-                 v1::JOB_CANCELLED}) {
+  for (auto s :
+       {v1::JOB_QUEUED, v1::JOB_RUNNING, v1::JOB_SUCCEEDED, v1::JOB_FAILED, v1::JOB_CANCELLED}) {
     counts[StateLabel(s)] = 0;
   }
   for (const auto& [id, e] : jobs_) counts[StateLabel(e->job.state())] += 1;
@@ -335,8 +339,9 @@ void JobManager::Run(const std::string& id) {
       version = registry_.NextVersion(h.name());
       fs::rename(s.out, base / version);
       state = v1::JOB_SUCCEEDED;
-      message = "trained " + std::to_string(r.steps) + " steps; loss " +
-                std::to_string(r.loss_first) + " -> " + std::to_string(r.loss_last);
+      message = (e->recovered.empty() ? "" : e->recovered + "; ") + "trained " +
+                std::to_string(r.steps) + " steps; loss " + std::to_string(r.loss_first) + " -> " +
+                std::to_string(r.loss_last);
       if (h.make_default()) {
         registry_.SetDefault(h.name(), version);
         message += "; now the default model";

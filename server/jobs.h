@@ -55,6 +55,7 @@ class JobManager {
     uint64_t revision = 0;
     std::atomic<bool> cancel{false};
     bool user_cancelled = false;
+    std::string recovered;  // how a restart found it, kept for the final message
   };
   void Recover();
   void Work();

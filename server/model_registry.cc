@@ -88,8 +88,8 @@ std::shared_ptr<const LoadedModel> ModelRegistry::Load(const ModelEntry& entry) 
     loaded = std::make_shared<const LoadedModel>(
         LoadedModel{entry.name, entry.version, entry.dir, model::Model::Load(entry.dir)});
   } catch (const std::exception& e) {
-    throw ModelNotFound("model '" + entry.name + "/" + entry.version + "' does not load: " +
-                        e.what());
+    throw ModelNotFound("model '" + entry.name + "/" + entry.version +
+                        "' does not load: " + e.what());
   }
   std::lock_guard<std::mutex> lock(mutex_);
   resident_.push_front(loaded);
@@ -109,7 +109,8 @@ void ModelRegistry::LoadDefault() {
     }
   }
   if (name.empty()) {
-    if (embedded_dir_.empty()) throw ModelNotFound("no default model: give --model-root or an embedded model");
+    if (embedded_dir_.empty())
+      throw ModelNotFound("no default model: give --model-root or an embedded model");
     const ModelEntry e = EmbeddedEntry(embedded_dir_);
     name = e.name;
     version = e.version;
@@ -151,9 +152,8 @@ std::shared_ptr<const LoadedModel> ModelRegistry::SetDefault(const std::string& 
 
 bool ModelRegistry::Resident(const std::string& name, const std::string& version) const {
   std::lock_guard<std::mutex> lock(mutex_);
-  return std::any_of(resident_.begin(), resident_.end(), [&](const auto& m) {
-           return m->name == name && m->version == version;
-         }) ||
+  return std::any_of(resident_.begin(), resident_.end(),
+                     [&](const auto& m) { return m->name == name && m->version == version; }) ||
          (default_ && default_->name == name && default_->version == version);
 }
 

@@ -57,9 +57,9 @@ grpc::Status ModelsService::GetModel(grpc::ServerContext* context, const v1::Mod
       best = &e;  // List is sorted, so the last match is the highest version
   }
   if (!best) {
-    return log.Done({grpc::StatusCode::NOT_FOUND,
-                     "no model '" + ref->name() +
-                         (ref->version().empty() ? "" : "/" + ref->version()) + "'"});
+    return log.Done(
+        {grpc::StatusCode::NOT_FOUND,
+         "no model '" + ref->name() + (ref->version().empty() ? "" : "/" + ref->version()) + "'"});
   }
   *info = Describe(shared_, *best);
   return log.Done(grpc::Status::OK);

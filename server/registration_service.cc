@@ -21,8 +21,8 @@ struct Pair {
 
 template <typename Stream, typename Request>
 grpc::Status IngestPair(Shared& shared, grpc::ServerContext* context, Stream* stream,
-                        const v1::CloudHeader& source_header,
-                        const v1::CloudHeader& target_header, Pair* pair) {
+                        const v1::CloudHeader& source_header, const v1::CloudHeader& target_header,
+                        Pair* pair) {
   CloudInput source, target;
   if (std::string why = source.Open(shared, source_header, v1::ROLE_SOURCE); !why.empty())
     return Invalid(why);
@@ -35,8 +35,7 @@ grpc::Status IngestPair(Shared& shared, grpc::ServerContext* context, Stream* st
            std::to_string(static_cast<int>(c.role())) + " (ROLE_SOURCE or ROLE_TARGET)";
     return nullptr;
   };
-  grpc::Status status =
-      ReadChunks<Stream, Request>(shared, context, stream, route, &pair->points);
+  grpc::Status status = ReadChunks<Stream, Request>(shared, context, stream, route, &pair->points);
   if (!status.ok()) return status;
   if (std::string why = source.Finish(&pair->source); !why.empty()) return Invalid(why);
   if (std::string why = target.Finish(&pair->target); !why.empty()) return Invalid(why);
@@ -87,8 +86,8 @@ grpc::Status WithCancellation(grpc::ServerContext* context, std::atomic<bool>& c
 // Reads the header and both clouds, then registers. The common part of Register and
 // RegisterFused.
 template <typename Stream, typename Request>
-grpc::Status DoRegister(Shared& shared, grpc::ServerContext* context, Stream* stream,
-                        RpcLog& log, v1::RegisterResponse* response, Pair* pair,
+grpc::Status DoRegister(Shared& shared, grpc::ServerContext* context, Stream* stream, RpcLog& log,
+                        v1::RegisterResponse* response, Pair* pair,
                         pipeline::RegisterSettings* settings) {
   if (grpc::Status s = shared.auth.Check(*context, "register"); !s.ok()) return s;
   if (grpc::Status s = CheckReady(shared); !s.ok()) return s;
@@ -104,7 +103,7 @@ grpc::Status DoRegister(Shared& shared, grpc::ServerContext* context, Stream* st
   std::shared_ptr<const LoadedModel> model;
   if (grpc::Status s = ResolveModel(shared, header.model(), &model); !s.ok()) return s;
   if (grpc::Status s = IngestPair<Stream, Request>(shared, context, stream, header.source(),
-                                                    header.target(), pair);
+                                                   header.target(), pair);
       !s.ok()) {
     return s;
   }
@@ -295,9 +294,8 @@ grpc::Status RegistrationService::Evaluate(grpc::ServerContext* context,
   if (h.dsm_cell_m() > 0) ms.cell = h.dsm_cell_m();
   ms.unify.force = h.force_crs();
   Pair pair;
-  if (grpc::Status s =
-          IngestPair<Reader, v1::EvaluateRequest>(shared_, context, reader, h.source(), h.target(),
-                                                  &pair);
+  if (grpc::Status s = IngestPair<Reader, v1::EvaluateRequest>(shared_, context, reader, h.source(),
+                                                               h.target(), &pair);
       !s.ok()) {
     return log.Done(s);
   }
@@ -305,9 +303,8 @@ grpc::Status RegistrationService::Evaluate(grpc::ServerContext* context,
     return log.Done(s);
   std::atomic<bool> cancel{false};
   nlohmann::json j;
-  grpc::Status s = WithCancellation(context, cancel, [&] {
-    j = pipeline::ComputeMetrics(pair.source, pair.target, ms);
-  });
+  grpc::Status s = WithCancellation(
+      context, cancel, [&] { j = pipeline::ComputeMetrics(pair.source, pair.target, ms); });
   if (!s.ok()) return log.Done(s);
   const auto number = [](const nlohmann::json& v) {
     return v.is_number() ? v.get<double>() : std::numeric_limits<double>::quiet_NaN();

@@ -11,11 +11,11 @@ namespace lprnet::server {
 /// Everything lprnet-server's flags set.
 struct ServerOptions {
   std::string listen = "0.0.0.0:50051";  ///< Port 0 picks a free one.
-  std::string model_root;      ///< <root>/<name>/<version>/; training needs it.
-  std::string embedded_model;  ///< The model shipped with the binary.
-  std::string data_root;       ///< Clients may name server files only below it (empty: none).
-  std::string metrics_listen;  ///< HOST:PORT for Prometheus (empty: not exposed).
-  std::string token_file;      ///< Bearer tokens and scopes (empty: no auth).
+  std::string model_root;                ///< <root>/<name>/<version>/; training needs it.
+  std::string embedded_model;            ///< The model shipped with the binary.
+  std::string data_root;          ///< Clients may name server files only below it (empty: none).
+  std::string metrics_listen;     ///< HOST:PORT for Prometheus (empty: not exposed).
+  std::string token_file;         ///< Bearer tokens and scopes (empty: no auth).
   std::string tls_cert, tls_key;  ///< PEM files; both empty: plaintext.
   std::string tls_client_ca;      ///< PEM roots: clients must present a certificate they sign.
   std::size_t max_points = 50'000'000;  ///< Per cloud.

@@ -46,13 +46,12 @@ RpcLog::~RpcLog() {
                                  "UNAUTHENTICATED"};
   const int code = static_cast<int>(status_.error_code());
   const char* name = code >= 0 && code <= 16 ? kCodes[code] : "UNKNOWN";
-  const double s =
-      std::chrono::duration<double>(std::chrono::steady_clock::now() - start_).count();
+  const double s = std::chrono::duration<double>(std::chrono::steady_clock::now() - start_).count();
   shared_.metrics.Request(rpc_, name, s);
   const auto level = status_.ok() ? spdlog::level::info : spdlog::level::warn;
   if (status_.ok()) {
-    spdlog::log(level, "rpc={} id={} peer={} code={} ms={:.1f}{}", rpc_, id_, peer_, name,
-                s * 1000, notes_);
+    spdlog::log(level, "rpc={} id={} peer={} code={} ms={:.1f}{}", rpc_, id_, peer_, name, s * 1000,
+                notes_);
   } else {
     spdlog::log(level, "rpc={} id={} peer={} code={} ms={:.1f}{} error=\"{}\"", rpc_, id_, peer_,
                 name, s * 1000, notes_, status_.error_message());

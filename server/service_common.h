@@ -90,9 +90,10 @@ class CloudInput {
 /// Reads chunks for the given clouds (indexed by role, or by PointChunk.cloud for training)
 /// until the client closes the stream. Returns OK or the status to end the call with.
 template <typename Stream, typename Request>
-grpc::Status ReadChunks(Shared& shared, grpc::ServerContext* context, Stream* stream,
-                        const std::function<CloudInput*(const v1::PointChunk&, std::string*)>& route,
-                        uint64_t* points) {
+grpc::Status ReadChunks(
+    Shared& shared, grpc::ServerContext* context, Stream* stream,
+    const std::function<CloudInput*(const v1::PointChunk&, std::string*)>& route,
+    uint64_t* points) {
   Request request;
   uint64_t next_log = 5'000'000;
   while (stream->Read(&request)) {

@@ -121,9 +121,9 @@ grpc::Status TrainingService::WatchJob(grpc::ServerContext* context, const v1::J
   if (grpc::Status s = shared_.auth.Check(*context, "train"); !s.ok()) return log.Done(s);
   uint64_t revision = ~uint64_t{0};
   for (;;) {
-    const auto job = shared_.jobs ? shared_.jobs->WaitChange(ref->id(), revision,
-                                                             std::chrono::milliseconds(500))
-                                  : std::nullopt;
+    const auto job =
+        shared_.jobs ? shared_.jobs->WaitChange(ref->id(), revision, std::chrono::milliseconds(500))
+                     : std::nullopt;
     if (!job) return log.Done({grpc::StatusCode::NOT_FOUND, "no job '" + ref->id() + "'"});
     if (context->IsCancelled()) return log.Done({grpc::StatusCode::CANCELLED, "client left"});
     if (!writer->Write(*job)) return log.Done({grpc::StatusCode::CANCELLED, "client left"});

@@ -39,9 +39,14 @@ add_test(NAME lprnet_model_tests COMMAND lprnet_model_tests)
 set_tests_properties(lprnet_model_tests PROPERTIES TIMEOUT 900)
 
 if(LPRNET_BUILD_SERVICE)
-  add_executable(lprnet_server_tests server/server_process_test.cc)
-  target_link_libraries(lprnet_server_tests PRIVATE lprnet::client GTest::gtest_main)
-  target_compile_definitions(lprnet_server_tests PRIVATE LPRNET_SERVER="$<TARGET_FILE:lprnet-server>")
+  add_executable(lprnet_server_tests server/server_process_test.cc server/service_test.cc)
+  target_link_libraries(lprnet_server_tests PRIVATE lprnet_service lprnet::client lprnet::core
+                                                    nlohmann_json::nlohmann_json GTest::gtest_main)
+  target_include_directories(lprnet_server_tests PRIVATE ${CMAKE_CURRENT_SOURCE_DIR})
+  target_compile_definitions(lprnet_server_tests PRIVATE LPRNET_SERVER="$<TARGET_FILE:lprnet-server>"
+                             LPRNET_DEFAULT_MODEL="${LPRNET_DEFAULT_MODEL_DIR}"
+                             LPRNET_TEST_CERTS="${CMAKE_CURRENT_SOURCE_DIR}/server/certs"
+                             LPRNET_DATA_DIR="${LPRNET_DATA_DIR}")
   add_dependencies(lprnet_server_tests lprnet-server)
   lprnet_set_warnings(lprnet_server_tests)
   gtest_discover_tests(lprnet_server_tests DISCOVERY_TIMEOUT 30)

@@ -32,7 +32,7 @@ struct HealthResult {
 /// How to reach the servers.
 struct ClientOptions {
   std::vector<std::string> addresses = {"127.0.0.1:50051"};  ///< "host:port" or "dns:///..."
-  std::string token;     ///< Bearer token (empty: none).
+  std::string token;                                         ///< Bearer token (empty: none).
   std::string tls_ca;    ///< PEM roots to verify the server; set (or a cert) to use TLS.
   std::string tls_cert;  ///< Client certificate and key for mutual TLS (PEM files).
   std::string tls_key;
@@ -42,8 +42,8 @@ struct ClientOptions {
 /// Registration request options (unset: the server's defaults, as `lprnet register`).
 struct RegisterOptions {
   v1::RegisterSettings settings;
-  std::string model;  ///< "name[/version]"; empty: the server's default.
-  bool fused = false; ///< Also stream back the fused cloud.
+  std::string model;   ///< "name[/version]"; empty: the server's default.
+  bool fused = false;  ///< Also stream back the fused cloud.
 };
 
 /// A registration's answer.

@@ -1,0 +1,520 @@
+// The service in-process on 127.0.0.1 port 0: results equal the core's, every bad input gets
+// its code, auth / TLS, limits, cancellation, the training job lifecycle across a restart and
+// a hot swap under load.
+#include <grpcpp/grpcpp.h>
+#include <gtest/gtest.h>
+
+#include <atomic>
+#include <filesystem>
+#include <fstream>
+#include <limits>
+#include <nlohmann/json.hpp>
+#include <set>
+#include <thread>
+
+#include "lprnet/client/client.h"
+#include "lprnet/io/formats.h"
+#include "lprnet/model/model.h"
+#include "lprnet/pipeline/register.h"
+#include "lprnet/sim/scene.h"
+#include "lprnet/v1/service.grpc.pb.h"
+#include "lprnet/wire/wire.h"
+#include "server.h"
+#include "test_util.h"
+
+namespace lprnet::server {
+namespace {
+
+namespace fs = std::filesystem;
+using lprnet::testing::TempDir;
+
+const sim::Scene& SmallScene() {
+  static const sim::Scene scene = [] {
+    sim::SceneSettings s;
+    s.seed = 3;
+    s.size_m = 60;
+    return sim::MakeScene(s);
+  }();
+  return scene;
+}
+
+ServerOptions Options(const TempDir& dir) {
+  ServerOptions o;
+  o.listen = "127.0.0.1:0";
+  o.embedded_model = LPRNET_DEFAULT_MODEL;
+  o.model_root = (dir.path() / "models").string();
+  return o;
+}
+
+std::string Address(const Server& s) { return "127.0.0.1:" + std::to_string(s.port()); }
+
+// What the server sees of a cloud: float32 offsets from per-chunk origins.
+cloud::PointCloud OverTheWire(const cloud::PointCloud& c) {
+  wire::CloudAssembler a(wire::MakeHeader(c, v1::ROLE_SOURCE, "x"), ~std::size_t{0});
+  wire::EncodeCloud(c, v1::ROLE_SOURCE, 0, [&](const v1::PointChunk& chunk) {
+    EXPECT_EQ(a.Add(chunk), "");
+    return true;
+  });
+  return a.Take();
+}
+
+// Sends raw messages on Register and returns the status.
+grpc::Status RawRegister(const std::string& address, const std::vector<v1::RegisterRequest>& msgs,
+                         const std::string& token = "") {
+  auto stub =
+      v1::Registration::NewStub(grpc::CreateChannel(address, grpc::InsecureChannelCredentials()));
+  grpc::ClientContext context;
+  if (!token.empty()) context.AddMetadata("authorization", "Bearer " + token);
+  context.set_deadline(std::chrono::system_clock::now() + std::chrono::seconds(60));
+  v1::RegisterResponse response;
+  auto writer = stub->Register(&context, &response);
+  for (const auto& m : msgs) {
+    if (!writer->Write(m)) break;
+  }
+  writer->WritesDone();
+  return writer->Finish();
+}
+
+v1::RegisterRequest HeaderMessage(const cloud::PointCloud& source, const cloud::PointCloud& target,
+                                  const std::string& model = "") {
+  v1::RegisterRequest r;
+  *r.mutable_header()->mutable_source() = wire::MakeHeader(source, v1::ROLE_SOURCE, "s");
+  *r.mutable_header()->mutable_target() = wire::MakeHeader(target, v1::ROLE_TARGET, "t");
+  r.mutable_header()->set_model(model);
+  return r;
+}
+
+std::vector<v1::RegisterRequest> ChunkMessages(const cloud::PointCloud& c, v1::Role role) {
+  std::vector<v1::RegisterRequest> out;
+  wire::EncodeCloud(c, role, 0, [&](const v1::PointChunk& chunk) {
+    out.emplace_back();
+    *out.back().mutable_chunk() = chunk;
+    return true;
+  });
+  return out;
+}
+
+std::vector<v1::RegisterRequest> Concat(std::vector<std::vector<v1::RegisterRequest>> parts) {
+  std::vector<v1::RegisterRequest> out;
+  for (auto& p : parts) out.insert(out.end(), p.begin(), p.end());
+  return out;
+}
+
+TEST(Service, RegisterEqualsTheInProcessCoreAndFusesEveryPoint) {
+  TempDir dir;
+  Server server(Options(dir));
+  client::Client c(Address(server));
+  ASSERT_TRUE(c.Health("lprnet.v1.Registration").serving);
+  const auto& scene = SmallScene();
+  client::RegisterOptions ro;
+  ro.fused = true;
+  const auto remote = c.Register(scene.photo, scene.lidar, ro);
+
+  const auto local = pipeline::Register(OverTheWire(scene.photo), OverTheWire(scene.lidar),
+                                        model::Model::Load(LPRNET_DEFAULT_MODEL));
+  ASSERT_EQ(remote.response.transform_size(), 16);
+  for (int i = 0; i < 16; ++i)
+    EXPECT_NEAR(remote.response.transform(i), local.transform(i / 4, i % 4), 1e-6) << i;
+  EXPECT_NEAR(remote.response.rmse(), local.rmse, 1e-9);
+  EXPECT_EQ(remote.response.model(), "default/1");
+  // The report is the CLI's JSON: the same keys, the same transform.
+  const auto j = nlohmann::json::parse(remote.response.report_json());
+  for (const char* key : {"transform", "converged", "iterations", "rmse", "ms", "tiles"})
+    EXPECT_TRUE(j.contains(key)) << key;
+  EXPECT_NEAR(j["transform"][0][3].get<double>(), local.transform(0, 3), 1e-6);
+  EXPECT_EQ(remote.fused.size(), scene.photo.size() + scene.lidar.size());
+  EXPECT_EQ(remote.fused.crs.epsg, scene.lidar.crs.epsg);
+  // Georeferenced coordinates survive the float32 wire to well under a millimetre.
+  const auto back = OverTheWire(scene.lidar);
+  double worst = 0;
+  for (std::size_t i = 0; i < back.size(); ++i)
+    worst = std::max(worst, (back.xyz[i] - scene.lidar.xyz[i]).cwiseAbs().maxCoeff());
+  EXPECT_LT(worst, 1e-4);
+}
+
+TEST(Service, EveryBadInputGetsInvalidArgumentWithItsReason) {
+  TempDir dir;
+  ServerOptions o = Options(dir);
+  o.max_points = 200000;
+  Server server(o);
+  const std::string a = Address(server);
+  const auto& scene = SmallScene();
+  const auto header = HeaderMessage(scene.photo, scene.lidar);
+  const auto source = ChunkMessages(scene.photo, v1::ROLE_SOURCE);
+  const auto target = ChunkMessages(scene.lidar, v1::ROLE_TARGET);
+
+  auto expect = [&](const std::vector<v1::RegisterRequest>& msgs, const std::string& words) {
+    const grpc::Status s = RawRegister(a, msgs);
+    EXPECT_EQ(s.error_code(), grpc::StatusCode::INVALID_ARGUMENT)
+        << words << ": " << s.error_message();
+    EXPECT_NE(s.error_message().find(words), std::string::npos) << s.error_message();
+  };
+  expect({}, "ended before a header");
+  expect({source[0]}, "first message must be the header");
+  {
+    auto bad = source[0];
+    bad.mutable_chunk()->set_role(static_cast<v1::Role>(7));
+    expect({header, bad}, "unknown role");
+  }
+  {
+    auto skipped = target[0];
+    skipped.mutable_chunk()->set_sequence(1);
+    expect(Concat({{header}, {skipped}}), "out of order");
+  }
+  expect(Concat({{header}, {target[0], target[0]}}), "duplicate");
+  {
+    auto nan = source[0];
+    float value = std::numeric_limits<float>::quiet_NaN();
+    nan.mutable_chunk()->mutable_xyz()->replace(12 * 5, 4, reinterpret_cast<char*>(&value), 4);
+    expect({header, nan}, "NaN");
+  }
+  {
+    cloud::PointCloud few;
+    few.crs = scene.photo.crs;
+    few.xyz.assign(scene.photo.xyz.begin(), scene.photo.xyz.begin() + 50);
+    expect(Concat({{HeaderMessage(few, scene.lidar)}, ChunkMessages(few, v1::ROLE_SOURCE), target}),
+           "registration needs at least");
+  }
+  expect(Concat({{HeaderMessage(scene.photo, scene.lidar, "nosuch")}, source, target}),
+         "unknown model 'nosuch'");
+  {
+    cloud::PointCloud no_crs = scene.photo;
+    no_crs.crs = {};
+    expect(
+        Concat(
+            {{HeaderMessage(no_crs, scene.lidar)}, ChunkMessages(no_crs, v1::ROLE_SOURCE), target}),
+        "force_crs");
+  }
+  expect(Concat({{header}, source}), "ended after 0 of the");  // target never sent
+  expect(Concat({{header}, {header}}), "second header");
+  {
+    cloud::PointCloud big = scene.lidar;
+    while (big.size() <= o.max_points) big.Append(scene.lidar);
+    expect(Concat({{HeaderMessage(scene.photo, big)}, ChunkMessages(big, v1::ROLE_TARGET)}),
+           "limit of 200000 points");
+  }
+  // The service still works after all that.
+  EXPECT_TRUE(RawRegister(a, Concat({{header}, source, target})).ok());
+}
+
+TEST(Service, ServerFilesOnlyBelowTheDataRoot) {
+  TempDir dir;
+  ServerOptions o = Options(dir);
+  o.data_root = (dir.path() / "data").string();
+  fs::create_directories(o.data_root);
+  fs::create_directories(dir.path() / "secret");
+  io::WriteCloud((dir.path() / "data" / "photo.las").string(), SmallScene().photo);
+  io::WriteCloud((dir.path() / "data" / "lidar.las").string(), SmallScene().lidar);
+  io::WriteCloud((dir.path() / "secret" / "lidar.las").string(), SmallScene().lidar);
+  fs::create_symlink(dir.path() / "secret", dir.path() / "data" / "link");
+  Server server(o);
+  auto named = [&](const std::string& target_path) {
+    v1::RegisterRequest h;
+    h.mutable_header()->mutable_source()->set_server_path("photo.las");
+    h.mutable_header()->mutable_target()->set_server_path(target_path);
+    return RawRegister(Address(server), {h});
+  };
+  EXPECT_TRUE(named("lidar.las").ok()) << named("lidar.las").error_message();
+  for (const std::string& bad :
+       std::vector<std::string>{"../secret/lidar.las", "link/lidar.las",
+                                (dir.path() / "secret" / "lidar.las").string()}) {
+    const grpc::Status s = named(bad);
+    EXPECT_EQ(s.error_code(), grpc::StatusCode::INVALID_ARGUMENT) << bad;
+    EXPECT_NE(s.error_message().find("outside the server's data root"), std::string::npos)
+        << s.error_message();
+  }
+}
+
+TEST(Service, ConcurrencyLimitRefusesInsteadOfQueueingAndCancellationFreesTheSlot) {
+  TempDir dir;
+  ServerOptions o = Options(dir);
+  o.max_concurrent = 1;
+  Server server(o);
+  const std::string a = Address(server);
+  auto stub = v1::Registration::NewStub(grpc::CreateChannel(a, grpc::InsecureChannelCredentials()));
+  // A call that holds its slot: the header arrives, the stream stays open.
+  grpc::ClientContext holder;
+  v1::RegisterResponse ignored;
+  auto writer = stub->Register(&holder, &ignored);
+  ASSERT_TRUE(writer->Write(HeaderMessage(SmallScene().photo, SmallScene().lidar)));
+  grpc::Status second;
+  for (int i = 0; i < 100; ++i) {
+    second = RawRegister(a, {});
+    if (second.error_code() == grpc::StatusCode::RESOURCE_EXHAUSTED) break;
+    std::this_thread::sleep_for(std::chrono::milliseconds(20));
+  }
+  EXPECT_EQ(second.error_code(), grpc::StatusCode::RESOURCE_EXHAUSTED) << second.error_message();
+  holder.TryCancel();
+  writer->Finish();
+  // The cancelled call gives its slot back.
+  grpc::Status after;
+  for (int i = 0; i < 100; ++i) {
+    after = RawRegister(a, {});
+    if (after.error_code() != grpc::StatusCode::RESOURCE_EXHAUSTED) break;
+    std::this_thread::sleep_for(std::chrono::milliseconds(20));
+  }
+  EXPECT_EQ(after.error_code(), grpc::StatusCode::INVALID_ARGUMENT) << after.error_message();
+}
+
+TEST(Service, DeadlineStopsARunningRegistration) {
+  TempDir dir;
+  ServerOptions o = Options(dir);
+  o.max_concurrent = 1;
+  Server server(o);
+  sim::SceneSettings big;
+  big.seed = 5;
+  big.size_m = 240;  // many tiles: seconds of work
+  const sim::Scene scene = sim::MakeScene(big);
+  client::ClientOptions co;
+  co.addresses = {Address(server)};
+  co.timeout = std::chrono::milliseconds(1500);
+  client::Client c(co);
+  try {
+    c.Register(scene.photo, scene.lidar);
+    ADD_FAILURE() << "a 240 m scene registered within 1.5 s";
+  } catch (const client::RpcError& e) {
+    EXPECT_EQ(e.code, grpc::StatusCode::DEADLINE_EXCEEDED) << e.what();
+  }
+  // The server stopped the work: its single slot frees long before the solve would end.
+  grpc::Status after;
+  for (int i = 0; i < 150; ++i) {
+    after = RawRegister(Address(server), {});
+    if (after.error_code() != grpc::StatusCode::RESOURCE_EXHAUSTED) break;
+    std::this_thread::sleep_for(std::chrono::milliseconds(20));
+  }
+  EXPECT_EQ(after.error_code(), grpc::StatusCode::INVALID_ARGUMENT) << after.error_message();
+}
+
+TEST(Service, TokensAndScopes) {
+  TempDir dir;
+  ServerOptions o = Options(dir);
+  o.token_file = dir.File("tokens");
+  lprnet::testing::WriteText(o.token_file, "# test tokens\nreg-token register\nops-token train\n");
+  Server server(o);
+  const std::string a = Address(server);
+  EXPECT_EQ(RawRegister(a, {}).error_code(), grpc::StatusCode::UNAUTHENTICATED);
+  EXPECT_EQ(RawRegister(a, {}, "wrong").error_code(), grpc::StatusCode::UNAUTHENTICATED);
+  EXPECT_EQ(RawRegister(a, {}, "ops-token").error_code(), grpc::StatusCode::PERMISSION_DENIED);
+  EXPECT_EQ(RawRegister(a, {}, "reg-token").error_code(), grpc::StatusCode::INVALID_ARGUMENT);
+  client::ClientOptions co;
+  co.addresses = {a};
+  co.token = "reg-token";
+  EXPECT_THROW(client::Client(co).ListModels(), client::RpcError);
+  co.token = "ops-token";
+  EXPECT_FALSE(client::Client(co).ListModels().empty());
+  // Health needs no token (probes of orchestrators carry none).
+  EXPECT_TRUE(client::Client(a).Health().serving);
+}
+
+TEST(Service, MutualTlsAcceptsOnlyClientsWithACertificate) {
+  TempDir dir;
+  ServerOptions o = Options(dir);
+  const std::string certs = LPRNET_TEST_CERTS;
+  o.tls_cert = certs + "/server.pem";
+  o.tls_key = certs + "/server.key";
+  o.tls_client_ca = certs + "/ca.pem";
+  Server server(o);
+  client::ClientOptions co;
+  co.addresses = {Address(server)};
+  co.timeout = std::chrono::seconds(5);
+  co.tls_ca = certs + "/ca.pem";
+  co.tls_cert = certs + "/client.pem";
+  co.tls_key = certs + "/client.key";
+  EXPECT_FALSE(client::Client(co).ListModels().empty());
+  co.tls_cert.clear();
+  co.tls_key.clear();
+  EXPECT_THROW(client::Client(co).ListModels(), client::RpcError);  // no client certificate
+  co.tls_ca.clear();
+  EXPECT_THROW(client::Client(co).ListModels(), client::RpcError);  // plaintext
+}
+
+v1::TrainHeader SmallJob(const std::string& name, long steps) {
+  v1::TrainHeader h;
+  h.set_name(name);
+  h.set_preset("small");
+  h.set_objective("mae");
+  h.set_steps(steps);
+  h.set_batch(2);
+  h.set_seed(4);
+  return h;
+}
+
+v1::Job WaitFor(client::Client& c, const std::string& id,
+                const std::function<bool(const v1::Job&)>& done) {
+  for (int i = 0; i < 1200; ++i) {
+    const v1::Job j = c.GetJob(id);
+    if (done(j)) return j;
+    std::this_thread::sleep_for(std::chrono::milliseconds(50));
+  }
+  ADD_FAILURE() << "job " << id << " never reached the awaited state";
+  return c.GetJob(id);
+}
+
+TEST(Service, TrainJobLifecycleCancelAndResumeAfterRestart) {
+  TempDir dir;
+  const ServerOptions o = Options(dir);
+  const std::vector<cloud::PointCloud> data = {SmallScene().lidar, SmallScene().photo};
+  std::string resumed_id;
+  {
+    Server server(o);
+    client::Client c(Address(server));
+    // A short job runs to the end and adds version 1, made the default.
+    v1::TrainHeader h = SmallJob("survey", 3);
+    h.set_make_default(true);
+    uint64_t uploaded = 0;
+    const v1::Job queued = c.Train(data, h, [&](uint64_t sent, uint64_t) { uploaded = sent; });
+    EXPECT_EQ(uploaded, data[0].size() + data[1].size());
+    const v1::Job done = c.WatchJob(queued.id());
+    EXPECT_EQ(done.state(), v1::JOB_SUCCEEDED) << done.message();
+    EXPECT_EQ(done.version(), "1");
+    EXPECT_TRUE(fs::exists(dir.path() / "models" / "survey" / "1" / "weights.pt"));
+    bool listed_default = false;
+    for (const auto& m : c.ListModels())
+      listed_default |= m.name() == "survey" && m.version() == "1" && m.is_default();
+    EXPECT_TRUE(listed_default);
+
+    // A long job is cancelled while running: no version is written.
+    const v1::Job long_job = c.Train(data, SmallJob("survey", 100000));
+    WaitFor(c, long_job.id(), [](const v1::Job& j) { return j.step() > 0; });
+    c.CancelJob(long_job.id());
+    const v1::Job cancelled = c.WatchJob(long_job.id());
+    EXPECT_EQ(cancelled.state(), v1::JOB_CANCELLED) << cancelled.message();
+    EXPECT_FALSE(fs::exists(dir.path() / "models" / "survey" / "2"));
+
+    // A job past its first checkpoint when the server stops...
+    const v1::Job j = c.Train(data, SmallJob("survey", 60));
+    resumed_id = j.id();
+    WaitFor(c, j.id(), [](const v1::Job& x) { return x.step() >= 12; });
+  }  // ...server shut down here
+  {
+    Server server(o);
+    client::Client c(Address(server));
+    const v1::Job done = c.WatchJob(resumed_id);
+    EXPECT_EQ(done.state(), v1::JOB_SUCCEEDED) << done.message();
+    EXPECT_EQ(done.step(), 60);
+    EXPECT_NE(done.message().find("resumed after a server restart"), std::string::npos)
+        << done.message();
+    EXPECT_EQ(done.version(), "2");
+    EXPECT_EQ(c.ListJobs().size(), 3u);
+    // Registration now uses the trained default.
+    EXPECT_EQ(c.Register(SmallScene().photo, SmallScene().lidar).response.model(), "survey/1");
+  }
+}
+
+TEST(Service, JobsThatCannotRunFailWithTheirReasonAndBadUploadsLeaveNothing) {
+  TempDir dir;
+  const ServerOptions o = Options(dir);
+  // A job whose data vanished while the server was down.
+  const fs::path orphan = dir.path() / "models" / ".jobs" / "j000000000000001";
+  fs::create_directories(orphan);
+  lprnet::testing::WriteText((orphan / "job.json").string(),
+                             R"({"id":"j000000000000001","state":"JOB_RUNNING","step":"7"})");
+  Server server(o);
+  client::Client c(Address(server));
+  const v1::Job lost = c.GetJob("j000000000000001");
+  EXPECT_EQ(lost.state(), v1::JOB_FAILED);
+  EXPECT_NE(lost.message().find("lost its settings or data"), std::string::npos);
+  // Too little data to train on: the job fails and says why; no model appears.
+  cloud::PointCloud tiny;
+  tiny.xyz.assign(SmallScene().lidar.xyz.begin(), SmallScene().lidar.xyz.begin() + 100);
+  const v1::Job failed = c.WatchJob(c.Train({tiny}, SmallJob("tiny", 3)).id());
+  EXPECT_EQ(failed.state(), v1::JOB_FAILED);
+  EXPECT_FALSE(failed.message().empty());
+  EXPECT_FALSE(fs::exists(dir.path() / "models" / "tiny" / "1"));
+  // A broken upload (a chunk for an undeclared cloud) is refused and leaves no job folder.
+  const auto folders = [&] {
+    return std::distance(fs::directory_iterator(dir.path() / "models" / ".jobs"),
+                         fs::directory_iterator());
+  };
+  const auto before = folders();
+  auto stub = v1::Training::NewStub(
+      grpc::CreateChannel(Address(server), grpc::InsecureChannelCredentials()));
+  grpc::ClientContext context;
+  v1::Job job;
+  auto writer = stub->Train(&context, &job);
+  v1::TrainRequest r;
+  *r.mutable_header() = SmallJob("broken", 3);
+  *r.mutable_header()->add_clouds() = wire::MakeHeader(tiny, v1::ROLE_TRAINING, "x");
+  writer->Write(r);
+  wire::EncodeCloud(tiny, v1::ROLE_TRAINING, 3, [&](const v1::PointChunk& chunk) {
+    r.Clear();
+    *r.mutable_chunk() = chunk;
+    return writer->Write(r);
+  });
+  writer->WritesDone();
+  const grpc::Status s = writer->Finish();
+  EXPECT_EQ(s.error_code(), grpc::StatusCode::INVALID_ARGUMENT);
+  EXPECT_NE(s.error_message().find("the header names 1"), std::string::npos) << s.error_message();
+  EXPECT_EQ(folders(), before);
+}
+
+TEST(Service, HotSwapDuringConcurrentRegistrationsLosesNoRequest) {
+  TempDir dir;
+  ServerOptions o = Options(dir);
+  o.max_concurrent = 8;
+  for (const char* name : {"a", "b"}) {
+    fs::create_directories(dir.path() / "models" / name);
+    fs::copy(LPRNET_DEFAULT_MODEL, dir.path() / "models" / name / "1");
+  }
+  Server server(o);
+  const std::string a = Address(server);
+  std::atomic<int> ok{0}, failed{0};
+  std::atomic<bool> stop{false};
+  std::set<std::string> served;
+  std::mutex m;
+  std::vector<std::thread> clients;
+  for (int t = 0; t < 3; ++t) {
+    clients.emplace_back([&] {
+      client::Client c(a);
+      for (int k = 0; k < 2; ++k) {
+        try {
+          const auto r = c.Register(SmallScene().photo, SmallScene().lidar);
+          ++ok;
+          std::lock_guard<std::mutex> lock(m);
+          served.insert(r.response.model());
+        } catch (const std::exception&) {
+          ++failed;
+        }
+      }
+    });
+  }
+  std::thread swapper([&] {
+    client::Client c(a);
+    for (int k = 0; !stop; ++k) {
+      c.SetDefaultModel(k % 2 ? "a" : "b", "1");
+      std::this_thread::sleep_for(std::chrono::milliseconds(30));
+    }
+  });
+  for (auto& t : clients) t.join();
+  stop = true;
+  swapper.join();
+  EXPECT_EQ(ok, 6);
+  EXPECT_EQ(failed, 0);
+  for (const auto& s : served) EXPECT_TRUE(s == "a/1" || s == "b/1" || s == "default/1") << s;
+}
+
+TEST(Service, EvaluateScoresATransformAndRunsASeededBenchmark) {
+  TempDir dir;
+  Server server(Options(dir));
+  client::Client c(Address(server));
+  const auto& scene = SmallScene();
+  const auto truth = c.Evaluate(scene.photo, scene.lidar, scene.gt, scene.gt);
+  EXPECT_TRUE(truth.has_ground_truth());
+  EXPECT_NEAR(truth.rre_deg(), 0, 1e-6);
+  EXPECT_LT(truth.nn_rmse_after(), truth.nn_rmse_before());
+  const auto none = c.Evaluate(scene.photo, scene.lidar, std::nullopt, scene.gt);
+  EXPECT_GT(none.rre_deg(), 0.5);  // the scene is delivered misaligned
+  v1::BenchmarkRequest b;
+  b.set_pairs(1);
+  b.set_seed(2);
+  b.set_scene_size_m(60);
+  b.add_methods("icp");
+  const auto bench = c.Benchmark(b);
+  ASSERT_EQ(bench.rows_size(), 1);
+  EXPECT_EQ(bench.rows(0).method(), "icp");
+  EXPECT_EQ(bench.rows(0).pairs(), 1u);
+  EXPECT_TRUE(nlohmann::json::parse(bench.report_json()).contains("benchmark"));
+}
+
+}  // namespace
+}  // namespace lprnet::server
