@@ -47,10 +47,17 @@ int main(int argc, char** argv) {
       ->capture_default_str();
   app.add_option("--max-jobs", o.max_jobs, "Training jobs queued or running")
       ->capture_default_str();
+  bool no_training = false;
+  app.add_flag("--no-training", no_training,
+               "Serving replica: refuse Train, only read the model repository");
+  app.add_option("--reload-seconds", o.reload_s,
+                 "Re-read <model-root>/DEFAULT this often (0: never)")
+      ->capture_default_str();
   app.add_option("--drain-seconds", drain_s, "Grace period for in-flight calls on shutdown")
       ->capture_default_str();
   app.add_option("--log-level", log_level, "trace, debug, info, warn, error");
   CLI11_PARSE(app, argc, argv);
+  o.training = !no_training;
   spdlog::set_level(spdlog::level::from_str(log_level));
 
   // Signals are taken by a dedicated thread with sigwait, so no handler runs inside gRPC.

@@ -97,16 +97,30 @@ std::shared_ptr<const LoadedModel> ModelRegistry::Load(const ModelEntry& entry) 
   return loaded;
 }
 
+std::string ModelRegistry::DefaultSpec() const {
+  std::string spec;
+  if (!root_.empty()) std::ifstream(fs::path(root_) / "DEFAULT") >> spec;
+  return spec;
+}
+
+bool ModelRegistry::RefreshDefault() {
+  const std::string spec = DefaultSpec();
+  const auto current = Default();
+  if (spec.empty() || (current && spec == current->name + "/" + current->version)) return false;
+  try {
+    LoadDefault();
+  } catch (const std::exception&) {
+    return false;  // a half-copied version elsewhere: keep serving the old one, retry later
+  }
+  return true;
+}
+
 void ModelRegistry::LoadDefault() {
   std::string name, version;
-  if (!root_.empty()) {
-    std::ifstream in(fs::path(root_) / "DEFAULT");
-    std::string spec;
-    if (in >> spec) {
-      const auto slash = spec.find('/');
-      name = spec.substr(0, slash);
-      if (slash != std::string::npos) version = spec.substr(slash + 1);
-    }
+  if (const std::string spec = DefaultSpec(); !spec.empty()) {
+    const auto slash = spec.find('/');
+    name = spec.substr(0, slash);
+    if (slash != std::string::npos) version = spec.substr(slash + 1);
   }
   if (name.empty()) {
     if (embedded_dir_.empty())

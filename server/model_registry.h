@@ -37,6 +37,9 @@ class ModelRegistry {
   ModelRegistry(std::string root, std::string embedded_dir, std::size_t max_resident = 4);
   /// Loads the default: <root>/DEFAULT ("name/version") if present, else the embedded model.
   void LoadDefault();
+  /// Re-reads <root>/DEFAULT and swaps to it when another process (a trainer replica sharing
+  /// the repository) changed it; returns true on a swap. A failed load keeps the old default.
+  bool RefreshDefault();
   /// "" (the default), "name" (its highest version) or "name/version".
   std::shared_ptr<const LoadedModel> Resolve(const std::string& spec);
   /// Loads name/version (highest when version is empty) and makes it the default; on failure
@@ -53,6 +56,7 @@ class ModelRegistry {
   const std::string& root() const { return root_; }
 
  private:
+  std::string DefaultSpec() const;  // what <root>/DEFAULT says ("" if nothing)
   ModelEntry Find(const std::string& name, const std::string& version) const;
   std::shared_ptr<const LoadedModel> Load(const ModelEntry& entry);
 

@@ -4,7 +4,12 @@
 #include <grpcpp/health_check_service_interface.h>
 #include <grpcpp/security/server_credentials.h>
 
+#include <spdlog/spdlog.h>
+
+#include <condition_variable>
 #include <fstream>
+#include <mutex>
+#include <thread>
 #include <sstream>
 
 #include "services.h"
@@ -50,6 +55,10 @@ struct Server::Impl {
   ModelsService models;
   std::unique_ptr<grpc::Server> server;
   int port = 0;
+  std::mutex mutex;
+  std::condition_variable stop;
+  bool stopping = false;
+  std::thread reloader;
 };
 
 Server::Server(const ServerOptions& options) {
@@ -68,7 +77,7 @@ Server::Server(const ServerOptions& options) {
   for (const char* s : kServices) health->SetServingStatus(s, false);
   try {
     impl_->shared.registry.LoadDefault();
-    if (!options.model_root.empty()) {
+    if (!options.model_root.empty() && options.training) {
       impl_->shared.jobs = std::make_unique<JobManager>(impl_->shared.registry,
                                                         impl_->shared.metrics, options.max_jobs);
     }
@@ -78,9 +87,33 @@ Server::Server(const ServerOptions& options) {
   }
   impl_->shared.ready = true;
   for (const char* s : kServices) health->SetServingStatus(s, true);
+  if (!options.model_root.empty() && options.reload_s > 0) {
+    // Replicas sharing a repository follow the default another replica (or a training Job) set.
+    impl_->reloader = std::thread([this, period = options.reload_s] {
+      std::unique_lock<std::mutex> lock(impl_->mutex);
+      while (!impl_->stop.wait_for(lock, std::chrono::duration<double>(period),
+                                   [&] { return impl_->stopping; })) {
+        lock.unlock();
+        if (impl_->shared.registry.RefreshDefault()) {
+          const auto d = impl_->shared.registry.Default();
+          spdlog::info("default model is now {}/{} (changed in the repository)", d->name,
+                       d->version);
+        }
+        lock.lock();
+      }
+    });
+  }
 }
 
 Server::~Server() {
+  if (impl_ && impl_->reloader.joinable()) {
+    {
+      std::lock_guard<std::mutex> lock(impl_->mutex);
+      impl_->stopping = true;
+    }
+    impl_->stop.notify_all();
+    impl_->reloader.join();
+  }
   if (impl_ && impl_->server) {
     impl_->server->Shutdown(std::chrono::system_clock::now());
     impl_->server->Wait();

@@ -22,6 +22,8 @@ struct ServerOptions {
   int max_concurrent = 2;               ///< Registrations / evaluations at once.
   std::size_t max_jobs = 4;             ///< Training jobs queued or running.
   std::size_t max_resident = 4;         ///< Model versions kept in memory.
+  bool training = true;  ///< false: a serving replica (Train refused; the repository read-only).
+  double reload_s = 10;  ///< How often <root>/DEFAULT is re-read (0: never).
 };
 
 class Server {

@@ -75,7 +75,7 @@ grpc::Status TrainingService::Train(grpc::ServerContext* context,
   if (grpc::Status s = shared_.auth.Check(*context, "train"); !s.ok()) return log.Done(s);
   if (!shared_.jobs) {
     return log.Done({grpc::StatusCode::FAILED_PRECONDITION,
-                     "this server has no --model-root to write trained models into"});
+                     "this server does not train (no --model-root, or --no-training)"});
   }
   v1::TrainRequest first;
   if (!reader->Read(&first)) return log.Done(Invalid("the stream ended before a header"));

@@ -518,3 +518,36 @@ TEST(Service, EvaluateScoresATransformAndRunsASeededBenchmark) {
 
 }  // namespace
 }  // namespace lprnet::server
+
+namespace lprnet::server {
+namespace {
+
+TEST(Service, ServingReplicasFollowTheDefaultSetByTheTrainerAndRefuseTraining) {
+  TempDir dir;
+  fs::create_directories(dir.path() / "models" / "b");
+  fs::copy(LPRNET_DEFAULT_MODEL, dir.path() / "models" / "b" / "7");
+  Server trainer(Options(dir));
+  ServerOptions replica_options = Options(dir);
+  replica_options.training = false;
+  replica_options.reload_s = 0.05;
+  Server replica(replica_options);
+  client::Client t(Address(trainer)), r(Address(replica));
+  EXPECT_EQ(r.Register(SmallScene().photo, SmallScene().lidar).response.model(), "default/1");
+  t.SetDefaultModel("b");
+  std::string served;
+  for (int i = 0; i < 100 && served != "b/7"; ++i) {
+    for (const auto& m : r.ListModels())
+      if (m.is_default()) served = m.name() + "/" + m.version();
+    std::this_thread::sleep_for(std::chrono::milliseconds(20));
+  }
+  EXPECT_EQ(served, "b/7");
+  try {
+    r.Train({SmallScene().lidar}, SmallJob("x", 1));
+    ADD_FAILURE() << "a serving replica accepted a training job";
+  } catch (const client::RpcError& e) {
+    EXPECT_EQ(e.code, grpc::StatusCode::FAILED_PRECONDITION) << e.what();
+  }
+}
+
+}  // namespace
+}  // namespace lprnet::server
