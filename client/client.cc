@@ -109,9 +109,8 @@ bool SendPair(Writer& writer, const Header& header, const cloud::PointCloud& sou
   if (!writer.Write(request)) return false;
   for (const auto& [c, role] :
        {std::pair{&source, v1::ROLE_SOURCE}, std::pair{&target, v1::ROLE_TARGET}}) {
-    const bool ok = wire::EncodeCloud(*c, role, 0, [&](const v1::PointChunk& chunk) {
-      request.Clear();
-      *request.mutable_chunk() = chunk;
+    const bool ok = wire::EncodeCloud(*c, role, 0, [&](v1::PointChunk& chunk) {
+      request.mutable_chunk()->Swap(&chunk);  // no copy of the payload
       return writer.Write(request);
     });
     if (!ok) return false;
@@ -211,10 +210,9 @@ v1::Job Client::Train(const std::vector<cloud::PointCloud>& clouds, v1::TrainHea
   bool ok = writer->Write(request);
   for (std::size_t i = 0; ok && i < clouds.size(); ++i) {
     ok = wire::EncodeCloud(clouds[i], v1::ROLE_TRAINING, static_cast<uint32_t>(i),
-                           [&](const v1::PointChunk& chunk) {
-                             request.Clear();
-                             *request.mutable_chunk() = chunk;
-                             sent += chunk.xyz().size() / 12;
+                           [&](v1::PointChunk& chunk) {
+                             request.mutable_chunk()->Swap(&chunk);
+                             sent += request.chunk().xyz().size() / 12;
                              if (progress) progress(sent, total);
                              return writer->Write(request);
                            });

@@ -53,7 +53,7 @@ v1::CloudHeader MakeHeader(const cloud::PointCloud& c, v1::Role role, const std:
 }
 
 bool EncodeCloud(const cloud::PointCloud& c, v1::Role role, uint32_t index,
-                 const std::function<bool(const v1::PointChunk&)>& emit) {
+                 const std::function<bool(v1::PointChunk&)>& emit) {
   v1::PointChunk chunk;
   std::vector<float> xyz;
   uint64_t sequence = 0;
@@ -104,10 +104,13 @@ cloud::Crs CrsFromHeader(const v1::CloudHeader& h) {
 CloudAssembler::CloudAssembler(const v1::CloudHeader& header, std::size_t max_points)
     : header_(header), max_points_(max_points) {
   cloud_.crs = CrsFromHeader(header);
-  if (header.expected_points() > 0) {
-    cloud_.Reserve(
-        static_cast<std::size_t>(std::min<uint64_t>(header.expected_points(), max_points)));
-  }
+}
+
+void CloudAssembler::Resize(std::size_t n) {
+  cloud_.xyz.resize(n);
+  if (attributes_ & cloud::kAttrIntensity) cloud_.intensity.resize(n);
+  if (attributes_ & cloud::kAttrClassification) cloud_.classification.resize(n);
+  if (attributes_ & cloud::kAttrRgb) cloud_.rgb.resize(n);
 }
 
 std::string CloudAssembler::Add(const v1::PointChunk& c) {
@@ -127,6 +130,10 @@ std::string CloudAssembler::Add(const v1::PointChunk& c) {
   const uint32_t bits = ChunkAttributes(c);
   if (next_sequence_ == 0) {
     attributes_ = bits;
+    // Announced clouds get their arrays at once, on huge pages: growing them chunk by chunk
+    // made page faults the largest cost of ingestion.
+    if (header_.expected_points() > 0 && header_.expected_points() <= max_points_)
+      cloud_.Allocate(header_.expected_points(), bits);
   } else if (bits != attributes_) {
     return who + " carries other attributes than the first chunk";
   }
@@ -135,52 +142,52 @@ std::string CloudAssembler::Add(const v1::PointChunk& c) {
       (!c.rgb().empty() && c.rgb().size() != 6 * n)) {
     return who + ": an attribute's length does not match its " + std::to_string(n) + " points";
   }
-  if (cloud_.size() + n > max_points_) {
+  if (count_ + n > max_points_) {
     return std::string(RoleName(c.role())) + " cloud exceeds the server's limit of " +
            std::to_string(max_points_) + " points";
   }
-  if (header_.expected_points() > 0 && cloud_.size() + n > header_.expected_points()) {
+  if (header_.expected_points() > 0 && count_ + n > header_.expected_points()) {
     return who + " goes beyond the " + std::to_string(header_.expected_points()) +
            " points the header announced";
   }
-  std::vector<float> xyz(3 * n);
-  std::memcpy(xyz.data(), c.xyz().data(), c.xyz().size());
   const Eigen::Vector3d origin(c.origin_x(), c.origin_y(), c.origin_z());
-  const std::size_t first = cloud_.size();
-  cloud_.xyz.resize(first + n);
+  const std::size_t first = count_;
+  if (first + n > cloud_.xyz.size()) Resize(std::max(first + n, 2 * cloud_.xyz.size()));
+  const char* raw = c.xyz().data();
   for (std::size_t i = 0; i < n; ++i) {
-    const float* p = &xyz[3 * i];
+    float p[3];
+    std::memcpy(p, raw + 12 * i, 12);  // the payload need not be aligned
     if (!std::isfinite(p[0]) || !std::isfinite(p[1]) || !std::isfinite(p[2])) {
-      cloud_.xyz.resize(first);
       return who + ": point " + std::to_string(i) + " has a NaN or infinite coordinate";
     }
     cloud_.xyz[first + i] = origin + Eigen::Vector3d(p[0], p[1], p[2]);
   }
   if (bits & cloud::kAttrIntensity) {
-    cloud_.intensity.resize(first + n);
     std::memcpy(cloud_.intensity.data() + first, c.intensity().data(), 2 * n);
   }
   if (bits & cloud::kAttrClassification) {
-    cloud_.classification.resize(first + n);
     std::memcpy(cloud_.classification.data() + first, c.classification().data(), n);
   }
   if (bits & cloud::kAttrRgb) {
-    cloud_.rgb.resize(first + n);
     std::memcpy(cloud_.rgb[first].data(), c.rgb().data(), 6 * n);
   }
+  count_ += n;
   ++next_sequence_;
   return "";
 }
 
 std::string CloudAssembler::Finish() const {
   const std::string role = RoleName(header_.role());
-  if (header_.expected_points() > 0 && cloud_.size() != header_.expected_points()) {
-    return role + " cloud ended after " + std::to_string(cloud_.size()) + " of the " +
+  if (header_.expected_points() > 0 && count_ != header_.expected_points()) {
+    return role + " cloud ended after " + std::to_string(count_) + " of the " +
            std::to_string(header_.expected_points()) + " points its header announced";
   }
   return "";
 }
 
-cloud::PointCloud CloudAssembler::Take() { return std::move(cloud_); }
+cloud::PointCloud CloudAssembler::Take() {
+  Resize(count_);
+  return std::move(cloud_);
+}
 
 }  // namespace lprnet::wire

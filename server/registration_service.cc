@@ -189,9 +189,8 @@ grpc::Status RegistrationService::RegisterFused(
   reply.Clear();
   *reply.mutable_fused_header() = wire::MakeHeader(fused, v1::ROLE_TARGET, "fused");
   if (!stream->Write(reply)) return log.Done({grpc::StatusCode::CANCELLED, "client went away"});
-  const bool sent = wire::EncodeCloud(fused, v1::ROLE_TARGET, 0, [&](const v1::PointChunk& c) {
-    reply.Clear();
-    *reply.mutable_fused_chunk() = c;
+  const bool sent = wire::EncodeCloud(fused, v1::ROLE_TARGET, 0, [&](v1::PointChunk& c) {
+    reply.mutable_fused_chunk()->Swap(&c);
     return !context->IsCancelled() && stream->Write(reply);
   });
   log.Note("fused_points=" + std::to_string(fused.size()));

@@ -9,8 +9,8 @@
 #include <condition_variable>
 #include <fstream>
 #include <mutex>
-#include <thread>
 #include <sstream>
+#include <thread>
 
 #include "services.h"
 

@@ -14,3 +14,11 @@ lprnet_set_warnings(lprnet_model_bench)
 add_executable(lprnet_register_bench register_bench.cc)
 target_link_libraries(lprnet_register_bench PRIVATE lprnet::core)
 lprnet_set_warnings(lprnet_register_bench)
+
+if(LPRNET_BUILD_SERVICE)
+  add_executable(lprnet_service_bench service_bench.cc)
+  target_link_libraries(lprnet_service_bench PRIVATE lprnet_service lprnet::client lprnet::core)
+  target_compile_definitions(lprnet_service_bench PRIVATE
+                             LPRNET_DEFAULT_MODEL="${LPRNET_DEFAULT_MODEL_DIR}")
+  lprnet_set_warnings(lprnet_service_bench)
+endif()

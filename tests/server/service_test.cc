@@ -51,7 +51,7 @@ std::string Address(const Server& s) { return "127.0.0.1:" + std::to_string(s.po
 // What the server sees of a cloud: float32 offsets from per-chunk origins.
 cloud::PointCloud OverTheWire(const cloud::PointCloud& c) {
   wire::CloudAssembler a(wire::MakeHeader(c, v1::ROLE_SOURCE, "x"), ~std::size_t{0});
-  wire::EncodeCloud(c, v1::ROLE_SOURCE, 0, [&](const v1::PointChunk& chunk) {
+  wire::EncodeCloud(c, v1::ROLE_SOURCE, 0, [&](v1::PointChunk& chunk) {
     EXPECT_EQ(a.Add(chunk), "");
     return true;
   });
@@ -86,7 +86,7 @@ v1::RegisterRequest HeaderMessage(const cloud::PointCloud& source, const cloud::
 
 std::vector<v1::RegisterRequest> ChunkMessages(const cloud::PointCloud& c, v1::Role role) {
   std::vector<v1::RegisterRequest> out;
-  wire::EncodeCloud(c, role, 0, [&](const v1::PointChunk& chunk) {
+  wire::EncodeCloud(c, role, 0, [&](v1::PointChunk& chunk) {
     out.emplace_back();
     *out.back().mutable_chunk() = chunk;
     return true;
@@ -436,7 +436,7 @@ TEST(Service, JobsThatCannotRunFailWithTheirReasonAndBadUploadsLeaveNothing) {
   *r.mutable_header() = SmallJob("broken", 3);
   *r.mutable_header()->add_clouds() = wire::MakeHeader(tiny, v1::ROLE_TRAINING, "x");
   writer->Write(r);
-  wire::EncodeCloud(tiny, v1::ROLE_TRAINING, 3, [&](const v1::PointChunk& chunk) {
+  wire::EncodeCloud(tiny, v1::ROLE_TRAINING, 3, [&](v1::PointChunk& chunk) {
     r.Clear();
     *r.mutable_chunk() = chunk;
     return writer->Write(r);

@@ -19,10 +19,11 @@ constexpr std::size_t kPointsPerChunk = 40000;
 /// The header describing a cloud (CRS as WKT or "EPSG:n", units, count).
 v1::CloudHeader MakeHeader(const cloud::PointCloud& cloud, v1::Role role, const std::string& name);
 
-/// Cuts a cloud into chunks of its role and index; emit returns false to stop early (a broken
-/// stream). Carries intensity, classification and RGB where the cloud has them.
+/// Cuts a cloud into chunks of its role and index; emit may take the chunk's contents (Swap)
+/// and returns false to stop early (a broken stream). Carries intensity, classification and
+/// RGB where the cloud has them.
 bool EncodeCloud(const cloud::PointCloud& cloud, v1::Role role, uint32_t index,
-                 const std::function<bool(const v1::PointChunk&)>& emit);
+                 const std::function<bool(v1::PointChunk&)>& emit);
 
 /// The CRS a header names (empty when it names none); throws std::invalid_argument if PROJ
 /// does not understand it.
@@ -37,7 +38,7 @@ class CloudAssembler {
   std::string Add(const v1::PointChunk& chunk);
   /// "" when the cloud is complete (the expected count, if one was given, was reached).
   std::string Finish() const;
-  std::size_t size() const { return cloud_.size(); }
+  std::size_t size() const { return count_; }
   /// The assembled cloud (moved out) with the header's CRS.
   cloud::PointCloud Take();
 
@@ -46,7 +47,9 @@ class CloudAssembler {
   std::size_t max_points_ = 0;
   uint64_t next_sequence_ = 0;
   uint32_t attributes_ = 0;  // fixed by the first chunk
+  std::size_t count_ = 0;    // points received (the arrays may be longer)
   cloud::PointCloud cloud_;
+  void Resize(std::size_t n);
 };
 
 /// Name of a role for messages ("source", "target", "training").
