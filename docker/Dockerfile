@@ -10,7 +10,7 @@ FROM debian:12-slim
 RUN apt-get update \
  && DEBIAN_FRONTEND=noninteractive apt-get install -y --no-install-recommends \
       libgrpc++1.51 libprotobuf32 libpcl-io1.13 libpcl-common1.13 libgdal32 libproj25 proj-data \
-      libspdlog1.10 libfmt9 libprometheus-cpp-core1.0 libprometheus-cpp-pull1.0 libtorch1.13 libopenblas0-openmp libpng16-16 ca-certificates \
+      libspdlog1.10 libfmt9 libprometheus-cpp-core1.0 libtorch1.13 libopenblas0-openmp libpng16-16 ca-certificates \
  && rm -rf /var/lib/apt/lists/* \
  && useradd --system --uid 10001 lprnet
 COPY --from=build /src/build/server/lprnet-server /src/build/client/lprnet-client \

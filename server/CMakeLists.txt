@@ -6,7 +6,7 @@ target_include_directories(lprnet_service PUBLIC $<BUILD_INTERFACE:${CMAKE_CURRE
 target_link_libraries(lprnet_service
   PUBLIC lprnet::proto lprnet::wire
   PRIVATE lprnet::core gRPC::grpc++_reflection spdlog::spdlog nlohmann_json::nlohmann_json
-          prometheus-cpp::pull prometheus-cpp::core)
+          prometheus-cpp::core)
 lprnet_set_warnings(lprnet_service)
 
 add_executable(lprnet-server main.cc)

@@ -551,3 +551,72 @@ TEST(Service, ServingReplicasFollowTheDefaultSetByTheTrainerAndRefuseTraining) {
 
 }  // namespace
 }  // namespace lprnet::server
+
+#include <arpa/inet.h>
+#include <sys/socket.h>
+#include <unistd.h>
+
+namespace lprnet::server {
+namespace {
+
+// GET http://127.0.0.1:port/metrics with a bare socket (no HTTP client library needed).
+std::string ScrapeMetrics(int port) {
+  const int fd = socket(AF_INET, SOCK_STREAM, 0);
+  sockaddr_in addr{};
+  addr.sin_family = AF_INET;
+  addr.sin_port = htons(static_cast<uint16_t>(port));
+  addr.sin_addr.s_addr = htonl(INADDR_LOOPBACK);
+  if (connect(fd, reinterpret_cast<sockaddr*>(&addr), sizeof addr) != 0) {
+    close(fd);
+    return "";
+  }
+  const std::string request = "GET /metrics HTTP/1.0\r\nHost: 127.0.0.1\r\n\r\n";
+  if (write(fd, request.data(), request.size()) < 0) return "";
+  std::string out;
+  char buf[4096];
+  for (ssize_t n; (n = read(fd, buf, sizeof buf)) > 0;)
+    out.append(buf, static_cast<std::size_t>(n));
+  close(fd);
+  return out;
+}
+
+TEST(Service, PrometheusCountsRequestsAndPoints) {
+  TempDir dir;
+  ServerOptions o = Options(dir);
+  o.metrics_listen = "127.0.0.1:0";
+  Server server(o);
+  ASSERT_GT(server.metrics_port(), 0);
+  client::Client c(Address(server));
+  c.ListModels();
+  RawRegister(Address(server), {});
+  const std::string text = ScrapeMetrics(server.metrics_port());
+  EXPECT_NE(text.find(R"(lprnet_requests_total{code="OK",rpc="ListModels"} 1)"), std::string::npos)
+      << text;
+  EXPECT_NE(text.find(R"(code="INVALID_ARGUMENT",rpc="Register")"), std::string::npos);
+  EXPECT_NE(text.find("lprnet_points_ingested_total"), std::string::npos);
+  EXPECT_NE(text.find(R"(lprnet_jobs{state="running"} 0)"), std::string::npos);
+}
+
+TEST(Service, ClientSpreadsCallsRoundRobinOverServers) {
+  TempDir dir;
+  ServerOptions a = Options(dir), b = Options(dir);
+  a.embedded_model = b.embedded_model = "";
+  a.model_root = (dir.path() / "one").string();
+  b.model_root = (dir.path() / "two").string();
+  for (const auto& [root, name] : {std::pair{a.model_root, "alpha"}, {b.model_root, "beta"}}) {
+    fs::create_directories(fs::path(root) / name);
+    fs::copy(LPRNET_DEFAULT_MODEL, fs::path(root) / name / "1");
+    lprnet::testing::WriteText((fs::path(root) / "DEFAULT").string(), std::string(name) + "/1\n");
+  }
+  Server sa(a), sb(b);
+  client::ClientOptions co;
+  co.addresses = {Address(sa), Address(sb)};
+  client::Client c(co);
+  std::map<std::string, int> answered;
+  for (int i = 0; i < 6; ++i) answered[c.ListModels().at(0).name()] += 1;
+  EXPECT_EQ(answered["alpha"], 3);
+  EXPECT_EQ(answered["beta"], 3);
+}
+
+}  // namespace
+}  // namespace lprnet::server
