@@ -45,9 +45,11 @@ if(LPRNET_BUILD_SERVICE)
   target_include_directories(lprnet_server_tests PRIVATE ${CMAKE_CURRENT_SOURCE_DIR})
   target_compile_definitions(lprnet_server_tests PRIVATE LPRNET_SERVER="$<TARGET_FILE:lprnet-server>"
                              LPRNET_DEFAULT_MODEL="${LPRNET_DEFAULT_MODEL_DIR}"
+                             LPRNET_CLI="$<TARGET_FILE:lprnet>"
+                             LPRNET_CLIENT="$<TARGET_FILE:lprnet-client>"
                              LPRNET_TEST_CERTS="${CMAKE_CURRENT_SOURCE_DIR}/server/certs"
                              LPRNET_DATA_DIR="${LPRNET_DATA_DIR}")
-  add_dependencies(lprnet_server_tests lprnet-server)
+  add_dependencies(lprnet_server_tests lprnet-server lprnet-client lprnet)
   lprnet_set_warnings(lprnet_server_tests)
   gtest_discover_tests(lprnet_server_tests DISCOVERY_TIMEOUT 30)
 endif()

@@ -6,7 +6,10 @@
 
 #include <chrono>
 #include <cstdio>
+#include <filesystem>
+#include <nlohmann/json.hpp>
 #include <regex>
+#include <set>
 #include <string>
 #include <thread>
 
@@ -71,6 +74,50 @@ TEST(ServerProcess, HealthThenGracefulShutdown) {
   ASSERT_EQ(done, s.pid) << "server did not stop after SIGTERM";
   EXPECT_TRUE(WIFEXITED(status) && WEXITSTATUS(status) == 0);
   EXPECT_FALSE(client.Health("", std::chrono::milliseconds(500)).serving);
+}
+
+// Runs a command and returns its standard output.
+std::string Output(const std::string& command) {
+  std::string out;
+  FILE* p = popen(command.c_str(), "r");
+  char buf[4096];
+  for (std::size_t n; p && (n = std::fread(buf, 1, sizeof buf, p)) > 0;) out.append(buf, n);
+  if (p) {
+    EXPECT_EQ(pclose(p), 0) << command;
+  }
+  return out;
+}
+
+TEST(ServerProcess, ClientRegisterJsonIsTheCliRegisterJson) {
+  const std::string dir =
+      std::filesystem::temp_directory_path() / ("lprnet-cli-json-" + std::to_string(getpid()));
+  Output(std::string(LPRNET_CLI) + " scene --seed 4 --size 60 " + dir + " 2>/dev/null");
+  ServerProcess s = ServerProcess::Start();
+  ASSERT_FALSE(s.address.empty());
+  const std::string pair = " --source " + dir + "/photo.las --target " + dir + "/lidar.las --json";
+  const auto remote = nlohmann::json::parse(
+      Output(std::string(LPRNET_CLIENT) + " --server " + s.address + " register" + pair));
+  const auto local = nlohmann::json::parse(Output(std::string(LPRNET_CLI) + " register" + pair));
+  kill(s.pid, SIGTERM);
+  waitpid(s.pid, nullptr, 0);
+  std::filesystem::remove_all(dir);
+  std::set<std::string> remote_keys, local_keys;
+  for (const auto& [k, v] : remote.items()) remote_keys.insert(k);
+  for (const auto& [k, v] : local.items()) local_keys.insert(k);
+  EXPECT_EQ(remote_keys, local_keys);
+  // The wire carries float32 offsets (a few micrometres of rounding), so the solves agree to
+  // far below the survey's precision rather than bit for bit: compare where they send the
+  // scene's centre (georeferenced translations are rotation x coordinates).
+  const double centre[3] = {500030.0, 5800030.0, 100.0};
+  for (int r = 0; r < 3; ++r) {
+    double a = remote["transform"][r][3].get<double>(), b = local["transform"][r][3].get<double>();
+    for (int c = 0; c < 3; ++c) {
+      a += remote["transform"][r][c].get<double>() * centre[c];
+      b += local["transform"][r][c].get<double>() * centre[c];
+    }
+    EXPECT_NEAR(a, b, 0.005) << "row " << r;
+  }
+  EXPECT_EQ(remote["converged"], local["converged"]);
 }
 
 TEST(ServerProcess, UnreachableServerIsNotHealthy) {
