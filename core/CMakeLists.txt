@@ -54,7 +54,7 @@ target_link_libraries(lprnet_model PUBLIC lprnet_patch lprnet_cloud
                                            nlohmann_json::nlohmann_json)
 lprnet_set_warnings(lprnet_model)
 
-add_library(lprnet_solve src/solve/se3.cc src/solve/iclk.cc src/solve/icp.cc)
+add_library(lprnet_solve src/solve/se3.cc src/solve/iclk.cc src/solve/icp.cc src/solve/coarse.cc)
 add_library(lprnet::solve ALIAS lprnet_solve)
 target_link_libraries(lprnet_solve PUBLIC lprnet_model lprnet_cloud lprnet_patch PRIVATE ${PCL_LIBRARIES})
 target_include_directories(lprnet_solve PRIVATE ${PCL_INCLUDE_DIRS})

@@ -42,6 +42,10 @@ void AddRegisterCommand(CLI::App& app) {
   auto no_learned = std::make_shared<bool>(false);
   cmd->add_flag("--no-learned", *no_learned,
                 "Skip the learned solve: refinement from the identity");
+  cmd->add_option("--coarse", s->coarse,
+                  "Coarse stage for large offsets: auto (kept when it clearly helps), height, "
+                  "off")
+      ->capture_default_str();
   cmd->add_option("--tile-size", s->tile_size_m, "Tile edge (m)")->capture_default_str();
   cmd->add_option("-o,--output", *fused, "Write the fused cloud (registered source + target)");
   cmd->add_option("--report", *report, "Write the JSON report to this file");

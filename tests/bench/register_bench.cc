@@ -81,8 +81,23 @@ int main(int argc, char** argv) {
       "| protocol / chain | pairs | strict | loose | median RRE (°) | median RTE (m) | RMSE-T | "
       "median ms |\n");
   std::printf("|---|---|---|---|---|---|---|---|\n");
+  // Chains: name, coarse, learned, ICP with ground. The first also yields "LPRnet alone".
+  struct Chain {
+    const char* name;
+    const char* coarse;
+    bool learned, with_ground;
+  };
+  const std::vector<Chain> chains = {
+      {"LPRnet + ICP (the paper's chain)", "off", true, false},
+      {"ICP only", "off", false, false},
+      {"coarse + LPRnet + ICP", "auto", true, false},
+      {"coarse + ICP", "auto", false, false},
+      {"coarse + ICP, ground kept for ICP", "auto", false, true},
+      {"coarse + LPRnet + ICP, ground kept for ICP", "auto", true, true},
+  };
   for (const char* protocol : {"paper", "hetero"}) {
-    Score alone, refined, icp_only;
+    Score alone;
+    std::vector<Score> scores(chains.size());
     for (int k = 0; k < pairs; ++k) {
       const cloud::PointCloud tile =
           Tile(clouds[static_cast<std::size_t>(k) % clouds.size()], 100 + k, 3000);
@@ -90,26 +105,27 @@ int main(int argc, char** argv) {
                                        ? sim::SimulatePaper(tile, 1000 + k)
                                        : sim::SimulateHetero(tile, 1000 + k);
       const Eigen::Vector3d pivot = cloud::Centroid(p.source);
-      pipeline::RegisterSettings s;
-      try {
-        const pipeline::RegisterResult r = pipeline::Register(p.source, p.target, model, s);
-        refined.Add(r.transform, p.gt, pivot, r.ms);
-        alone.Add(r.transform_learned, p.gt, pivot, r.ms);
-        s.learned = false;  // ICP from the identity
-        const pipeline::RegisterResult i = pipeline::Register(p.source, p.target, model, s);
-        icp_only.Add(i.transform, p.gt, pivot, i.ms);
-      } catch (const std::exception& e) {
-        // A failed registration counts as a failure of every chain (identity, not a skip).
-        std::fprintf(stderr, "pair %d (%s, %zu / %zu points): %s\n", k, protocol, p.source.size(),
-                     p.target.size(), e.what());
-        for (Score* score : {&alone, &refined, &icp_only})
-          score->Add(Eigen::Matrix4d::Identity(), p.gt, pivot, 0);
+      for (std::size_t c = 0; c < chains.size(); ++c) {
+        pipeline::RegisterSettings s;
+        s.coarse = chains[c].coarse;
+        s.learned = chains[c].learned;
+        s.refine_with_ground = chains[c].with_ground;
+        try {
+          const pipeline::RegisterResult r = pipeline::Register(p.source, p.target, model, s);
+          scores[c].Add(r.transform, p.gt, pivot, r.ms);
+          if (c == 0) alone.Add(r.transform_learned, p.gt, pivot, r.ms);
+        } catch (const std::exception& e) {
+          // A failed registration counts as a failure (identity), not a skip.
+          std::fprintf(stderr, "pair %d (%s, %s): %s\n", k, protocol, chains[c].name, e.what());
+          scores[c].Add(Eigen::Matrix4d::Identity(), p.gt, pivot, 0);
+          if (c == 0) alone.Add(Eigen::Matrix4d::Identity(), p.gt, pivot, 0);
+        }
       }
     }
     const std::string name = protocol;
     alone.Print((name + ": LPRnet alone").c_str());
-    refined.Print((name + ": LPRnet + ICP (default)").c_str());
-    icp_only.Print((name + ": ICP only").c_str());
+    for (std::size_t c = 0; c < chains.size(); ++c)
+      scores[c].Print((name + ": " + chains[c].name).c_str());
   }
   return 0;
 }

@@ -75,7 +75,8 @@ int main(int argc, char** argv) {
     const std::size_t points = scene.photo.size() + scene.lidar.size();
     const model::Model m = model::Model::Load(LPRNET_DEFAULT_MODEL);
     auto t = Clock::now();
-    pipeline::Register(scene.photo, scene.lidar, m);
+    const pipeline::RegisterSettings defaults;
+    pipeline::Register(scene.photo, scene.lidar, m, defaults);
     const double local = Seconds(t);
     client::Client c(address);
     t = Clock::now();

@@ -97,3 +97,62 @@ TEST(Pipeline, TooLittleDataIsAClearError) {
 
 }  // namespace
 }  // namespace lprnet::pipeline
+
+namespace lprnet::pipeline {
+namespace {
+
+// The photogrammetry view of a scene moved much further than ICP reaches: 25 deg of yaw, a
+// 3 deg tilt and 150 m / 40 m of shift.
+struct FarPair {
+  cloud::PointCloud source, target;
+  Eigen::Matrix4d truth;  // source -> target
+};
+
+FarPair MakeFarPair() {
+  sim::SceneSettings s;
+  s.seed = 6;
+  s.size_m = 100;
+  s.origin_x = 600000;
+  s.origin_y = 5000000;
+  s.misalignment = {0.0, 0.0};
+  const sim::Scene scene = sim::MakeScene(s);
+  FarPair p;
+  p.target = scene.lidar;
+  p.source = scene.photo;
+  const Eigen::Matrix4d away = cloud::RigidAboutPivot(
+      Eigen::Vector3d(0.12, 0, 1).normalized(), 25.3 * 3.14159265358979 / 180,
+      cloud::Centroid(p.source), Eigen::Vector3d(150, -90, 40));
+  cloud::TransformInPlace(p.source, away);
+  p.truth = scene.gt * away.inverse();
+  return p;
+}
+
+TEST(Coarse, FindsYawTiltAndHundredsOfMetres) {
+  const FarPair p = MakeFarPair();
+  const solve::CoarseResult c = solve::CoarseAlign(p.source, p.target);
+  EXPECT_LT(eval::RotationErrorDeg(c.transform, p.truth), 2.5);
+  EXPECT_LT(eval::TranslationErrorM(c.transform, p.truth, cloud::Centroid(p.source)), 2.5);
+  EXPECT_GT(c.score, c.runner_up);
+}
+
+TEST(Coarse, PipelineUsesItWhenNeededAndNotOtherwise) {
+  const FarPair p = MakeFarPair();
+  const model::Model m = model::Model::Load(LPRNET_DEFAULT_MODEL);
+  RegisterSettings s;
+  s.coarse = "off";
+  // Without it the footprints barely overlap: nothing is left to register on.
+  EXPECT_THROW(Register(p.source, p.target, m, s), std::invalid_argument);
+  s.coarse = "auto";
+  const RegisterResult with = Register(p.source, p.target, m, s);
+  EXPECT_TRUE(with.coarse_applied);
+  const Eigen::Vector3d pivot = cloud::Centroid(p.source);
+  EXPECT_LT(eval::RotationErrorDeg(with.transform, p.truth), 1.0);
+  EXPECT_LT(eval::TranslationErrorM(with.transform, p.truth, pivot), 0.3);
+  // An already aligned pair keeps the identity start under "auto".
+  const RegisterResult aligned = Register(p.target, p.target, m, s);
+  EXPECT_FALSE(aligned.coarse_applied);
+  EXPECT_LT(eval::RotationErrorDeg(aligned.transform, Eigen::Matrix4d::Identity()), 0.01);
+}
+
+}  // namespace
+}  // namespace lprnet::pipeline

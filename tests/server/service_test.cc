@@ -110,8 +110,9 @@ TEST(Service, RegisterEqualsTheInProcessCoreAndFusesEveryPoint) {
   ro.fused = true;
   const auto remote = c.Register(scene.photo, scene.lidar, ro);
 
+  const pipeline::RegisterSettings defaults;
   const auto local = pipeline::Register(OverTheWire(scene.photo), OverTheWire(scene.lidar),
-                                        model::Model::Load(LPRNET_DEFAULT_MODEL));
+                                        model::Model::Load(LPRNET_DEFAULT_MODEL), defaults);
   ASSERT_EQ(remote.response.transform_size(), 16);
   for (int i = 0; i < 16; ++i)
     EXPECT_NEAR(remote.response.transform(i), local.transform(i / 4, i % 4), 1e-6) << i;

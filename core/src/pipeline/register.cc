@@ -9,6 +9,7 @@
 #include "lprnet/cloud/transform.h"
 #include "lprnet/eval/metrics.h"
 #include "lprnet/io/crs.h"
+#include "lprnet/preprocess/filters.h"
 
 namespace lprnet::pipeline {
 namespace {
@@ -110,6 +111,34 @@ RegisterResult Register(const cloud::PointCloud& source_in, const cloud::PointCl
   r.stage_ms.emplace_back("unify", MsSince(t));
   r.rmse_initial = eval::NearestNeighbourRmse(source, target, 1.0).rmse;
   check();
+  Eigen::Matrix4d coarse = Eigen::Matrix4d::Identity();
+  if (s.coarse != "off") {
+    if (s.coarse != "auto" && s.coarse != "height")
+      throw std::invalid_argument("coarse must be auto, height or off, not '" + s.coarse + "'");
+    t = Clock::now();
+    const cloud::PointCloud sd = preprocess::VoxelDownsample(source, 1.0);
+    const cloud::PointCloud td = preprocess::VoxelDownsample(target, 1.0);
+    const solve::CoarseResult c = solve::CoarseAlign(sd, td, s.coarse_settings);
+    r.coarse_score = c.score;
+    bool use = s.coarse == "height";
+    if (!use) {
+      // Kept only when it clearly improves on the delivered pose: near-aligned pairs stay
+      // with the identity (the 2 m raster search is coarser than what ICP starts from).
+      cloud::PointCloud moved = sd;
+      cloud::TransformInPlace(moved, c.transform);
+      const double before = eval::NearestNeighbourRmse(sd, td, 1.0).inlier_fraction;
+      const double after = eval::NearestNeighbourRmse(moved, td, 1.0).inlier_fraction;
+      use = after > before + 0.1;
+    }
+    if (use) {
+      coarse = c.transform;
+      cloud::TransformInPlace(source, coarse);
+      r.coarse_applied = true;
+    }
+    r.transform_coarse = ToUnits(coarse, unify.target_units);
+    r.stage_ms.emplace_back("coarse", MsSince(t));
+  }
+  check();
   if (s.crop_to_overlap) {
     t = Clock::now();
     preprocess::CropToOverlap(source, target, s.overlap);
@@ -117,6 +146,13 @@ RegisterResult Register(const cloud::PointCloud& source_in, const cloud::PointCl
   }
   const std::size_t min_points = static_cast<std::size_t>(model.config().input_points);
   check();
+  // The refinement may keep the ground the learned solve does without (a flag): shared
+  // terrain pins the height and tilt of surface-model sources.
+  cloud::PointCloud source_all, target_all;
+  if (s.refine_with_ground && s.remove_ground) {
+    source_all = source;
+    target_all = target;
+  }
   if (s.remove_ground) {
     t = Clock::now();
     cloud::PointCloud source_ng = source, target_ng = target;
@@ -194,15 +230,16 @@ RegisterResult Register(const cloud::PointCloud& source_in, const cloud::PointCl
   const std::size_t inliers = static_cast<std::size_t>(
       std::count_if(r.tiles.begin(), r.tiles.end(), [](const TileResult& x) { return x.inlier; }));
   const double rmse_start = eval::NearestNeighbourRmse(source, target, 1.0).rmse;
-  r.learned_accepted =
-      s.learned && 2 * inliers > r.tiles.size() && r.rmse_unrefined <= rmse_start;
-  r.transform_learned = ToUnits(metric, unify.target_units);
+  r.learned_accepted = s.learned && 2 * inliers > r.tiles.size() && r.rmse_unrefined <= rmse_start;
+  r.transform_learned = ToUnits(metric * coarse, unify.target_units);
   if (!r.learned_accepted) metric = Eigen::Matrix4d::Identity();
-  r.transform_unrefined = ToUnits(metric, unify.target_units);
+  r.transform_unrefined = ToUnits(metric * coarse, unify.target_units);
   check();
   if (s.refine) {
     t = Clock::now();
-    const solve::IcpResult icp = solve::RefineIcp(source, target, metric, s.icp);
+    const bool all = s.refine_with_ground && s.remove_ground && !r.ground_kept;
+    const solve::IcpResult icp =
+        solve::RefineIcp(all ? source_all : source, all ? target_all : target, metric, s.icp);
     metric = icp.transform;
     r.iterations += icp.iterations;
     moved = source;
@@ -210,7 +247,7 @@ RegisterResult Register(const cloud::PointCloud& source_in, const cloud::PointCl
     r.stage_ms.emplace_back("refine", MsSince(t));
   }
   r.rmse = eval::NearestNeighbourRmse(moved, target, 1.0).rmse;
-  r.transform = ToUnits(metric, unify.target_units);
+  r.transform = ToUnits(metric * coarse, unify.target_units);
   r.ms = MsSince(start);
   return r;
 }

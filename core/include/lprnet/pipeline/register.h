@@ -15,6 +15,7 @@
 #include "lprnet/preprocess/csf.h"
 #include "lprnet/preprocess/filters.h"
 #include "lprnet/preprocess/unify.h"
+#include "lprnet/solve/coarse.h"
 #include "lprnet/solve/iclk.h"
 #include "lprnet/solve/icp.h"
 
@@ -23,6 +24,11 @@ namespace lprnet::pipeline {
 /// Every stage's switches, with the defaults the CLI uses.
 struct RegisterSettings {
   preprocess::UnifySettings unify;
+  /// Coarse stage for large offsets (before cropping): "auto" searches and keeps the result
+  /// only when it puts clearly more of the source within 1 m of the target; "height" always
+  /// keeps it; "off" skips it.
+  std::string coarse = "auto";
+  solve::CoarseSettings coarse_settings;
   bool crop_to_overlap = true;
   preprocess::OverlapSettings overlap{5.0, 2};
   bool remove_ground = true;  ///< As in the paper: ground is removed before solving.
@@ -33,6 +39,7 @@ struct RegisterSettings {
   double consensus_deg = 2.0;  ///< Tiles agreeing within these bounds support each other.
   double consensus_m = 1.0;
   bool refine = true;
+  bool refine_with_ground = false;  ///< ICP on the clouds with their ground (see BENCHMARKS).
   solve::IcpSettings icp;
   /// Checked between stages and tiles; when it becomes true, Register throws Cancelled.
   const std::atomic<bool>* cancel = nullptr;
@@ -67,6 +74,9 @@ struct RegisterResult {
   double rmse_initial = 0;
   double rmse_unrefined = 0;  ///< Of the tile consensus (transform_learned).
   bool reprojected = false;
+  bool coarse_applied = false;  ///< The coarse stage moved the source first.
+  Eigen::Matrix4d transform_coarse = Eigen::Matrix4d::Identity();  ///< Its transform.
+  double coarse_score = 0;                                         ///< Its correlation (0..1).
   /// The learned consensus was used (a majority of tiles agreed and it lowered the NN-RMSE of
   /// the solved points); otherwise refinement starts from the identity.
   bool learned_accepted = false;

@@ -1,0 +1,292 @@
+#include "lprnet/solve/coarse.h"
+
+#include <algorithm>
+#include <cmath>
+#include <complex>
+#include <limits>
+#include <stdexcept>
+#include <unordered_map>
+#include <vector>
+
+#include <Eigen/Eigenvalues>
+#include <Eigen/Geometry>
+#include <unsupported/Eigen/FFT>
+
+#include "lprnet/cloud/transform.h"
+
+namespace lprnet::solve {
+namespace {
+
+constexpr double kPi = 3.14159265358979323846;
+
+// Dominant surface normal: PCA normals of 3 m voxels, oriented upwards, then the mean of those
+// within 30 deg of the estimate (mode seeking; walls and noise drop out).
+Eigen::Vector3d DominantNormal(const std::vector<Eigen::Vector3d>& pts) {
+  struct Acc {
+    Eigen::Vector3d sum = Eigen::Vector3d::Zero();
+    Eigen::Matrix3d outer = Eigen::Matrix3d::Zero();
+    int n = 0;
+  };
+  std::unordered_map<int64_t, Acc> voxels;
+  const double v = 3.0;
+  for (const auto& p : pts) {
+    const int64_t key = (static_cast<int64_t>(std::floor(p.x() / v)) & 0x1fffff) |
+                        ((static_cast<int64_t>(std::floor(p.y() / v)) & 0x1fffff) << 21) |
+                        ((static_cast<int64_t>(std::floor(p.z() / v)) & 0x1fffff) << 42);
+    Acc& a = voxels[key];
+    a.sum += p;
+    a.outer += p * p.transpose();
+    ++a.n;
+  }
+  std::vector<Eigen::Vector3d> normals;
+  for (const auto& [key, a] : voxels) {
+    if (a.n < 8) continue;
+    const Eigen::Vector3d mean = a.sum / a.n;
+    const Eigen::Matrix3d cov = a.outer / a.n - mean * mean.transpose();
+    Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d> es(cov);
+    if (es.eigenvalues()(1) < 1e-6) continue;  // a line, not a surface
+    Eigen::Vector3d n = es.eigenvectors().col(0);
+    if (n.z() < 0) n = -n;
+    normals.push_back(n);
+  }
+  Eigen::Vector3d up = Eigen::Vector3d::UnitZ();
+  for (int round = 0; round < 4; ++round) {
+    Eigen::Vector3d sum = Eigen::Vector3d::Zero();
+    for (const auto& n : normals) {
+      if (n.dot(up) > std::cos(30 * kPi / 180)) sum += n;
+    }
+    if (sum.norm() < 1e-9) break;
+    up = sum.normalized();
+  }
+  return up;
+}
+
+// A max-z raster with its origin, NaN where empty.
+struct Grid {
+  double x0 = 0, y0 = 0, cell = 1;
+  int w = 0, h = 0;
+  std::vector<double> z;
+};
+
+Grid Rasterize(const std::vector<Eigen::Vector3d>& pts, double cell) {
+  Grid g;
+  g.cell = cell;
+  double x1 = -std::numeric_limits<double>::infinity(), y1 = x1;
+  g.x0 = g.y0 = std::numeric_limits<double>::infinity();
+  for (const auto& p : pts) {
+    g.x0 = std::min(g.x0, p.x());
+    g.y0 = std::min(g.y0, p.y());
+    x1 = std::max(x1, p.x());
+    y1 = std::max(y1, p.y());
+  }
+  g.w = static_cast<int>((x1 - g.x0) / cell) + 1;
+  g.h = static_cast<int>((y1 - g.y0) / cell) + 1;
+  g.z.assign(static_cast<std::size_t>(g.w) * g.h, std::numeric_limits<double>::quiet_NaN());
+  for (const auto& p : pts) {
+    const int i = static_cast<int>((p.x() - g.x0) / cell),
+              j = static_cast<int>((p.y() - g.y0) / cell);
+    double& z = g.z[static_cast<std::size_t>(j) * g.w + i];
+    if (!(z >= p.z())) z = p.z();
+  }
+  return g;
+}
+
+// Height above the local minimum (a separable min filter), zero-mean over the filled cells,
+// zero where empty: what is correlated.
+std::vector<float> Feature(const Grid& g, int radius) {
+  const std::size_t n = g.z.size();
+  std::vector<double> tmp(n), lo(n);
+  const double inf = std::numeric_limits<double>::infinity();
+  for (int j = 0; j < g.h; ++j) {
+    for (int i = 0; i < g.w; ++i) {
+      double m = inf;
+      for (int k = std::max(0, i - radius); k <= std::min(g.w - 1, i + radius); ++k) {
+        const double z = g.z[static_cast<std::size_t>(j) * g.w + k];
+        if (z < m) m = z;
+      }
+      tmp[static_cast<std::size_t>(j) * g.w + i] = m;
+    }
+  }
+  for (int j = 0; j < g.h; ++j) {
+    for (int i = 0; i < g.w; ++i) {
+      double m = inf;
+      for (int k = std::max(0, j - radius); k <= std::min(g.h - 1, j + radius); ++k) {
+        m = std::min(m, tmp[static_cast<std::size_t>(k) * g.w + i]);
+      }
+      lo[static_cast<std::size_t>(j) * g.w + i] = m;
+    }
+  }
+  std::vector<float> f(n, 0.0f);
+  double sum = 0;
+  std::size_t filled = 0;
+  for (std::size_t k = 0; k < n; ++k) {
+    if (std::isnan(g.z[k]) || !std::isfinite(lo[k])) continue;
+    f[k] = static_cast<float>(g.z[k] - lo[k]);
+    sum += f[k];
+    ++filled;
+  }
+  const float mean = filled ? static_cast<float>(sum / filled) : 0.0f;
+  for (std::size_t k = 0; k < n; ++k) {
+    if (!std::isnan(g.z[k]) && std::isfinite(lo[k])) f[k] -= mean;
+  }
+  return f;
+}
+
+using Spectrum = std::vector<std::complex<float>>;
+
+// 2D FFT of a w x h image zero-padded into W x H (rows, then columns).
+Spectrum Fft2(const std::vector<float>& img, int w, int h, int W, int H, bool inverse,
+              const Spectrum* input = nullptr) {
+  Eigen::FFT<float> fft;
+  Spectrum data(static_cast<std::size_t>(W) * H);
+  if (input) {
+    data = *input;
+  } else {
+    for (int j = 0; j < h; ++j)
+      for (int i = 0; i < w; ++i)
+        data[static_cast<std::size_t>(j) * W + i] = img[static_cast<std::size_t>(j) * w + i];
+  }
+  std::vector<std::complex<float>> in(std::max(W, H)), out(std::max(W, H));
+  for (int j = 0; j < H; ++j) {
+    in.assign(data.begin() + static_cast<std::ptrdiff_t>(j) * W,
+              data.begin() + static_cast<std::ptrdiff_t>(j + 1) * W);
+    if (inverse)
+      fft.inv(out, in);
+    else
+      fft.fwd(out, in);
+    std::copy(out.begin(), out.begin() + W, data.begin() + static_cast<std::ptrdiff_t>(j) * W);
+  }
+  in.resize(H);
+  for (int i = 0; i < W; ++i) {
+    for (int j = 0; j < H; ++j) in[j] = data[static_cast<std::size_t>(j) * W + i];
+    if (inverse)
+      fft.inv(out, in);
+    else
+      fft.fwd(out, in);
+    for (int j = 0; j < H; ++j) data[static_cast<std::size_t>(j) * W + i] = out[j];
+  }
+  return data;
+}
+
+int NextPow2(int n) {
+  int p = 1;
+  while (p < n) p <<= 1;
+  return p;
+}
+
+Eigen::Matrix3d RotationBetween(const Eigen::Vector3d& from, const Eigen::Vector3d& to) {
+  return Eigen::Quaterniond::FromTwoVectors(from, to).toRotationMatrix();
+}
+
+}  // namespace
+
+CoarseResult CoarseAlign(const cloud::PointCloud& source, const cloud::PointCloud& target,
+                         const CoarseSettings& s) {
+  if (source.size() < 100 || target.size() < 100)
+    throw std::invalid_argument("coarse alignment needs at least 100 points per cloud");
+  if (s.cell_m <= 0 || s.yaw_step_deg <= 0) throw std::invalid_argument("bad coarse settings");
+  // Everything happens about the centroids, in float64.
+  const Eigen::Vector3d cs = cloud::Centroid(source), ct = cloud::Centroid(target);
+  std::vector<Eigen::Vector3d> src(source.size()), dst(target.size());
+  for (std::size_t i = 0; i < source.size(); ++i) src[i] = source.xyz[i] - cs;
+  for (std::size_t i = 0; i < target.size(); ++i) dst[i] = target.xyz[i] - ct;
+
+  CoarseResult r;
+  Eigen::Matrix3d level = Eigen::Matrix3d::Identity();
+  if (s.level) {
+    const Eigen::Vector3d us = DominantNormal(src), ut = DominantNormal(dst);
+    level = RotationBetween(us, ut);
+    r.tilt_deg = std::acos(std::clamp(us.dot(ut), -1.0, 1.0)) * 180 / kPi;
+    for (auto& p : src) p = level * p;
+  }
+
+  const Grid gt = Rasterize(dst, s.cell_m);
+  const int radius = std::max(1, static_cast<int>(std::lround(s.window_m / (2 * s.cell_m))));
+  const std::vector<float> ft = Feature(gt, radius);
+  double norm_t = 0;
+  for (float v : ft) norm_t += double(v) * v;
+  // The source raster of every yaw fits in a square of its diagonal.
+  double reach = 0;
+  for (const auto& p : src) reach = std::max(reach, std::hypot(p.x(), p.y()));
+  const int side = static_cast<int>(2 * reach / s.cell_m) + 2;
+  const int W = NextPow2(gt.w + side), H = NextPow2(gt.h + side);
+  const Spectrum Ft = Fft2(ft, gt.w, gt.h, W, H, false);
+
+  struct Candidate {
+    double score = -1, yaw = 0;
+    Eigen::Vector2d shift = Eigen::Vector2d::Zero();
+  };
+  std::vector<Candidate> all;
+  std::vector<Eigen::Vector3d> rotated(src.size());
+  for (double yaw = -s.yaw_range_deg; yaw <= s.yaw_range_deg - 1e-9 || yaw == -s.yaw_range_deg;
+       yaw += s.yaw_step_deg) {
+    const double a = yaw * kPi / 180;
+    const Eigen::Matrix3d rz = Eigen::AngleAxisd(a, Eigen::Vector3d::UnitZ()).toRotationMatrix();
+    for (std::size_t i = 0; i < src.size(); ++i) rotated[i] = rz * src[i];
+    const Grid gs = Rasterize(rotated, s.cell_m);
+    const std::vector<float> fs = Feature(gs, radius);
+    double norm_s = 0;
+    for (float v : fs) norm_s += double(v) * v;
+    Spectrum prod = Fft2(fs, gs.w, gs.h, W, H, false);
+    for (std::size_t k = 0; k < prod.size(); ++k) prod[k] = Ft[k] * std::conj(prod[k]);
+    const Spectrum corr = Fft2({}, 0, 0, W, H, true, &prod);
+    // C(d) = sum_p ft(p + d) fs(p): source cell p lands on target cell p + d.
+    std::size_t best = 0;
+    for (std::size_t k = 1; k < corr.size(); ++k)
+      if (corr[k].real() > corr[best].real()) best = k;
+    int dx = static_cast<int>(best % W), dy = static_cast<int>(best / W);
+    if (dx > W / 2) dx -= W;
+    if (dy > H / 2) dy -= H;
+    Candidate c;
+    c.yaw = yaw;
+    c.score = corr[best].real() / std::sqrt(std::max(1e-12, norm_s * norm_t));
+    // Where the source raster's origin lands, in the target's centred frame.
+    c.shift = Eigen::Vector2d(gt.x0 + dx * s.cell_m - gs.x0, gt.y0 + dy * s.cell_m - gs.y0);
+    all.push_back(c);
+    if (s.yaw_range_deg <= 0) break;
+  }
+  const auto best = std::max_element(
+      all.begin(), all.end(), [](const auto& a, const auto& b) { return a.score < b.score; });
+  r.yaw_deg = best->yaw;
+  r.score = best->score;
+  for (const auto& c : all) {
+    double d = std::fabs(c.yaw - best->yaw);
+    d = std::min(d, 360 - d);
+    if (d >= 20) r.runner_up = std::max(r.runner_up, c.score);
+  }
+  const Eigen::Matrix3d rz =
+      Eigen::AngleAxisd(best->yaw * kPi / 180, Eigen::Vector3d::UnitZ()).toRotationMatrix();
+  const Eigen::Matrix3d rot = rz * level;
+  // Height: the median raw-height difference over the cells both rasters cover.
+  std::vector<Eigen::Vector3d> moved(src.size());
+  for (std::size_t i = 0; i < src.size(); ++i)
+    moved[i] = rz * src[i] + Eigen::Vector3d(best->shift.x(), best->shift.y(), 0);
+  std::vector<double> dz;
+  {
+    Grid gm = Rasterize(moved, s.cell_m);
+    for (int j = 0; j < gm.h; ++j) {
+      for (int i = 0; i < gm.w; ++i) {
+        const double zs = gm.z[static_cast<std::size_t>(j) * gm.w + i];
+        const int ti =
+            static_cast<int>(std::floor((gm.x0 + (i + 0.5) * s.cell_m - gt.x0) / s.cell_m));
+        const int tj =
+            static_cast<int>(std::floor((gm.y0 + (j + 0.5) * s.cell_m - gt.y0) / s.cell_m));
+        if (std::isnan(zs) || ti < 0 || tj < 0 || ti >= gt.w || tj >= gt.h) continue;
+        const double zt = gt.z[static_cast<std::size_t>(tj) * gt.w + ti];
+        if (!std::isnan(zt)) dz.push_back(zt - zs);
+      }
+    }
+  }
+  double shift_z = 0;
+  if (!dz.empty()) {
+    std::nth_element(dz.begin(), dz.begin() + dz.size() / 2, dz.end());
+    shift_z = dz[dz.size() / 2];
+  }
+  // x_t = ct + rot (x_s - cs) + shift.
+  const Eigen::Vector3d shift(best->shift.x(), best->shift.y(), shift_z);
+  r.transform.topLeftCorner<3, 3>() = rot;
+  r.transform.topRightCorner<3, 1>() = ct + shift - rot * cs;
+  return r;
+}
+
+}  // namespace lprnet::solve
