@@ -160,8 +160,9 @@ void AddIoCommands(CLI::App& app) {
       // Register the pair with the embedded model, then score the result against the truth.
       const cloud::PointCloud photo = io::ReadCloud((folder / "photo.las").string());
       const cloud::PointCloud lidar = io::ReadCloud((folder / "lidar.las").string());
+      const pipeline::RegisterSettings defaults;
       const pipeline::RegisterResult reg =
-          pipeline::Register(photo, lidar, model::Model::Load(DefaultModelDir()), {});
+          pipeline::Register(photo, lidar, model::Model::Load(DefaultModelDir()), defaults);
       pipeline::MetricsSettings o;
       o.transform = reg.transform;
       o.gt = scene.gt;
