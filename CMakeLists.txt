@@ -37,7 +37,8 @@ if(LPRNET_FUZZ)
 endif()
 
 find_package(GDAL CONFIG REQUIRED)
-find_package(PCL 1.13 REQUIRED COMPONENTS common io kdtree search filters)
+find_package(PCL 1.13 REQUIRED COMPONENTS common io kdtree search filters features registration
+                                           sample_consensus)
 find_package(PNG REQUIRED)
 find_package(Torch REQUIRED)
 find_package(spdlog REQUIRED)

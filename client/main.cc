@@ -110,7 +110,14 @@ int main(int argc, char** argv) {
   reg->add_option("--model", model, "Model name[/version] on the server (default: its default)");
   reg->add_flag("--refine", refine, "Refine with ICP (default)");
   reg->add_flag("--no-refine", no_refine, "Report the learned solve without refinement");
-  reg->add_flag("--no-learned", no_learned, "Skip the learned solve");
+  reg->add_flag("--no-learned", no_learned, "Skip the learned solve (the default)");
+  bool learned = false, no_ground_refine = false;
+  std::string coarse, method;
+  reg->add_flag("--learned", learned, "Add the paper's learned solve before ICP");
+  reg->add_flag("--no-refine-with-ground", no_ground_refine, "ICP on non-ground points only");
+  reg->add_option("--coarse", coarse, "auto | height | off");
+  reg->add_option("--method", method,
+                  "lprnet | icp | icp-plane | gicp | ndt | fpfh-ransac | robust-icp");
   reg->add_flag("--keep-ground", keep_ground, "Do not remove ground before solving");
   reg->add_flag("--force-crs", force_crs, "Accept a CRS on one side only");
   reg->add_option("-o,--output", fused, "Write the fused cloud here (streamed back)");
@@ -122,6 +129,10 @@ int main(int argc, char** argv) {
     lprnet::client::RegisterOptions ro;
     if (no_refine) ro.settings.set_refine(false);
     if (no_learned) ro.settings.set_learned(false);
+    if (learned) ro.settings.set_learned(true);
+    if (no_ground_refine) ro.settings.set_refine_with_ground(false);
+    ro.settings.set_coarse(coarse);
+    ro.settings.set_method(method);
     if (keep_ground) ro.settings.set_remove_ground(false);
     ro.settings.set_force_crs(force_crs);
     ro.model = model;

@@ -54,12 +54,16 @@ target_link_libraries(lprnet_model PUBLIC lprnet_patch lprnet_cloud
                                            nlohmann_json::nlohmann_json)
 lprnet_set_warnings(lprnet_model)
 
-add_library(lprnet_solve src/solve/se3.cc src/solve/iclk.cc src/solve/icp.cc src/solve/coarse.cc)
+add_library(lprnet_solve src/solve/se3.cc src/solve/iclk.cc src/solve/icp.cc src/solve/coarse.cc
+                         src/solve/baselines.cc)
 add_library(lprnet::solve ALIAS lprnet_solve)
 target_link_libraries(lprnet_solve PUBLIC lprnet_model lprnet_cloud lprnet_patch PRIVATE ${PCL_LIBRARIES})
 target_include_directories(lprnet_solve PRIVATE ${PCL_INCLUDE_DIRS})
 target_compile_definitions(lprnet_solve PRIVATE ${PCL_DEFINITIONS})
 lprnet_set_warnings(lprnet_solve)
+# PCL's registration templates trip GCC 12's flow warnings inside Eigen; they are not ours.
+set_source_files_properties(src/solve/baselines.cc PROPERTIES COMPILE_OPTIONS
+                            "-Wno-maybe-uninitialized;-Wno-array-bounds")
 
 add_library(lprnet_pipeline src/pipeline/register.cc src/pipeline/report.cc)
 add_library(lprnet::pipeline ALIAS lprnet_pipeline)

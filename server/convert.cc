@@ -12,6 +12,9 @@ pipeline::RegisterSettings ToCore(const v1::RegisterSettings& p) {
   pipeline::RegisterSettings s;
   if (p.has_refine()) s.refine = p.refine();
   if (p.has_learned()) s.learned = p.learned();
+  if (p.has_refine_with_ground()) s.refine_with_ground = p.refine_with_ground();
+  if (!p.coarse().empty()) s.coarse = p.coarse();
+  if (!p.method().empty()) s.method = p.method();
   if (p.has_remove_ground()) s.remove_ground = p.remove_ground();
   if (p.tile_size_m() < 0 || !std::isfinite(p.tile_size_m()))
     throw std::invalid_argument("tile_size_m must be positive");

@@ -39,12 +39,29 @@ void AddRegisterCommand(CLI::App& app) {
   cmd->add_flag("--refine", *refine, "Refine with trimmed point-to-point ICP (default)");
   cmd->add_flag("--no-refine", *no_refine, "Report the learned solve without refinement");
   cmd->add_flag("--keep-ground", *keep_ground, "Do not remove ground (CSF) before solving");
-  auto no_learned = std::make_shared<bool>(false);
-  cmd->add_flag("--no-learned", *no_learned,
-                "Skip the learned solve: refinement from the identity");
+  auto no_learned = std::make_shared<bool>(false), learned = std::make_shared<bool>(false);
+  cmd->add_flag("--learned", *learned,
+                "Add the paper's learned solve (the model) before ICP; off by default");
+  cmd->add_flag("--no-learned", *no_learned, "Skip the learned solve (the default)");
+  cmd->add_option("--method", s->method,
+                  "lprnet, or a baseline: icp, icp-plane, gicp, ndt, fpfh-ransac, robust-icp")
+      ->capture_default_str();
   cmd->add_option("--coarse", s->coarse,
                   "Coarse stage for large offsets: auto (kept when it clearly helps), height, "
                   "off")
+      ->capture_default_str();
+  auto ground_refine = std::make_shared<bool>(false),
+       no_ground_refine = std::make_shared<bool>(false);
+  cmd->add_flag("--refine-with-ground", *ground_refine,
+                "Finish ICP with the ground points (the default)");
+  cmd->add_flag("--no-refine-with-ground", *no_ground_refine, "ICP on the non-ground points only");
+  cmd->add_option("--icp-gates", s->icp.max_distance_m,
+                  "ICP correspondence gates, coarse to fine (m)")
+      ->delimiter(',')
+      ->capture_default_str();
+  cmd->add_option("--icp-trim", s->icp.trim, "Share of the closest ICP pairs kept")
+      ->capture_default_str();
+  cmd->add_option("--icp-points", s->icp.max_points, "Source points ICP uses (evenly strided)")
       ->capture_default_str();
   cmd->add_option("--tile-size", s->tile_size_m, "Tile edge (m)")->capture_default_str();
   cmd->add_option("-o,--output", *fused, "Write the fused cloud (registered source + target)");
@@ -58,7 +75,13 @@ void AddRegisterCommand(CLI::App& app) {
       throw std::invalid_argument("--refine and --no-refine exclude each other");
     s->refine = !*no_refine;
     s->remove_ground = !*keep_ground;
-    s->learned = !*no_learned;
+    if (*learned && *no_learned)
+      throw std::invalid_argument("--learned and --no-learned exclude each other");
+    s->learned = *learned;
+    if (*ground_refine && *no_ground_refine)
+      throw std::invalid_argument(
+          "--refine-with-ground and --no-refine-with-ground exclude each other");
+    s->refine_with_ground = !*no_ground_refine;
     const model::Model m = model::Model::Load(model_dir->empty() ? DefaultModelDir() : *model_dir);
     io::LasMetadata target_meta;
     const cloud::PointCloud src = io::ReadCloud(*source);
@@ -85,10 +108,9 @@ void AddRegisterCommand(CLI::App& app) {
       std::printf("  %12.8f %12.8f %12.8f %16.4f\n", row[0].get<double>(), row[1].get<double>(),
                   row[2].get<double>(), row[3].get<double>());
     }
-    std::printf(
-        "NN-RMSE (1 m cap) %.3f m -> %.3f m (learned solve alone %.3f m); %zu tiles, %s, %.0f ms\n",
-        r.rmse_initial, r.rmse, r.rmse_unrefined, r.tiles.size(),
-        r.converged ? "converged" : "not converged", r.ms);
+    std::printf("NN-RMSE (1 m cap) %.3f m -> %.3f m (before ICP %.3f m); %zu tiles, %s, %.0f ms\n",
+                r.rmse_initial, r.rmse, r.rmse_unrefined, r.tiles.size(),
+                r.converged ? "converged" : "not converged", r.ms);
   });
 }
 

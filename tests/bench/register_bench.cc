@@ -90,11 +90,11 @@ int main(int argc, char** argv) {
   const std::vector<Chain> chains = {
       {"LPRnet + ICP (the paper's chain)", "off", true, false},
       {"ICP only", "off", false, false},
-      {"coarse + LPRnet + ICP", "auto", true, false},
       {"coarse + ICP", "auto", false, false},
-      {"coarse + ICP, ground kept for ICP", "auto", false, true},
-      {"coarse + LPRnet + ICP, ground kept for ICP", "auto", true, true},
+      {"coarse + ICP, then ICP with ground", "auto", false, true},
+      {"coarse + LPRnet + ICP, then ICP with ground", "auto", true, true},
   };
+
   for (const char* protocol : {"paper", "hetero"}) {
     Score alone;
     std::vector<Score> scores(chains.size());

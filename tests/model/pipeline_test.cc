@@ -55,7 +55,9 @@ TEST(Pipeline, RecoversAKnownMotionThroughTheWholeChain) {
                              Eigen::Vector3d(0.5, 0.3, -0.2));
   cloud::TransformInPlace(source, motion);
   const model::Model m = model::Model::Create(model::ModelConfig::Preset("small"), 4);
-  const RegisterResult r = Register(source, target, m);
+  RegisterSettings learned;
+  learned.learned = true;  // the paper's chain, learned solve included
+  const RegisterResult r = Register(source, target, m, learned);
   EXPECT_TRUE(r.learned_accepted);
   EXPECT_FALSE(r.tiles.empty());
   const Eigen::Matrix4d truth = motion.inverse();
@@ -80,7 +82,9 @@ TEST(Pipeline, MostlyGroundTilesKeepTheirGround) {
   s.trees = 0;
   const sim::Scene scene = sim::MakeScene(s);  // bare terrain: CSF would leave nothing
   const model::Model m = model::Model::Create(model::ModelConfig::Preset("small"), 4);
-  const RegisterResult r = Register(scene.photo, scene.lidar, m);
+  RegisterSettings learned;
+  learned.learned = true;
+  const RegisterResult r = Register(scene.photo, scene.lidar, m, learned);
   EXPECT_TRUE(r.ground_kept);
   EXPECT_EQ(r.ground_source, 0u);
   EXPECT_FALSE(r.tiles.empty());

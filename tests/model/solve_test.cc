@@ -3,6 +3,7 @@
 
 #include <Eigen/Geometry>
 #include <Eigen/LU>
+#include <algorithm>
 #include <random>
 
 #include "lprnet/cloud/transform.h"
@@ -103,6 +104,52 @@ TEST(Iclk, StartingAtTheTruthStaysThere) {
   cloud::PointCloud tiny;
   tiny.xyz.assign(5, Eigen::Vector3d::Zero());
   EXPECT_THROW(RegisterIclk(m, tiny, target), std::invalid_argument);
+}
+
+}  // namespace
+}  // namespace lprnet::solve
+
+#include "lprnet/solve/baselines.h"
+
+namespace lprnet::solve {
+namespace {
+
+class Baseline : public ::testing::TestWithParam<std::string> {};
+
+// Every comparison method recovers a small known motion of a generated scene at UTM magnitude.
+TEST_P(Baseline, RecoversASmallKnownMotion) {
+  sim::SceneSettings s;
+  s.seed = 8;
+  s.size_m = 40;
+  s.make_photo = false;
+  const cloud::PointCloud target = sim::MakeScene(s).lidar;
+  cloud::PointCloud source = target;
+  const Eigen::Matrix4d motion = cloud::RigidAboutPivot(
+      Eigen::Vector3d(0.2, 0.1, 1).normalized(), 1.5 * 3.14159265358979 / 180,
+      cloud::Centroid(target), Eigen::Vector3d(0.6, -0.4, 0.2));
+  cloud::TransformInPlace(source, motion);
+  const BaselineResult r = RunBaseline(GetParam(), source, target, Eigen::Matrix4d::Identity());
+  const Eigen::Matrix4d truth = motion.inverse();
+  // FPFH + RANSAC is a global initialiser on a 1.5 m grid (ICP follows it in the pipeline).
+  const bool global = GetParam() == "fpfh-ransac";
+  EXPECT_LT(eval::RotationErrorDeg(r.transform, truth), global ? 3.0 : 0.5) << GetParam();
+  EXPECT_LT(eval::TranslationErrorM(r.transform, truth, cloud::Centroid(source)),
+            global ? 1.5 : 0.25)
+      << GetParam();
+  EXPECT_GT(r.iterations, 0);
+}
+
+INSTANTIATE_TEST_SUITE_P(All, Baseline, ::testing::ValuesIn(BaselineNames()),
+                         [](const auto& param_info) {
+                           std::string n = param_info.param;
+                           std::replace(n.begin(), n.end(), '-', '_');
+                           return n;
+                         });
+
+TEST(Baseline, UnknownMethodIsAClearError) {
+  cloud::PointCloud a;
+  a.xyz.assign(200, Eigen::Vector3d::Zero());
+  EXPECT_THROW(RunBaseline("magic", a, a, Eigen::Matrix4d::Identity()), std::invalid_argument);
 }
 
 }  // namespace

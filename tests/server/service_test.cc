@@ -467,9 +467,11 @@ TEST(Service, HotSwapDuringConcurrentRegistrationsLosesNoRequest) {
   for (int t = 0; t < 3; ++t) {
     clients.emplace_back([&] {
       client::Client c(a);
+      client::RegisterOptions ro;
+      ro.settings.set_learned(true);  // the weights take part in every request
       for (int k = 0; k < 2; ++k) {
         try {
-          const auto r = c.Register(SmallScene().photo, SmallScene().lidar);
+          const auto r = c.Register(SmallScene().photo, SmallScene().lidar, ro);
           ++ok;
           std::lock_guard<std::mutex> lock(m);
           served.insert(r.response.model());

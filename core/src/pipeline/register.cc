@@ -10,6 +10,7 @@
 #include "lprnet/eval/metrics.h"
 #include "lprnet/io/crs.h"
 #include "lprnet/preprocess/filters.h"
+#include "lprnet/solve/baselines.h"
 
 namespace lprnet::pipeline {
 namespace {
@@ -102,6 +103,14 @@ RegisterResult Register(const cloud::PointCloud& source_in, const cloud::PointCl
   source.crs = source_in.crs;
   target.xyz = target_in.xyz;
   target.crs = target_in.crs;
+  const bool lprnet = s.method == "lprnet";
+  if (!lprnet && std::find(solve::BaselineNames().begin(), solve::BaselineNames().end(),
+                           s.method) == solve::BaselineNames().end()) {
+    throw std::invalid_argument("unknown method '" + s.method +
+                                "' (lprnet, icp, icp-plane, gicp, ndt, fpfh-ransac, robust-icp)");
+  }
+  const bool learned = s.learned && lprnet;
+  r.method = s.method;
   const auto check = [&s] {
     if (s.cancel && s.cancel->load()) throw Cancelled();
   };
@@ -201,12 +210,12 @@ RegisterResult Register(const cloud::PointCloud& source_in, const cloud::PointCl
     r.tiles.push_back(tr);
     centres.push_back(cloud::Centroid(dst));
   };
-  for (std::size_t k = 0; s.learned && k < rects.size(); ++k) {
+  for (std::size_t k = 0; learned && k < rects.size(); ++k) {
     if (target_members[k].size() < min_points || source_members[k].size() < min_points) continue;
     solve_tile(preprocess::Subset(source, source_members[k]),
                preprocess::Subset(target, target_members[k]), rects[k]);
   }
-  if (s.learned && r.tiles.empty()) {
+  if (learned && r.tiles.empty()) {
     // Too small to tile: one solve over everything.
     const cloud::Bounds b = target.ComputeBounds();
     preprocess::TileRect whole;
@@ -216,12 +225,11 @@ RegisterResult Register(const cloud::PointCloud& source_in, const cloud::PointCl
     whole.ymax = b.max.y();
     solve_tile(source, target, whole);
   }
-  Eigen::Matrix4d metric = s.learned
-                               ? CombineTiles(r.tiles, centres, s.consensus_deg, s.consensus_m)
-                               : Eigen::Matrix4d::Identity();
+  Eigen::Matrix4d metric = learned ? CombineTiles(r.tiles, centres, s.consensus_deg, s.consensus_m)
+                                   : Eigen::Matrix4d::Identity();
   r.converged = std::all_of(r.tiles.begin(), r.tiles.end(),
                             [](const TileResult& x) { return !x.inlier || x.converged; });
-  if (s.learned) r.stage_ms.emplace_back("solve", MsSince(t));
+  if (learned) r.stage_ms.emplace_back("solve", MsSince(t));
   cloud::PointCloud moved = source;
   cloud::TransformInPlace(moved, metric);
   r.rmse_unrefined = eval::NearestNeighbourRmse(moved, target, 1.0).rmse;
@@ -230,16 +238,38 @@ RegisterResult Register(const cloud::PointCloud& source_in, const cloud::PointCl
   const std::size_t inliers = static_cast<std::size_t>(
       std::count_if(r.tiles.begin(), r.tiles.end(), [](const TileResult& x) { return x.inlier; }));
   const double rmse_start = eval::NearestNeighbourRmse(source, target, 1.0).rmse;
-  r.learned_accepted = s.learned && 2 * inliers > r.tiles.size() && r.rmse_unrefined <= rmse_start;
+  r.learned_accepted = learned && 2 * inliers > r.tiles.size() && r.rmse_unrefined <= rmse_start;
   r.transform_learned = ToUnits(metric * coarse, unify.target_units);
   if (!r.learned_accepted) metric = Eigen::Matrix4d::Identity();
   r.transform_unrefined = ToUnits(metric * coarse, unify.target_units);
   check();
-  if (s.refine) {
+  const bool all = s.refine_with_ground && s.remove_ground && !r.ground_kept;
+  if (!lprnet) {
+    // A comparison method in place of the learned solve (on the same preprocessed clouds).
     t = Clock::now();
-    const bool all = s.refine_with_ground && s.remove_ground && !r.ground_kept;
-    const solve::IcpResult icp =
-        solve::RefineIcp(all ? source_all : source, all ? target_all : target, metric, s.icp);
+    const solve::BaselineResult b =
+        solve::RunBaseline(s.method, all ? source_all : source, all ? target_all : target,
+                           Eigen::Matrix4d::Identity(), s.baseline);
+    metric = b.transform;
+    r.iterations += b.iterations;
+    r.converged = b.converged;
+    moved = source;
+    cloud::TransformInPlace(moved, metric);
+    r.stage_ms.emplace_back(s.method, MsSince(t));
+  }
+  // Only the global baseline is refined further; the others are refinements themselves.
+  if (s.refine && (lprnet || s.method == "fpfh-ransac")) {
+    t = Clock::now();
+    solve::IcpResult icp = solve::RefineIcp(source, target, metric, s.icp);
+    if (all) {
+      // Then the fine gates again with the ground: structure found the pose, shared terrain
+      // pins its height and tilt (ICP on ground from the start slides along flat terrain).
+      solve::IcpSettings fine = s.icp;
+      fine.max_distance_m = {1.0, 0.5, 0.3};
+      const int before = icp.iterations;
+      icp = solve::RefineIcp(source_all, target_all, icp.transform, fine);
+      icp.iterations += before;
+    }
     metric = icp.transform;
     r.iterations += icp.iterations;
     moved = source;

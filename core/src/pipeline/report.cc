@@ -94,6 +94,7 @@ json RegisterJson(const pipeline::RegisterResult& r) {
           {"rmse_initial", r.rmse_initial},
           {"rmse_unrefined", r.rmse_unrefined},
           {"reprojected", r.reprojected},
+          {"method", r.method},
           {"coarse_applied", r.coarse_applied},
           {"coarse_score", r.coarse_score},
           {"transform_coarse", MatrixJson(r.transform_coarse)},

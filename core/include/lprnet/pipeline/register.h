@@ -15,6 +15,7 @@
 #include "lprnet/preprocess/csf.h"
 #include "lprnet/preprocess/filters.h"
 #include "lprnet/preprocess/unify.h"
+#include "lprnet/solve/baselines.h"
 #include "lprnet/solve/coarse.h"
 #include "lprnet/solve/iclk.h"
 #include "lprnet/solve/icp.h"
@@ -28,18 +29,27 @@ struct RegisterSettings {
   /// only when it puts clearly more of the source within 1 m of the target; "height" always
   /// keeps it; "off" skips it.
   std::string coarse = "auto";
+  /// "lprnet" (tiles, learned solve, guard, ICP) or a baseline of solve/baselines.h, which then
+  /// replaces the learned solve and ICP (fpfh-ransac is followed by ICP).
+  std::string method = "lprnet";
+  solve::BaselineSettings baseline;
   solve::CoarseSettings coarse_settings;
   bool crop_to_overlap = true;
   preprocess::OverlapSettings overlap{5.0, 2};
   bool remove_ground = true;  ///< As in the paper: ground is removed before solving.
   preprocess::CsfSettings csf;
   double tile_size_m = 60.0;
-  bool learned = true;  ///< false: skip the learned solve (refinement from identity).
+  /// The paper's learned tile solve (IC-LK on the network's feature) before ICP. Off by
+  /// default: on 120 simulated pairs from real LiDAR it adds nothing to coarse + ICP
+  /// (docs/BENCHMARKS.md); the embedded model serves it when asked.
+  bool learned = false;
   solve::IclkSettings iclk;
   double consensus_deg = 2.0;  ///< Tiles agreeing within these bounds support each other.
   double consensus_m = 1.0;
   bool refine = true;
-  bool refine_with_ground = false;  ///< ICP on the clouds with their ground (see BENCHMARKS).
+  /// After ICP on the non-ground points, repeat its fine gates with the ground: heterogeneous
+  /// pairs 33 % -> 72 % strict (docs/BENCHMARKS.md).
+  bool refine_with_ground = true;
   solve::IcpSettings icp;
   /// Checked between stages and tiles; when it becomes true, Register throws Cancelled.
   const std::atomic<bool>* cancel = nullptr;
@@ -74,7 +84,8 @@ struct RegisterResult {
   double rmse_initial = 0;
   double rmse_unrefined = 0;  ///< Of the tile consensus (transform_learned).
   bool reprojected = false;
-  bool coarse_applied = false;  ///< The coarse stage moved the source first.
+  std::string method = "lprnet";  ///< What solved it.
+  bool coarse_applied = false;    ///< The coarse stage moved the source first.
   Eigen::Matrix4d transform_coarse = Eigen::Matrix4d::Identity();  ///< Its transform.
   double coarse_score = 0;                                         ///< Its correlation (0..1).
   /// The learned consensus was used (a majority of tiles agreed and it lowered the NN-RMSE of
