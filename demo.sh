@@ -31,6 +31,11 @@ client register --source "$work/photo.las" --target "$work/lidar.las" \
   --report "$work/report.json" -o "$work/fused.las"
 client evaluate --source "$work/photo.las" --target "$work/lidar.las" \
   --transform "$work/report.json" --gt "$work/gt.txt"
+echo "the paper's chain (learned solve with the embedded model, then ICP), for comparison:"
+client register --learned --source "$work/photo.las" --target "$work/lidar.las" \
+  --report "$work/report_learned.json" | tail -n 1
+client evaluate --source "$work/photo.las" --target "$work/lidar.las" \
+  --transform "$work/report_learned.json" --gt "$work/gt.txt" | tail -n 1
 echo "fused cloud (registered photo + LiDAR, ground kept): $("$bin/core/cli/lprnet" info --json "$work/fused.las" | sed -n "s/.*\"points\":\([0-9]*\).*/\1/p") points"
 
 kill -TERM "$server_pid"

@@ -86,17 +86,31 @@ int main(int argc, char** argv) {
     const char* name;
     const char* coarse;
     bool learned, with_ground;
+    const char* method = "lprnet";
   };
-  const std::vector<Chain> chains = {
-      {"LPRnet + ICP (the paper's chain)", "off", true, false},
-      {"ICP only", "off", false, false},
-      {"coarse + ICP", "auto", false, false},
-      {"coarse + ICP, then ICP with ground", "auto", false, true},
-      {"coarse + LPRnet + ICP, then ICP with ground", "auto", true, true},
-  };
+  // "baselines" as the third argument compares the classical methods instead.
+  const bool baselines = argc > 3 && std::string(argv[3]) == "baselines";
+  const std::vector<Chain> chains =
+      baselines ? std::vector<Chain>{
+                      {"default (coarse + ICP, then ICP with ground)", "auto", false, true},
+                      {"PCL ICP point-to-point", "off", false, false, "icp"},
+                      {"PCL ICP point-to-plane", "off", false, false, "icp-plane"},
+                      {"PCL GICP", "off", false, false, "gicp"},
+                      {"PCL NDT", "off", false, false, "ndt"},
+                      {"FPFH + RANSAC + ICP", "off", false, false, "fpfh-ransac"},
+                      {"Fast Robust ICP", "off", false, false, "robust-icp"},
+                  }
+                : std::vector<Chain>{
+                      {"LPRnet + ICP (the paper's chain)", "off", true, false},
+                      {"ICP only", "off", false, false},
+                      {"coarse + ICP", "auto", false, false},
+                      {"coarse + ICP, then ICP with ground (default)", "auto", false, true},
+                      {"coarse + LPRnet + ICP, then ICP with ground", "auto", true, true},
+                  };
+
 
   for (const char* protocol : {"paper", "hetero"}) {
-    Score alone;
+    Score alone;  // the learned solve's own result, when the first chain has one
     std::vector<Score> scores(chains.size());
     for (int k = 0; k < pairs; ++k) {
       const cloud::PointCloud tile =
@@ -110,6 +124,7 @@ int main(int argc, char** argv) {
         s.coarse = chains[c].coarse;
         s.learned = chains[c].learned;
         s.refine_with_ground = chains[c].with_ground;
+        s.method = chains[c].method;
         try {
           const pipeline::RegisterResult r = pipeline::Register(p.source, p.target, model, s);
           scores[c].Add(r.transform, p.gt, pivot, r.ms);
@@ -123,7 +138,7 @@ int main(int argc, char** argv) {
       }
     }
     const std::string name = protocol;
-    alone.Print((name + ": LPRnet alone").c_str());
+    if (!baselines) alone.Print((name + ": LPRnet alone").c_str());
     for (std::size_t c = 0; c < chains.size(); ++c)
       scores[c].Print((name + ": " + chains[c].name).c_str());
   }
