@@ -87,12 +87,15 @@ int main(int argc, char** argv) {
     const char* coarse;
     bool learned, with_ground;
     const char* method = "lprnet";
+    bool height = false;  // the height-raster shift after ICP
   };
   // "baselines" as the third argument compares the classical methods instead.
   const bool baselines = argc > 3 && std::string(argv[3]) == "baselines";
+  const bool only_default = argc > 3 && std::string(argv[3]) == "default";
   const std::vector<Chain> chains =
       baselines ? std::vector<Chain>{
-                      {"default (coarse + ICP, then ICP with ground)", "auto", false, true},
+                      {"default (coarse + ICP, ICP with ground, height shift)", "auto", false,
+                       true, "lprnet", true},
                       {"PCL ICP point-to-point", "off", false, false, "icp"},
                       {"PCL ICP point-to-plane", "off", false, false, "icp-plane"},
                       {"PCL GICP", "off", false, false, "gicp"},
@@ -100,14 +103,18 @@ int main(int argc, char** argv) {
                       {"FPFH + RANSAC + ICP", "off", false, false, "fpfh-ransac"},
                       {"Fast Robust ICP", "off", false, false, "robust-icp"},
                   }
+                : only_default
+                ? std::vector<Chain>{{"default", "auto", false, true, "lprnet", true}}
                 : std::vector<Chain>{
                       {"LPRnet + ICP (the paper's chain)", "off", true, false},
                       {"ICP only", "off", false, false},
                       {"coarse + ICP", "auto", false, false},
-                      {"coarse + ICP, then ICP with ground (default)", "auto", false, true},
-                      {"coarse + LPRnet + ICP, then ICP with ground", "auto", true, true},
+                      {"coarse + ICP, then ICP with ground", "auto", false, true},
+                      {"coarse + ICP, ICP with ground, height shift (default)", "auto", false,
+                       true, "lprnet", true},
+                      {"coarse + LPRnet + ICP, ICP with ground, height shift", "auto", true, true,
+                       "lprnet", true},
                   };
-
 
   for (const char* protocol : {"paper", "hetero"}) {
     Score alone;  // the learned solve's own result, when the first chain has one
@@ -125,9 +132,30 @@ int main(int argc, char** argv) {
         s.learned = chains[c].learned;
         s.refine_with_ground = chains[c].with_ground;
         s.method = chains[c].method;
+        s.height_shift = chains[c].height;
+        // Tuning knobs for experiments (the defaults are what the table reports).
+        if (const char* v = std::getenv("LPRNET_ICP_MIN_UPDATE")) s.icp.min_update_m = std::atof(v);
+        if (const char* v = std::getenv("LPRNET_ICP_ITERATIONS"))
+          s.icp.iterations_per_stage = std::atoi(v);
+        if (const char* v = std::getenv("LPRNET_ICP_TRIM")) s.icp.trim = std::atof(v);
+        if (const char* v = std::getenv("LPRNET_HEIGHT_SHIFT")) s.height_shift = std::atoi(v) != 0;
+        if (const char* v = std::getenv("LPRNET_HEIGHT_REACH")) s.height_reach_m = std::atof(v);
+        if (const char* v = std::getenv("LPRNET_HEIGHT_ROUNDS"))
+          s.height_shift_rounds = std::atoi(v);
         try {
           const pipeline::RegisterResult r = pipeline::Register(p.source, p.target, model, s);
           scores[c].Add(r.transform, p.gt, pivot, r.ms);
+          if (std::getenv("LPRNET_BENCH_VERBOSE")) {
+            std::fprintf(stderr,
+                         "%s %d %s: truth %.1f deg; coarse %s score %.2f -> %.1f deg; final %.2f "
+                         "deg %.2f m\n",
+                         protocol, k, chains[c].name,
+                         eval::RotationErrorDeg(Eigen::Matrix4d::Identity(), p.gt),
+                         r.coarse_applied ? "kept" : "dropped", r.coarse_score,
+                         eval::RotationErrorDeg(r.transform_coarse, p.gt),
+                         eval::RotationErrorDeg(r.transform, p.gt),
+                         eval::TranslationErrorM(r.transform, p.gt, pivot));
+          }
           if (c == 0) alone.Add(r.transform_learned, p.gt, pivot, r.ms);
         } catch (const std::exception& e) {
           // A failed registration counts as a failure (identity), not a skip.
@@ -138,7 +166,7 @@ int main(int argc, char** argv) {
       }
     }
     const std::string name = protocol;
-    if (!baselines) alone.Print((name + ": LPRnet alone").c_str());
+    if (!baselines && !only_default) alone.Print((name + ": LPRnet alone").c_str());
     for (std::size_t c = 0; c < chains.size(); ++c)
       scores[c].Print((name + ": " + chains[c].name).c_str());
   }

@@ -160,3 +160,24 @@ TEST(Coarse, PipelineUsesItWhenNeededAndNotOtherwise) {
 
 }  // namespace
 }  // namespace lprnet::pipeline
+
+namespace lprnet::pipeline {
+namespace {
+
+TEST(Coarse, HeightShiftFindsAHorizontalOffsetAndLeavesAMatchAlone) {
+  sim::SceneSettings s;
+  s.seed = 9;
+  s.size_m = 60;
+  s.make_photo = false;
+  const cloud::PointCloud target = sim::MakeScene(s).lidar;
+  cloud::PointCloud source = target;
+  for (auto& p : source.xyz) p += Eigen::Vector3d(0.8, -0.6, 0);
+  const Eigen::Vector2d d = solve::HeightShift(source, target, Eigen::Matrix4d::Identity());
+  EXPECT_NEAR(d.x(), -0.8, 0.26);
+  EXPECT_NEAR(d.y(), 0.6, 0.26);
+  EXPECT_EQ(solve::HeightShift(target, target, Eigen::Matrix4d::Identity()),
+            Eigen::Vector2d::Zero());
+}
+
+}  // namespace
+}  // namespace lprnet::pipeline

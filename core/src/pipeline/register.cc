@@ -270,6 +270,23 @@ RegisterResult Register(const cloud::PointCloud& source_in, const cloud::PointCl
       icp = solve::RefineIcp(source_all, target_all, icp.transform, fine);
       icp.iterations += before;
     }
+    for (int round = 0; s.height_shift && round < s.height_shift_rounds; ++round) {
+      // ICP on flat, sparsely built tiles can stop 0.5 m off with the rotation right; the
+      // height rasters of the whole clouds say where the shift belongs, ICP then settles it.
+      const cloud::PointCloud& hs = all ? source_all : source;
+      const cloud::PointCloud& ht = all ? target_all : target;
+      const Eigen::Vector2d d = solve::HeightShift(hs, ht, icp.transform, 0.25, s.height_reach_m);
+      if (d.squaredNorm() == 0) break;
+      Eigen::Matrix4d moved_start = icp.transform;
+      moved_start(0, 3) += d.x();
+      moved_start(1, 3) += d.y();
+      solve::IcpSettings fine = s.icp;
+      fine.max_distance_m = {0.5, 0.3};
+      const int before = icp.iterations;
+      icp = solve::RefineIcp(hs, ht, moved_start, fine);
+      icp.iterations += before;
+      r.height_shift_m += d.norm();
+    }
     metric = icp.transform;
     r.iterations += icp.iterations;
     moved = source;

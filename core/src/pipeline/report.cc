@@ -97,6 +97,7 @@ json RegisterJson(const pipeline::RegisterResult& r) {
           {"method", r.method},
           {"coarse_applied", r.coarse_applied},
           {"coarse_score", r.coarse_score},
+          {"height_shift_m", r.height_shift_m},
           {"transform_coarse", MatrixJson(r.transform_coarse)},
           {"learned_accepted", r.learned_accepted},
           {"ground_source", r.ground_source},

@@ -290,3 +290,58 @@ CoarseResult CoarseAlign(const cloud::PointCloud& source, const cloud::PointClou
 }
 
 }  // namespace lprnet::solve
+
+namespace lprnet::solve {
+
+Eigen::Vector2d HeightShift(const cloud::PointCloud& source, const cloud::PointCloud& target,
+                            const Eigen::Matrix4d& transform, double cell, double reach,
+                            double min_gain) {
+  const Eigen::Vector3d o = cloud::Centroid(target);
+  std::vector<Eigen::Vector3d> src(source.size()), dst(target.size());
+  for (std::size_t i = 0; i < source.size(); ++i)
+    src[i] = transform.topLeftCorner<3, 3>() * source.xyz[i] + transform.topRightCorner<3, 1>() - o;
+  for (std::size_t i = 0; i < target.size(); ++i) dst[i] = target.xyz[i] - o;
+  if (src.empty() || dst.empty()) return Eigen::Vector2d::Zero();
+  const Grid gt = Rasterize(dst, cell);
+  Grid gs = Rasterize(src, cell);
+  const int r = static_cast<int>(std::lround(reach / cell));
+  // Source cell (i, j) at shift (dx, dy) cells lies over target cell (i + ox + dx, j + oy + dy).
+  const int ox = static_cast<int>(std::lround((gs.x0 - gt.x0) / cell));
+  const int oy = static_cast<int>(std::lround((gs.y0 - gt.y0) / cell));
+  auto score = [&](int dx, int dy) {
+    double sum = 0;
+    std::size_t n = 0;
+    for (int j = 0; j < gs.h; ++j) {
+      const int tj = j + oy + dy;
+      if (tj < 0 || tj >= gt.h) continue;
+      for (int i = 0; i < gs.w; ++i) {
+        const int ti = i + ox + dx;
+        if (ti < 0 || ti >= gt.w) continue;
+        const double zs = gs.z[static_cast<std::size_t>(j) * gs.w + i];
+        const double zt = gt.z[static_cast<std::size_t>(tj) * gt.w + ti];
+        if (std::isnan(zs) || std::isnan(zt)) continue;
+        sum += std::min(std::fabs(zs - zt), 1.0);
+        ++n;
+      }
+    }
+    return n > 100 ? sum / n : std::numeric_limits<double>::infinity();
+  };
+  const double start = score(0, 0);
+  double best = start;
+  int bx = 0, by = 0;
+  for (int dy = -r; dy <= r; ++dy) {
+    for (int dx = -r; dx <= r; ++dx) {
+      const double v = score(dx, dy);
+      if (v < best) {
+        best = v;
+        bx = dx;
+        by = dy;
+      }
+    }
+  }
+  if (!(best < (1 - min_gain) * start)) return Eigen::Vector2d::Zero();
+  // Sub-cell: the residual of the rounding of the two grids' origins is part of the shift.
+  return Eigen::Vector2d(bx * cell, by * cell);
+}
+
+}  // namespace lprnet::solve

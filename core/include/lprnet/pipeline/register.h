@@ -50,6 +50,11 @@ struct RegisterSettings {
   /// After ICP on the non-ground points, repeat its fine gates with the ground: heterogeneous
   /// pairs 33 % -> 72 % strict (docs/BENCHMARKS.md).
   bool refine_with_ground = true;
+  /// After ICP, a horizontal shift from 0.25 m height rasters, then the fine ICP gates again:
+  /// ICP alone stops 0.4-0.9 m off on flat tiles (paper pairs 77 % -> 92 % strict).
+  bool height_shift = true;
+  double height_reach_m = 2.5;  ///< Shifts searched: +-this.
+  int height_shift_rounds = 3;  ///< Shift + ICP repeated while a shift is found.
   solve::IcpSettings icp;
   /// Checked between stages and tiles; when it becomes true, Register throws Cancelled.
   const std::atomic<bool>* cancel = nullptr;
@@ -88,6 +93,7 @@ struct RegisterResult {
   bool coarse_applied = false;    ///< The coarse stage moved the source first.
   Eigen::Matrix4d transform_coarse = Eigen::Matrix4d::Identity();  ///< Its transform.
   double coarse_score = 0;                                         ///< Its correlation (0..1).
+  double height_shift_m = 0;  ///< Shift the height-raster step moved ICP's result by.
   /// The learned consensus was used (a majority of tiles agreed and it lowered the NN-RMSE of
   /// the solved points); otherwise refinement starts from the identity.
   bool learned_accepted = false;
