@@ -65,11 +65,11 @@ lprnet_set_warnings(lprnet_solve)
 set_source_files_properties(src/solve/baselines.cc PROPERTIES COMPILE_OPTIONS
                             "-Wno-maybe-uninitialized;-Wno-array-bounds")
 
-add_library(lprnet_pipeline src/pipeline/register.cc src/pipeline/report.cc)
+add_library(lprnet_pipeline src/pipeline/register.cc src/pipeline/report.cc src/pipeline/bench.cc)
 add_library(lprnet::pipeline ALIAS lprnet_pipeline)
 target_link_libraries(lprnet_pipeline PUBLIC lprnet_solve lprnet_preprocess lprnet_model lprnet_cloud
                                              nlohmann_json::nlohmann_json
-                                      PRIVATE lprnet_eval lprnet_io)
+                                      PRIVATE lprnet_eval lprnet_io lprnet_sim)
 lprnet_set_warnings(lprnet_pipeline)
 
 add_library(lprnet_core INTERFACE)

@@ -9,7 +9,7 @@ FROM debian:12-slim
 # Runtime libraries only (what `ldd` lists for the three binaries, by Debian package).
 RUN apt-get update \
  && DEBIAN_FRONTEND=noninteractive apt-get install -y --no-install-recommends \
-      libgrpc++1.51 libprotobuf32 libpcl-io1.13 libpcl-common1.13 libgdal32 libproj25 proj-data \
+      libgrpc++1.51 libprotobuf32 libpcl-io1.13 libpcl-common1.13 libpcl-features1.13 libpcl-registration1.13 libpcl-filters1.13 libpcl-kdtree1.13 libpcl-search1.13 libpcl-sample-consensus1.13 libgdal32 libproj25 proj-data \
       libspdlog1.10 libfmt9 libprometheus-cpp-core1.0 libtorch1.13 libopenblas0-openmp libpng16-16 ca-certificates \
  && rm -rf /var/lib/apt/lists/* \
  && useradd --system --uid 10001 lprnet

@@ -1,4 +1,4 @@
-add_executable(lprnet main.cc commands_io.cc commands_prep.cc commands_model.cc commands_register.cc
+add_executable(lprnet main.cc commands_io.cc commands_prep.cc commands_model.cc commands_register.cc commands_bench.cc
                       cli_util.cc)
 target_link_libraries(lprnet PRIVATE lprnet::core CLI11::CLI11 nlohmann_json::nlohmann_json
                                      spdlog::spdlog)

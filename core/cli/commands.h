@@ -18,4 +18,7 @@ void AddModelCommands(CLI::App& app);
 /// `register`.
 void AddRegisterCommand(CLI::App& app);
 
+/// bench.
+void AddBenchCommand(CLI::App& app);
+
 }  // namespace lprnet::cli

@@ -13,6 +13,7 @@ int main(int argc, char** argv) {
   lprnet::cli::AddPrepCommands(app);
   lprnet::cli::AddModelCommands(app);
   lprnet::cli::AddRegisterCommand(app);
+  lprnet::cli::AddBenchCommand(app);
   try {
     app.parse(argc, argv);
   } catch (const CLI::ParseError& e) {

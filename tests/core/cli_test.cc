@@ -221,3 +221,43 @@ TEST(Cli, RegisterContractWithTheEmbeddedModel) {
 }
 
 }  // namespace
+
+namespace {
+
+// A seeded mini-bench: the JSON schema scripts rely on, the Markdown and the chart.
+TEST(Cli, BenchJsonSchemaIsStable) {
+  lprnet::testing::TempDir dir;
+  const std::string data = lprnet::testing::DataDir().string();
+  lprnet::testing::DataFile("lidar/autzen_trim.las");
+  const CliRun r =
+      RunCli("bench --protocol paper --pairs 2 --seed 1000 --methods default,icp --out " +
+                 dir.File("b") + " --data " + data + " --json",
+             dir);
+  ASSERT_EQ(r.code, 0) << r.err;
+  const auto j = nlohmann::json::parse(r.out);
+  EXPECT_EQ(j["protocol"], "paper");
+  EXPECT_EQ(j["pairs"], 2);
+  ASSERT_EQ(j["methods"].size(), 2u);
+  for (const auto& row : j["methods"]) {
+    for (const char* key : {"method", "pairs", "strict", "loose", "median_rre_deg", "median_rte_m",
+                            "rmse_t", "median_ms"})
+      EXPECT_TRUE(row.contains(key)) << key;
+    EXPECT_GE(row["strict"].get<double>(), 0.0);
+    EXPECT_LE(row["strict"].get<double>(), row["loose"].get<double>());
+  }
+  EXPECT_EQ(j["runs"].size(), 4u);
+  for (const char* f : {"bench.json", "bench.md", "bench.png"})
+    EXPECT_TRUE(std::filesystem::exists(dir.path() / "b" / f)) << f;
+  // The same seed gives the same result.
+  const CliRun again = RunCli(
+      "bench --protocol paper --pairs 2 --seed 1000 --methods default,icp "
+      "--out " +
+          dir.File("c") + " --data " + data + " --json",
+      dir);
+  const auto k = nlohmann::json::parse(again.out);
+  EXPECT_EQ(k["methods"][0]["strict"], j["methods"][0]["strict"]);
+  EXPECT_EQ(k["runs"][0]["rre_deg"], j["runs"][0]["rre_deg"]);
+  EXPECT_NE(RunCli("bench --protocol nope --out " + dir.File("d"), dir).code, 0);
+}
+
+}  // namespace

@@ -11,6 +11,35 @@
 
 namespace lprnet::eval {
 
+void WriteRgbPng(const std::string& path, int width, int height, const std::vector<uint8_t>& rgb) {
+  if (width <= 0 || height <= 0 || rgb.size() != static_cast<std::size_t>(width) * height * 3)
+    throw std::invalid_argument("WriteRgbPng: image size does not match its pixels");
+  const std::string temp = path + ".tmp-" + std::to_string(::getpid());
+  FILE* f = std::fopen(temp.c_str(), "wb");
+  if (!f) throw std::runtime_error("cannot create '" + path + "'");
+  png_structp png = png_create_write_struct(PNG_LIBPNG_VER_STRING, nullptr, nullptr, nullptr);
+  png_infop info = png ? png_create_info_struct(png) : nullptr;
+  if (!png || !info || setjmp(png_jmpbuf(png))) {
+    png_destroy_write_struct(&png, &info);
+    std::fclose(f);
+    std::remove(temp.c_str());
+    throw std::runtime_error("writing PNG '" + path + "' failed");
+  }
+  png_init_io(png, f);
+  png_set_IHDR(png, info, width, height, 8, PNG_COLOR_TYPE_RGB, PNG_INTERLACE_NONE,
+               PNG_COMPRESSION_TYPE_DEFAULT, PNG_FILTER_TYPE_DEFAULT);
+  png_write_info(png, info);
+  for (int j = 0; j < height; ++j)
+    png_write_row(png, &rgb[static_cast<std::size_t>(j) * width * 3]);
+  png_write_end(png, nullptr);
+  png_destroy_write_struct(&png, &info);
+  const bool ok = std::fclose(f) == 0;
+  if (!ok || std::rename(temp.c_str(), path.c_str()) != 0) {
+    std::remove(temp.c_str());
+    throw std::runtime_error("cannot write '" + path + "'");
+  }
+}
+
 void WriteDsmDifferencePng(const std::string& path, const std::vector<DsmGrid>& panels,
                            double clip_m) {
   if (panels.empty()) throw std::invalid_argument("no DSM grid to draw");
@@ -42,30 +71,7 @@ void WriteDsmDifferencePng(const std::string& path, const std::vector<DsmGrid>& 
     }
     left += p.width + kGap;
   }
-  const std::string temp = path + ".tmp-" + std::to_string(::getpid());
-  FILE* f = std::fopen(temp.c_str(), "wb");
-  if (!f) throw std::runtime_error("cannot create '" + path + "'");
-  png_structp png = png_create_write_struct(PNG_LIBPNG_VER_STRING, nullptr, nullptr, nullptr);
-  png_infop info = png ? png_create_info_struct(png) : nullptr;
-  if (!png || !info || setjmp(png_jmpbuf(png))) {
-    png_destroy_write_struct(&png, &info);
-    std::fclose(f);
-    std::remove(temp.c_str());
-    throw std::runtime_error("writing PNG '" + path + "' failed");
-  }
-  png_init_io(png, f);
-  png_set_IHDR(png, info, width, height, 8, PNG_COLOR_TYPE_RGB, PNG_INTERLACE_NONE,
-               PNG_COMPRESSION_TYPE_DEFAULT, PNG_FILTER_TYPE_DEFAULT);
-  png_write_info(png, info);
-  for (int j = 0; j < height; ++j)
-    png_write_row(png, &rgb[static_cast<std::size_t>(j) * width * 3]);
-  png_write_end(png, nullptr);
-  png_destroy_write_struct(&png, &info);
-  const bool ok = std::fclose(f) == 0;
-  if (!ok || std::rename(temp.c_str(), path.c_str()) != 0) {
-    std::remove(temp.c_str());
-    throw std::runtime_error("cannot write '" + path + "'");
-  }
+  WriteRgbPng(path, width, height, rgb);
 }
 
 }  // namespace lprnet::eval

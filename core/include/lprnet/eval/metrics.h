@@ -65,6 +65,9 @@ double RmseT(const std::vector<Eigen::Matrix4d>& estimates,
 /// Success thresholds: strict (1 deg, 0.1 m) and loose (5 deg, 0.3 m).
 bool Success(double rre_deg, double rte_m, bool strict);
 
+/// Writes an 8-bit RGB image (row-major, top row first) as PNG, atomically.
+void WriteRgbPng(const std::string& path, int width, int height, const std::vector<uint8_t>& rgb);
+
 /// Writes a PNG heat map of one or more signed DSM difference grids side by side (blue below,
 /// red above, white at zero, clipped at +-clip_m; grey where undefined), e.g. before | after.
 void WriteDsmDifferencePng(const std::string& path, const std::vector<DsmGrid>& panels,

@@ -1,0 +1,72 @@
+// bench: named methods on simulated pairs from real LiDAR or on the real cross-source pair;
+// writes bench.json, bench.md and bench.png into --out.
+#include <unistd.h>
+#include <cstdio>
+#include <filesystem>
+#include <fstream>
+#include <iostream>
+#include <memory>
+#include <sstream>
+
+#include "cli_util.h"
+#include "commands.h"
+#include "lprnet/model/model.h"
+#include "lprnet/pipeline/bench.h"
+
+namespace lprnet::cli {
+namespace {
+
+void WriteText(const std::filesystem::path& path, const std::string& text) {
+  const std::filesystem::path temp = path.string() + ".tmp";
+  std::ofstream(temp) << text;
+  std::filesystem::rename(temp, path);
+}
+
+}  // namespace
+
+void AddBenchCommand(CLI::App& app) {
+  auto* cmd = app.add_subcommand("bench",
+                                 "Compare methods on paper / hetero pairs from real LiDAR or on "
+                                 "the real cross-source pair");
+  auto o = std::make_shared<pipeline::BenchOptions>();
+  auto methods = std::make_shared<std::string>("default,paper,icp");
+  auto out = std::make_shared<std::string>(), model_dir = std::make_shared<std::string>();
+  auto as_json = std::make_shared<bool>(false);
+  cmd->add_option("--protocol", o->protocol, "paper | hetero | cross")->capture_default_str();
+  cmd->add_option("--methods", *methods,
+                  "Comma-separated: default, paper, lprnet-alone, icp, icp-plane, gicp, ndt, "
+                  "fpfh-ransac, robust-icp")
+      ->capture_default_str();
+  cmd->add_option("--out", *out, "Folder for bench.json, bench.md and bench.png")->required();
+  cmd->add_option("--pairs", o->pairs, "Pairs (paper / hetero)")->capture_default_str();
+  cmd->add_option("--seed", o->seed, "Seed of the first pair")->capture_default_str();
+  cmd->add_option("--data", o->data_dir, "The shared data folder")->capture_default_str();
+  cmd->add_option("--model", *model_dir, "Model directory (default: the embedded model)");
+  cmd->add_flag("--json", *as_json, "Print the JSON result");
+  cmd->callback([=] {
+    o->methods.clear();
+    std::stringstream list(*methods);
+    for (std::string m; std::getline(list, m, ',');)
+      if (!m.empty()) o->methods.push_back(m);
+    const bool tty = isatty(STDERR_FILENO);
+    o->progress = [tty](int done, int total) {
+      if (tty) std::fprintf(stderr, "\rbench: %d / %d registrations", done, total);
+      if (tty && done == total) std::fprintf(stderr, "\n");
+    };
+    const model::Model m = model::Model::Load(model_dir->empty() ? DefaultModelDir() : *model_dir);
+    const nlohmann::json r = pipeline::RunBench(*o, m);
+    const std::filesystem::path dir(*out);
+    std::filesystem::create_directories(dir);
+    WriteText(dir / "bench.json", r.dump(2) + "\n");
+    const std::string md = pipeline::BenchMarkdown(r);
+    WriteText(dir / "bench.md", md);
+    pipeline::WriteBenchChart(r, (dir / "bench.png").string());
+    if (*as_json) {
+      std::cout << r.dump() << "\n";
+    } else {
+      std::cout << md;
+    }
+  });
+}
+
+}  // namespace lprnet::cli
