@@ -67,6 +67,7 @@ RegisterSettings MethodSettings(const std::string& m) {
     throw std::invalid_argument("unknown method '" + m + "'");
   }
   s.method = m;
+  s.crop_to_overlap = m != "fpfh-ransac";  // a global method needs no overlap to start from
   return s;
 }
 
@@ -83,7 +84,13 @@ json RunBench(const BenchOptions& o, const model::Model& model) {
     const double mx = 0.5 * (b.min.x() + b.max.x()), my = 0.5 * (b.min.y() + b.max.y());
     int done = 0;
     for (const auto& m : o.methods) {
-      const RegisterResult r = Register(src, dst, model, MethodSettings(m));
+      RegisterResult r;
+      std::string error;
+      try {
+        r = Register(src, dst, model, MethodSettings(m));
+      } catch (const std::exception& e) {
+        error = e.what();  // reported as the delivered pose (identity)
+      }
       cloud::PointCloud moved = src;
       cloud::TransformInPlace(moved, r.transform);
       moved.crs = dst.crs;
@@ -112,6 +119,7 @@ json RunBench(const BenchOptions& o, const model::Model& model) {
                       {"dsm_diff", Number(eval::DsmDifference(moved, dst, 1.0))},
                       {"ms", r.ms},
                       {"regions", regions}});
+      if (!error.empty()) rows.back()["error"] = error;
       if (o.progress) o.progress(++done, static_cast<int>(o.methods.size()));
     }
     out["pairs"] = 1;
