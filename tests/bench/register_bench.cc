@@ -13,6 +13,7 @@
 #include "lprnet/io/formats.h"
 #include "lprnet/model/blocks.h"
 #include "lprnet/model/model.h"
+#include "lprnet/pipeline/bench.h"
 #include "lprnet/pipeline/register.h"
 #include "lprnet/preprocess/filters.h"
 #include "lprnet/preprocess/unify.h"
@@ -49,19 +50,6 @@ struct Score {
                 eval::RmseT(est, gt, pivots), Median(ms));
   }
 };
-
-// A 60 m tile of a real cloud, in metres, with at least `min_points` points.
-cloud::PointCloud Tile(const cloud::PointCloud& c, uint64_t seed, std::size_t min_points) {
-  const cloud::Bounds b = c.ComputeBounds();
-  for (uint64_t k = 0;; ++k) {
-    const uint64_t h = (seed * 2654435761ULL + k * 40503ULL) % 1000003ULL;
-    const double fx = (h % 1000) / 1000.0, fy = (h / 1000 % 1000) / 1000.0;
-    const double cx = b.min.x() + 30 + fx * std::max(0.0, b.max.x() - b.min.x() - 60);
-    const double cy = b.min.y() + 30 + fy * std::max(0.0, b.max.y() - b.min.y() - 60);
-    const std::vector<std::size_t> idx = model::PointsInSquare(c, cx, cy, 60);
-    if (idx.size() >= min_points || k > 50) return preprocess::Subset(c, idx);
-  }
-}
 
 }  // namespace
 
@@ -121,7 +109,7 @@ int main(int argc, char** argv) {
     std::vector<Score> scores(chains.size());
     for (int k = 0; k < pairs; ++k) {
       const cloud::PointCloud tile =
-          Tile(clouds[static_cast<std::size_t>(k) % clouds.size()], 100 + k, 3000);
+          pipeline::BenchTile(clouds[static_cast<std::size_t>(k) % clouds.size()], 100 + k, 3000);
       const sim::SimulatedPair p = std::string(protocol) == "paper"
                                        ? sim::SimulatePaper(tile, 1000 + k)
                                        : sim::SimulateHetero(tile, 1000 + k);

@@ -25,8 +25,11 @@ double Median(std::vector<double> v) {
   return v[v.size() / 2];
 }
 
-// A 60 m tile of a real cloud with at least min_points points, placed by the seed.
-cloud::PointCloud Tile(const cloud::PointCloud& c, uint64_t seed, std::size_t min_points) {
+json Number(double v) { return std::isfinite(v) ? json(v) : json(nullptr); }
+
+}  // namespace
+
+cloud::PointCloud BenchTile(const cloud::PointCloud& c, uint64_t seed, std::size_t min_points) {
   const cloud::Bounds b = c.ComputeBounds();
   for (uint64_t k = 0;; ++k) {
     const uint64_t h = (seed * 2654435761ULL + k * 40503ULL) % 1000003ULL;
@@ -37,10 +40,6 @@ cloud::PointCloud Tile(const cloud::PointCloud& c, uint64_t seed, std::size_t mi
     if (idx.size() >= min_points || k > 50) return preprocess::Subset(c, idx);
   }
 }
-
-json Number(double v) { return std::isfinite(v) ? json(v) : json(nullptr); }
-
-}  // namespace
 
 const std::vector<std::string>& BenchMethods() {
   static const std::vector<std::string> names = [] {
@@ -151,7 +150,7 @@ json RunBench(const BenchOptions& o, const model::Model& model) {
   for (int k = 0; k < o.pairs; ++k) {
     const uint64_t seed = o.seed + static_cast<uint64_t>(k);
     const cloud::PointCloud tile =
-        Tile(clouds[static_cast<std::size_t>(k) % clouds.size()], 100 + k, 3000);
+        BenchTile(clouds[static_cast<std::size_t>(k) % clouds.size()], 100 + k, 3000);
     const sim::SimulatedPair p =
         o.protocol == "paper" ? sim::SimulatePaper(tile, seed) : sim::SimulateHetero(tile, seed);
     const Eigen::Vector3d pivot = cloud::Centroid(p.source);

@@ -31,6 +31,10 @@ const std::vector<std::string>& BenchMethods();
 /// Register settings of a named method; throws std::invalid_argument for an unknown one.
 RegisterSettings MethodSettings(const std::string& method);
 
+/// A 60 m tile of a real cloud (metres) with at least min_points points, placed by the seed;
+/// the tiles the simulated pairs are made from.
+cloud::PointCloud BenchTile(const cloud::PointCloud& cloud, uint64_t seed, std::size_t min_points);
+
 /// Runs the benchmark. JSON: {protocol, pairs, seed, methods: [{method, pairs, strict, loose,
 /// median_rre_deg, median_rte_m, rmse_t, median_ms}] | cross: [{method, within_1m, nn_rmse,
 /// dsm_diff, ms, regions: [{region, nn_rmse, dsm_diff}]}], runs: [...]}.
