@@ -77,9 +77,9 @@ INSTANTIATE_TEST_SUITE_P(SharedData, RealLas,
                                            Expected{"lidar/Haus29_ID04_FWF_V13_amp.las", 155528},
                                            Expected{"photogrammetry/brighton_small.las", 401286},
                                            Expected{"cross_source/pc.las", 222224}),
-                         [](const auto& info) {
+                         [](const auto& param_info) {
                            std::string name =
-                               std::filesystem::path(info.param.file).stem().string();
+                               std::filesystem::path(param_info.param.file).stem().string();
                            for (char& ch : name) {
                              if (!std::isalnum(static_cast<unsigned char>(ch))) ch = '_';
                            }
