@@ -42,6 +42,10 @@ void AddTrain(CLI::App& app) {
   cmd->add_option("--objective", s->objective, "mae | pose | mae+pose")
       ->capture_default_str()
       ->check(CLI::IsMember({"mae", "pose", "mae+pose"}));
+  cmd->add_option("--grouping", s->grouping, "Table V switch: knn | msfps (fresh models)");
+  cmd->add_option("--embedding", s->embedding, "Table V switch: pe | fe | re (fresh models)");
+  cmd->add_option("--integrator", s->integrator,
+                  "Table V switch: smlp | transformer (fresh models)");
   cmd->add_option("--epochs", s->epochs, "Epochs")->capture_default_str();
   cmd->add_option("--steps", s->steps, "Total steps (overrides epochs)");
   cmd->add_option("--batch", s->batch, "Blocks per step")->capture_default_str();

@@ -127,3 +127,25 @@ TEST(Train, BadSettingsAreRefused) {
 
 }  // namespace
 }  // namespace lprnet::model
+
+namespace lprnet::model {
+namespace {
+
+// The Table V switches reach a fresh model's config; a wrong one is refused before training.
+TEST(Train, AblationSwitchesShapeTheFreshModel) {
+  testing::TempDir dir;
+  TrainSettings s = Quick(dir, "mae", 1);
+  s.grouping = "knn";
+  s.embedding = "pe";
+  s.integrator = "smlp";
+  Train(s);
+  const ModelConfig c = Model::Load(s.out).config();
+  EXPECT_EQ(c.grouping, "knn");
+  EXPECT_EQ(c.embedding, "pe");
+  EXPECT_EQ(c.integrator, "smlp");
+  s.integrator = "lstm";
+  EXPECT_THROW(Train(s), std::invalid_argument);
+}
+
+}  // namespace
+}  // namespace lprnet::model

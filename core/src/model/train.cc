@@ -205,6 +205,20 @@ std::string NowIso() {
 
 }  // namespace
 
+namespace {
+
+// The preset with the ablation switches applied (checked by Validate).
+ModelConfig FreshConfig(const TrainSettings& s) {
+  ModelConfig c = ModelConfig::Preset(s.preset);
+  if (!s.grouping.empty()) c.grouping = s.grouping;
+  if (!s.embedding.empty()) c.embedding = s.embedding;
+  if (!s.integrator.empty()) c.integrator = s.integrator;
+  c.Validate();
+  return c;
+}
+
+}  // namespace
+
 TrainResult Train(const TrainSettings& s) {
   if (s.objective != "mae" && s.objective != "pose" && s.objective != "mae+pose") {
     throw std::invalid_argument("objective must be mae, pose or mae+pose");
@@ -213,8 +227,7 @@ TrainResult Train(const TrainSettings& s) {
   if (s.batch < 1 || s.epochs < 1 || s.learning_rate <= 0 || s.unroll_steps < 1) {
     throw std::invalid_argument("batch, epochs, unroll steps and learning rate must be positive");
   }
-  Model model =
-      s.init.empty() ? Model::Create(ModelConfig::Preset(s.preset), s.seed) : Model::Load(s.init);
+  Model model = s.init.empty() ? Model::Create(FreshConfig(s), s.seed) : Model::Load(s.init);
   const ModelConfig& config = model.config();
   const Dataset data = LoadData(s.data, config);
   const long per_epoch = std::max<long>(1, static_cast<long>(data.blocks.size()) / s.batch);

@@ -26,6 +26,8 @@ struct TrainProgress {
 struct TrainSettings {
   std::vector<std::string> data;  ///< Clouds (any format, LiDAR or photogrammetric).
   std::string preset = "small";
+  /// Table V switches over the preset for fresh models ("" keeps the preset's).
+  std::string grouping, embedding, integrator;
   std::string objective = "pose";  ///< mae | pose | mae+pose
   int epochs = 300;
   long steps = 0;  ///< > 0: total steps instead of epochs x blocks / batch.
