@@ -16,6 +16,8 @@ RUN apt-get update \
 COPY --from=build /src/build/server/lprnet-server /src/build/client/lprnet-client \
                   /src/build/core/cli/lprnet /usr/local/bin/
 COPY models/default /usr/local/share/lprnet/models/default
+COPY models/fmr /usr/local/share/lprnet/models/fmr
+COPY models/pointnetlk /usr/local/share/lprnet/models/pointnetlk
 ENV LPRNET_DEFAULT_MODEL=/usr/local/share/lprnet/models/default/1
 USER lprnet
 # gRPC, then Prometheus /metrics.

@@ -46,11 +46,27 @@ std::vector<ModelEntry> ModelRegistry::List() const {
     }
   }
   if (!embedded_dir_.empty()) {
-    const ModelEntry e = EmbeddedEntry(embedded_dir_);
-    const bool shadowed = std::any_of(out.begin(), out.end(), [&](const ModelEntry& m) {
-      return m.name == e.name && m.version == e.version;
-    });
-    if (!shadowed) out.push_back(e);
+    // The models shipped with the binary: the embedded default and its siblings (fmr,
+    // pointnetlk), unless the repository has the same name and version.
+    std::vector<ModelEntry> shipped = {EmbeddedEntry(embedded_dir_)};
+    const fs::path base = fs::path(shipped[0].dir).parent_path().parent_path();
+    std::error_code ec;
+    for (const auto& n : fs::directory_iterator(base, ec)) {
+      if (!n.is_directory()) continue;
+      for (const auto& v : fs::directory_iterator(n.path(), ec)) {
+        if (v.is_directory() && fs::exists(v.path() / "weights.pt") &&
+            v.path().lexically_normal() != fs::path(shipped[0].dir)) {
+          shipped.push_back({n.path().filename().string(), v.path().filename().string(),
+                             v.path().string(), true});
+        }
+      }
+    }
+    for (const auto& e : shipped) {
+      const bool shadowed = std::any_of(out.begin(), out.end(), [&](const ModelEntry& m) {
+        return m.name == e.name && m.version == e.version;
+      });
+      if (!shadowed) out.push_back(e);
+    }
   }
   std::sort(out.begin(), out.end(), [](const ModelEntry& a, const ModelEntry& b) {
     return a.name != b.name ? a.name < b.name : VersionLess(a.version, b.version);

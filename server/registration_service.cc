@@ -100,8 +100,12 @@ grpc::Status DoRegister(Shared& shared, grpc::ServerContext* context, Stream* st
   } catch (const std::invalid_argument& e) {
     return Invalid(e.what());
   }
+  // fmr / pointnetlk run with the repository's model of that name unless one is named.
+  std::string spec = header.model();
+  if (spec.empty() && (settings->method == "fmr" || settings->method == "pointnetlk"))
+    spec = settings->method;
   std::shared_ptr<const LoadedModel> model;
-  if (grpc::Status s = ResolveModel(shared, header.model(), &model); !s.ok()) return s;
+  if (grpc::Status s = ResolveModel(shared, spec, &model); !s.ok()) return s;
   if (grpc::Status s = IngestPair<Stream, Request>(shared, context, stream, header.source(),
                                                    header.target(), pair);
       !s.ok()) {

@@ -41,6 +41,8 @@ nlohmann::json ComputeMetrics(const MetricsOptions& options);
 
 /// The embedded model's directory ($LPRNET_DEFAULT_MODEL overrides the built-in path).
 std::string DefaultModelDir();
+/// The folder holding the shipped models (default/, fmr/, pointnetlk/).
+std::string VariantModelsRoot();
 
 using pipeline::MatrixJson;
 using pipeline::RegisterJson;

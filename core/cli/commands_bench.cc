@@ -34,8 +34,8 @@ void AddBenchCommand(CLI::App& app) {
   auto as_json = std::make_shared<bool>(false);
   cmd->add_option("--protocol", o->protocol, "paper | hetero | cross")->capture_default_str();
   cmd->add_option("--methods", *methods,
-                  "Comma-separated: default, paper, lprnet-alone, icp, icp-plane, gicp, ndt, "
-                  "fpfh-ransac, robust-icp")
+                  "Comma-separated: default, paper, lprnet-alone, fmr, pointnetlk, icp, "
+                  "icp-plane, gicp, ndt, fpfh-ransac, robust-icp")
       ->capture_default_str();
   cmd->add_option("--out", *out, "Folder for bench.json, bench.md and bench.png")->required();
   cmd->add_option("--pairs", o->pairs, "Pairs (paper / hetero)")->capture_default_str();
@@ -54,6 +54,7 @@ void AddBenchCommand(CLI::App& app) {
       if (tty && done == total) std::fprintf(stderr, "\n");
     };
     const model::Model m = model::Model::Load(model_dir->empty() ? DefaultModelDir() : *model_dir);
+    o->models_root = VariantModelsRoot();
     const nlohmann::json r = pipeline::RunBench(*o, m);
     const std::filesystem::path dir(*out);
     std::filesystem::create_directories(dir);

@@ -23,6 +23,10 @@ std::string DefaultModelDir() {
   return LPRNET_DEFAULT_MODEL;
 }
 
+std::string VariantModelsRoot() {
+  return (std::filesystem::path(DefaultModelDir()) / ".." / "..").lexically_normal().string();
+}
+
 void AddRegisterCommand(CLI::App& app) {
   auto* cmd = app.add_subcommand("register",
                                  "Register a source cloud (e.g. photogrammetry) onto a "
@@ -44,7 +48,8 @@ void AddRegisterCommand(CLI::App& app) {
                 "Add the paper's learned solve (the model) before ICP; off by default");
   cmd->add_flag("--no-learned", *no_learned, "Skip the learned solve (the default)");
   cmd->add_option("--method", s->method,
-                  "lprnet, or a baseline: icp, icp-plane, gicp, ndt, fpfh-ransac, robust-icp")
+                  "lprnet, fmr, pointnetlk (learned, shared-MLP models), or a baseline: icp, "
+                  "icp-plane, gicp, ndt, fpfh-ransac, robust-icp")
       ->capture_default_str();
   cmd->add_option("--coarse", s->coarse,
                   "Coarse stage for large offsets: auto (kept when it clearly helps), height, "
@@ -82,7 +87,12 @@ void AddRegisterCommand(CLI::App& app) {
       throw std::invalid_argument(
           "--refine-with-ground and --no-refine-with-ground exclude each other");
     s->refine_with_ground = !*no_ground_refine;
-    const model::Model m = model::Model::Load(model_dir->empty() ? DefaultModelDir() : *model_dir);
+    // fmr / pointnetlk run with their shipped shared-MLP models unless --model names one.
+    const bool variant = s->method == "fmr" || s->method == "pointnetlk";
+    const std::string dir = !model_dir->empty() ? *model_dir
+                            : variant           ? VariantModelsRoot() + "/" + s->method + "/1"
+                                                : DefaultModelDir();
+    const model::Model m = model::Model::Load(dir);
     io::LasMetadata target_meta;
     const cloud::PointCloud src = io::ReadCloud(*source);
     const cloud::PointCloud dst = io::ReadCloud(*target, {}, &target_meta);

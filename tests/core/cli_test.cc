@@ -261,3 +261,22 @@ TEST(Cli, BenchJsonSchemaIsStable) {
 }
 
 }  // namespace
+
+namespace {
+
+// The learned comparison methods run with their shipped shared-MLP models.
+TEST(Cli, FmrAndPointNetLkUseTheirShippedModels) {
+  lprnet::testing::TempDir dir;
+  ASSERT_EQ(RunCli("scene --seed 5 --size 60 " + dir.File("s"), dir).code, 0);
+  for (const std::string method : {"fmr", "pointnetlk"}) {
+    const CliRun r = RunCli("register --method " + method + " --json --source " +
+                                dir.File("s/photo.las") + " --target " + dir.File("s/lidar.las"),
+                            dir);
+    ASSERT_EQ(r.code, 0) << r.err;
+    const auto j = nlohmann::json::parse(r.out);
+    EXPECT_EQ(j["method"], method);
+    EXPECT_FALSE(j["tiles"].empty()) << method;  // the learned tile solve ran
+  }
+}
+
+}  // namespace

@@ -623,3 +623,23 @@ TEST(Service, ClientSpreadsCallsRoundRobinOverServers) {
 
 }  // namespace
 }  // namespace lprnet::server
+
+namespace lprnet::server {
+namespace {
+
+TEST(Service, LearnedVariantsUseTheShippedModelsOfTheirName) {
+  TempDir dir;
+  Server server(Options(dir));
+  client::Client c(Address(server));
+  bool listed = false;
+  for (const auto& m : c.ListModels()) listed |= m.name() == "pointnetlk" && m.version() == "1";
+  EXPECT_TRUE(listed);
+  client::RegisterOptions ro;
+  ro.settings.set_method("fmr");
+  const auto r = c.Register(SmallScene().photo, SmallScene().lidar, ro);
+  EXPECT_EQ(r.response.model(), "fmr/1");
+  EXPECT_GT(r.response.tiles_size(), 0);
+}
+
+}  // namespace
+}  // namespace lprnet::server

@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <cmath>
 #include <cstdio>
+#include <map>
 #include <stdexcept>
 
 #include "lprnet/cloud/transform.h"
@@ -43,7 +44,7 @@ cloud::PointCloud BenchTile(const cloud::PointCloud& c, uint64_t seed, std::size
 
 const std::vector<std::string>& BenchMethods() {
   static const std::vector<std::string> names = [] {
-    std::vector<std::string> n = {"default", "paper", "lprnet-alone"};
+    std::vector<std::string> n = {"default", "paper", "lprnet-alone", "fmr", "pointnetlk"};
     for (const auto& b : solve::BaselineNames()) n.push_back(b);
     return n;
   }();
@@ -56,9 +57,10 @@ RegisterSettings MethodSettings(const std::string& m) {
   s.coarse = "off";
   s.refine_with_ground = false;
   s.height_shift = false;
-  if (m == "paper" || m == "lprnet-alone") {
+  if (m == "paper" || m == "lprnet-alone" || m == "fmr" || m == "pointnetlk") {
     s.learned = true;
-    s.refine = m == "paper";
+    s.refine = m != "lprnet-alone";
+    if (m == "fmr" || m == "pointnetlk") s.method = m;  // with their own model (RunBench)
     return s;
   }
   if (std::find(solve::BaselineNames().begin(), solve::BaselineNames().end(), m) ==
@@ -70,9 +72,21 @@ RegisterSettings MethodSettings(const std::string& m) {
   return s;
 }
 
-json RunBench(const BenchOptions& o, const model::Model& model) {
+json RunBench(const BenchOptions& o, const model::Model& default_model) {
   if (o.methods.empty()) throw std::invalid_argument("no methods to benchmark");
-  for (const auto& m : o.methods) MethodSettings(m);  // fail before any work
+  std::map<std::string, model::Model> variants;
+  for (const auto& m : o.methods) {
+    MethodSettings(m);  // fail before any work
+    if (m == "fmr" || m == "pointnetlk") {
+      if (o.models_root.empty())
+        throw std::invalid_argument("method " + m + " needs BenchOptions::models_root");
+      variants.emplace(m, model::Model::Load(o.models_root + "/" + m + "/1"));
+    }
+  }
+  const auto model_of = [&](const std::string& m) -> const model::Model& {
+    const auto it = variants.find(m);
+    return it == variants.end() ? default_model : it->second;
+  };
   json out = {{"protocol", o.protocol}, {"seed", o.seed}};
   json runs = json::array(), rows = json::array();
   if (o.protocol == "cross") {
@@ -86,7 +100,7 @@ json RunBench(const BenchOptions& o, const model::Model& model) {
       RegisterResult r;
       std::string error;
       try {
-        r = Register(src, dst, model, MethodSettings(m));
+        r = Register(src, dst, model_of(m), MethodSettings(m));
       } catch (const std::exception& e) {
         error = e.what();  // reported as the delivered pose (identity)
       }
@@ -159,7 +173,8 @@ json RunBench(const BenchOptions& o, const model::Model& model) {
       double ms = 0;
       std::string error;
       try {
-        const RegisterResult r = Register(p.source, p.target, model, MethodSettings(o.methods[m]));
+        const RegisterResult r =
+            Register(p.source, p.target, model_of(o.methods[m]), MethodSettings(o.methods[m]));
         est = o.methods[m] == "lprnet-alone" ? r.transform_learned : r.transform;
         ms = r.ms;
       } catch (const std::exception& e) {

@@ -103,13 +103,16 @@ RegisterResult Register(const cloud::PointCloud& source_in, const cloud::PointCl
   source.crs = source_in.crs;
   target.xyz = target_in.xyz;
   target.crs = target_in.crs;
-  const bool lprnet = s.method == "lprnet";
+  // fmr / pointnetlk are the learned chain run with a shared-MLP model (the caller passes it).
+  const bool variant = s.method == "fmr" || s.method == "pointnetlk";
+  const bool lprnet = s.method == "lprnet" || variant;
   if (!lprnet && std::find(solve::BaselineNames().begin(), solve::BaselineNames().end(),
                            s.method) == solve::BaselineNames().end()) {
     throw std::invalid_argument("unknown method '" + s.method +
-                                "' (lprnet, icp, icp-plane, gicp, ndt, fpfh-ransac, robust-icp)");
+                                "' (lprnet, fmr, pointnetlk, icp, icp-plane, gicp, ndt, "
+                                "fpfh-ransac, robust-icp)");
   }
-  const bool learned = s.learned && lprnet;
+  const bool learned = (s.learned || variant) && lprnet;
   r.method = s.method;
   const auto check = [&s] {
     if (s.cancel && s.cancel->load()) throw Cancelled();

@@ -22,11 +22,13 @@ struct BenchOptions {
   int pairs = 20;        ///< paper / hetero pairs (cross has one)
   uint64_t seed = 1000;  ///< First pair's seed.
   std::string data_dir = "../shared/data";
+  std::string models_root;  ///< Holds fmr/1 and pointnetlk/1 (for those methods).
   std::function<void(int done, int total)> progress;
 };
 
 /// Methods `RunBench` knows: "default" (the default chain), "paper" (the paper's: learned
-/// solve + ICP), "lprnet-alone" (the learned solve without ICP) and the baselines.
+/// solve + ICP), "lprnet-alone" (the learned solve without ICP), "fmr" / "pointnetlk" (the
+/// paper's chain with the shared-MLP models of that name) and the baselines.
 const std::vector<std::string>& BenchMethods();
 /// Register settings of a named method; throws std::invalid_argument for an unknown one.
 RegisterSettings MethodSettings(const std::string& method);
