@@ -11,13 +11,8 @@ pairs=${3:-20}
 data_dir=${4:-../shared/data}
 lprnet=build/core/cli/lprnet
 mkdir -p "$out"
-work=$(mktemp -d)
-trap 'rm -rf "$work"' EXIT
-data=()
-for seed in 11 12 13; do
-  "$lprnet" scene --seed "$seed" --size 120 "$work/scene$seed" 2>/dev/null
-  data+=("$work/scene$seed/lidar.las" "$work/scene$seed/photo.las")
-done
+source models/training_scenes.sh
+training_scenes 11 12 13
 echo "| grouping | embedding | integrator | strict (alone) | RMSE-T (alone) | strict (+ ICP) | RMSE-T (+ ICP) |"
 echo "|---|---|---|---|---|---|---|"
 for grouping in knn msfps; do

@@ -7,13 +7,8 @@ set -euo pipefail
 cd "$(dirname "$0")/.."
 steps=${1:-300}
 lprnet=build/core/cli/lprnet
-work=$(mktemp -d)
-trap 'rm -rf "$work"' EXIT
-data=()
-for seed in 11 12 13 14 15 16; do
-  "$lprnet" scene --seed "$seed" --size 120 "$work/scene$seed" 2>/dev/null
-  data+=("$work/scene$seed/lidar.las" "$work/scene$seed/photo.las")
-done
+source models/training_scenes.sh
+training_scenes 11 12 13 14 15 16
 for variant in fmr:mae pointnetlk:pose; do
   name=${variant%%:*}
   objective=${variant##*:}
