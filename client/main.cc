@@ -176,7 +176,9 @@ int main(int argc, char** argv) {
   ev->add_option("--gt", gt_file, "4x4 ground-truth file");
   ev->add_option("--benchmark", bench_pairs, "Run this many generated pairs on the server");
   ev->add_option("--seed", bench_seed, "First scene seed of the benchmark");
-  ev->add_option("--methods", methods, "Benchmark methods: lprnet,icp");
+  ev->add_option("--methods", methods,
+                 "Benchmark methods: default, paper, lprnet-alone, icp, gicp, ... (default: "
+                 "default,paper)");
   ev->add_option("--model", model, "Model name[/version] for the benchmark");
   ev->add_flag("--json", as_json, "Print one JSON object");
   ev->callback([&] {

@@ -6,6 +6,7 @@
 #include "lprnet/cloud/transform.h"
 #include "lprnet/eval/metrics.h"
 #include "lprnet/io/crs.h"
+#include "lprnet/pipeline/bench.h"
 #include "lprnet/pipeline/report.h"
 #include "lprnet/sim/scene.h"
 #include "services.h"
@@ -222,10 +223,15 @@ grpc::Status RegistrationService::Evaluate(grpc::ServerContext* context,
     const v1::BenchmarkRequest& b = h.benchmark();
     if (b.pairs() < 1 || b.pairs() > 64) return log.Done(Invalid("benchmark pairs must be 1..64"));
     std::vector<std::string> methods(b.methods().begin(), b.methods().end());
-    if (methods.empty()) methods = {"lprnet", "icp"};
+    if (methods.empty()) methods = {"default", "paper"};
     for (const auto& m : methods) {
-      if (m != "lprnet" && m != "icp")
-        return log.Done(Invalid("unknown benchmark method '" + m + "' (lprnet, icp)"));
+      const auto& known = pipeline::BenchMethods();
+      if (m == "fmr" || m == "pointnetlk" ||
+          std::find(known.begin(), known.end(), m) == known.end()) {
+        return log.Done(Invalid("unknown benchmark method '" + m +
+                                "' (default, paper, lprnet-alone, icp, icp-plane, gicp, ndt, "
+                                "fpfh-ransac, robust-icp)"));
+      }
     }
     std::shared_ptr<const LoadedModel> model;
     if (grpc::Status s = ResolveModel(shared_, b.model(), &model); !s.ok()) return log.Done(s);
@@ -241,8 +247,7 @@ grpc::Status RegistrationService::Evaluate(grpc::ServerContext* context,
         if (b.scene_size_m() > 0) ss.size_m = b.scene_size_m();
         const sim::Scene scene = sim::MakeScene(ss);
         for (const auto& m : methods) {
-          pipeline::RegisterSettings rs;
-          rs.learned = m == "lprnet";
+          pipeline::RegisterSettings rs = pipeline::MethodSettings(m);
           rs.cancel = &cancel;
           const auto r = pipeline::Register(scene.photo, scene.lidar, model->model, rs);
           const Eigen::Vector3d pivot = cloud::Centroid(scene.photo);
