@@ -13,14 +13,6 @@
 namespace lprnet::client {
 namespace {
 
-std::string ReadPem(const std::string& path) {
-  std::ifstream in(path);
-  if (!in) throw std::runtime_error("cannot read " + path);
-  std::stringstream s;
-  s << in.rdbuf();
-  return s.str();
-}
-
 void Check(const grpc::Status& status) {
   if (!status.ok()) throw RpcError(status.error_code(), status.error_message());
 }
@@ -66,10 +58,10 @@ Client::Client(const ClientOptions& options) : impl_(std::make_unique<Impl>()) {
     credentials = grpc::InsecureChannelCredentials();
   } else {
     grpc::SslCredentialsOptions ssl;
-    if (!options.tls_ca.empty()) ssl.pem_root_certs = ReadPem(options.tls_ca);
+    if (!options.tls_ca.empty()) ssl.pem_root_certs = wire::ReadTextFile(options.tls_ca);
     if (!options.tls_cert.empty()) {
-      ssl.pem_cert_chain = ReadPem(options.tls_cert);
-      ssl.pem_private_key = ReadPem(options.tls_key);
+      ssl.pem_cert_chain = wire::ReadTextFile(options.tls_cert);
+      ssl.pem_private_key = wire::ReadTextFile(options.tls_key);
     }
     credentials = grpc::SslCredentials(ssl);
   }

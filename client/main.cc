@@ -208,7 +208,7 @@ int main(int argc, char** argv) {
       for (const auto& row : r.rows()) {
         std::printf("%-8s %5u %6.0f%% %6.0f%% %8.3f° %8.3fm %7.3f %8.0f\n", row.method().c_str(),
                     row.pairs(), 100 * row.strict(), 100 * row.loose(), row.median_rre_deg(),
-                    row.median_rte_m(), row.rmse_t(), row.mean_ms());
+                    row.median_rte_m(), row.rmse_t(), row.median_ms());
       }
     } else {
       std::printf("NN-RMSE %.3f m", r.nn_rmse_before());

@@ -3,6 +3,8 @@
 #include <algorithm>
 #include <cmath>
 #include <cstring>
+#include <fstream>
+#include <sstream>
 #include <stdexcept>
 
 #include "lprnet/io/crs.h"
@@ -25,6 +27,14 @@ uint32_t ChunkAttributes(const v1::PointChunk& c) {
 }
 
 }  // namespace
+
+std::string ReadTextFile(const std::string& path) {
+  std::ifstream in(path, std::ios::binary);
+  if (!in) throw std::runtime_error("cannot read " + path);
+  std::stringstream text;
+  text << in.rdbuf();
+  return text.str();
+}
 
 const char* RoleName(v1::Role role) {
   switch (role) {

@@ -10,11 +10,13 @@ namespace lprnet::server {
 namespace fs = std::filesystem;
 namespace {
 
-std::string ReadText(const fs::path& path) {
-  std::ifstream in(path);
-  std::stringstream s;
-  s << in.rdbuf();
-  return s.str();
+// A model file's text, or "" when it cannot be read (the listing still shows the model).
+std::string ReadOr(const fs::path& path) {
+  try {
+    return wire::ReadTextFile(path.string());
+  } catch (const std::exception&) {
+    return "";
+  }
 }
 
 v1::ModelInfo Describe(Shared& shared, const ModelEntry& e) {
@@ -24,8 +26,8 @@ v1::ModelInfo Describe(Shared& shared, const ModelEntry& e) {
   const auto d = shared.registry.Default();
   info.set_is_default(d && d->name == e.name && d->version == e.version);
   info.set_resident(shared.registry.Resident(e.name, e.version));
-  info.set_config_json(ReadText(fs::path(e.dir) / "config.json"));
-  const auto meta = nlohmann::json::parse(ReadText(fs::path(e.dir) / "metadata.json"), nullptr,
+  info.set_config_json(ReadOr(fs::path(e.dir) / "config.json"));
+  const auto meta = nlohmann::json::parse(ReadOr(fs::path(e.dir) / "metadata.json"), nullptr,
                                           /*allow_exceptions=*/false);
   if (meta.is_object()) {
     info.set_objective(meta.value("objective", ""));

@@ -1,14 +1,10 @@
 // Register, RegisterFused and Evaluate: ingest two clouds, run the core, answer.
-#include <algorithm>
 #include <thread>
 
 #include "convert.h"
-#include "lprnet/cloud/transform.h"
-#include "lprnet/eval/metrics.h"
 #include "lprnet/io/crs.h"
 #include "lprnet/pipeline/bench.h"
 #include "lprnet/pipeline/report.h"
-#include "lprnet/sim/scene.h"
 #include "services.h"
 
 namespace lprnet::server {
@@ -148,13 +144,6 @@ grpc::Status DoRegister(Shared& shared, grpc::ServerContext* context, Stream* st
   return grpc::Status::OK;
 }
 
-double Median(std::vector<double> v) {
-  if (v.empty()) return 0;
-  std::sort(v.begin(), v.end());
-  const std::size_t n = v.size();
-  return n % 2 ? v[n / 2] : 0.5 * (v[n / 2 - 1] + v[n / 2]);
-}
-
 }  // namespace
 
 grpc::Status RegistrationService::Register(grpc::ServerContext* context,
@@ -224,69 +213,34 @@ grpc::Status RegistrationService::Evaluate(grpc::ServerContext* context,
     if (b.pairs() < 1 || b.pairs() > 64) return log.Done(Invalid("benchmark pairs must be 1..64"));
     std::vector<std::string> methods(b.methods().begin(), b.methods().end());
     if (methods.empty()) methods = {"default", "paper"};
-    for (const auto& m : methods) {
-      const auto& known = pipeline::BenchMethods();
-      if (m == "fmr" || m == "pointnetlk" ||
-          std::find(known.begin(), known.end(), m) == known.end()) {
-        return log.Done(Invalid("unknown benchmark method '" + m +
-                                "' (default, paper, lprnet-alone, icp, icp-plane, gicp, ndt, "
-                                "fpfh-ransac, robust-icp)"));
-      }
-    }
+    // RunBench refuses unknown methods (INVALID_ARGUMENT) before any work.
     std::shared_ptr<const LoadedModel> model;
     if (grpc::Status s = ResolveModel(shared_, b.model(), &model); !s.ok()) return log.Done(s);
     std::atomic<bool> cancel{false};
-    nlohmann::json rows = nlohmann::json::array();
+    pipeline::BenchOptions bo;
+    bo.protocol = "scene";
+    bo.methods = methods;
+    bo.pairs = static_cast<int>(b.pairs());
+    bo.seed = b.seed() > 0 ? b.seed() : 1;
+    if (b.scene_size_m() > 0) bo.scene_size_m = b.scene_size_m();
+    bo.cancel = &cancel;
+    nlohmann::json result;
     grpc::Status s = WithCancellation(context, cancel, [&] {
-      std::map<std::string, std::vector<double>> rre, rte, ms;
-      std::map<std::string, std::vector<Eigen::Matrix4d>> est, gts;
-      std::map<std::string, std::vector<Eigen::Vector3d>> pivots;
-      for (uint32_t i = 0; i < b.pairs(); ++i) {
-        sim::SceneSettings ss;
-        ss.seed = (b.seed() > 0 ? b.seed() : 1) + i;
-        if (b.scene_size_m() > 0) ss.size_m = b.scene_size_m();
-        const sim::Scene scene = sim::MakeScene(ss);
-        for (const auto& m : methods) {
-          pipeline::RegisterSettings rs = pipeline::MethodSettings(m);
-          rs.cancel = &cancel;
-          const auto r = pipeline::Register(scene.photo, scene.lidar, model->model, rs);
-          const Eigen::Vector3d pivot = cloud::Centroid(scene.photo);
-          rre[m].push_back(eval::RotationErrorDeg(r.transform, scene.gt));
-          rte[m].push_back(eval::TranslationErrorM(r.transform, scene.gt, pivot));
-          ms[m].push_back(r.ms);
-          est[m].push_back(r.transform);
-          gts[m].push_back(scene.gt);
-          pivots[m].push_back(pivot);
-        }
-      }
-      for (const auto& m : methods) {
-        v1::BenchmarkRow* row = response->add_rows();
-        row->set_method(m);
-        row->set_pairs(b.pairs());
-        double strict = 0, loose = 0, total_ms = 0;
-        for (std::size_t k = 0; k < rre[m].size(); ++k) {
-          strict += eval::Success(rre[m][k], rte[m][k], true);
-          loose += eval::Success(rre[m][k], rte[m][k], false);
-          total_ms += ms[m][k];
-        }
-        row->set_strict(strict / b.pairs());
-        row->set_loose(loose / b.pairs());
-        row->set_median_rre_deg(Median(rre[m]));
-        row->set_median_rte_m(Median(rte[m]));
-        row->set_rmse_t(eval::RmseT(est[m], gts[m], pivots[m]));
-        row->set_mean_ms(total_ms / b.pairs());
-        rows.push_back({{"method", m},
-                        {"pairs", b.pairs()},
-                        {"strict", row->strict()},
-                        {"loose", row->loose()},
-                        {"median_rre_deg", row->median_rre_deg()},
-                        {"median_rte_m", row->median_rte_m()},
-                        {"rmse_t", row->rmse_t()},
-                        {"mean_ms", row->mean_ms()}});
+      result = pipeline::RunBench(bo, model->model);
+      for (const auto& row : result["methods"]) {
+        v1::BenchmarkRow* out = response->add_rows();
+        out->set_method(row["method"].get<std::string>());
+        out->set_pairs(row["pairs"].get<uint32_t>());
+        out->set_strict(row["strict"].get<double>());
+        out->set_loose(row["loose"].get<double>());
+        out->set_median_rre_deg(row["median_rre_deg"].get<double>());
+        out->set_median_rte_m(row["median_rte_m"].get<double>());
+        out->set_rmse_t(row["rmse_t"].get<double>());
+        out->set_median_ms(row["median_ms"].get<double>());
       }
     });
     if (!s.ok()) return log.Done(s);
-    response->set_report_json(nlohmann::json{{"benchmark", rows}}.dump());
+    response->set_report_json(nlohmann::json{{"benchmark", result["methods"]}}.dump());
     log.Note("benchmark_pairs=" + std::to_string(b.pairs()));
     return log.Done(grpc::Status::OK);
   }

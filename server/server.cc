@@ -17,14 +17,6 @@
 namespace lprnet::server {
 namespace {
 
-std::string ReadPem(const std::string& path) {
-  std::ifstream in(path);
-  if (!in) throw std::runtime_error("cannot read " + path);
-  std::stringstream s;
-  s << in.rdbuf();
-  return s.str();
-}
-
 std::shared_ptr<grpc::ServerCredentials> Credentials(const ServerOptions& o) {
   if (o.tls_cert.empty() != o.tls_key.empty())
     throw std::runtime_error("--tls-cert and --tls-key go together");
@@ -33,9 +25,9 @@ std::shared_ptr<grpc::ServerCredentials> Credentials(const ServerOptions& o) {
     return grpc::InsecureServerCredentials();
   }
   grpc::SslServerCredentialsOptions ssl;
-  ssl.pem_key_cert_pairs.push_back({ReadPem(o.tls_key), ReadPem(o.tls_cert)});
+  ssl.pem_key_cert_pairs.push_back({wire::ReadTextFile(o.tls_key), wire::ReadTextFile(o.tls_cert)});
   if (!o.tls_client_ca.empty()) {
-    ssl.pem_root_certs = ReadPem(o.tls_client_ca);
+    ssl.pem_root_certs = wire::ReadTextFile(o.tls_client_ca);
     ssl.client_certificate_request = GRPC_SSL_REQUEST_AND_REQUIRE_CLIENT_CERTIFICATE_AND_VERIFY;
   }
   return grpc::SslServerCredentials(ssl);

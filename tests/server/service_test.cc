@@ -517,6 +517,14 @@ TEST(Service, EvaluateScoresATransformAndRunsASeededBenchmark) {
   EXPECT_EQ(bench.rows(0).method(), "icp");
   EXPECT_EQ(bench.rows(0).pairs(), 1u);
   EXPECT_TRUE(nlohmann::json::parse(bench.report_json()).contains("benchmark"));
+  b.set_methods(0, "magic");
+  try {
+    c.Benchmark(b);
+    ADD_FAILURE() << "an unknown benchmark method was accepted";
+  } catch (const client::RpcError& e) {
+    EXPECT_EQ(e.code, grpc::StatusCode::INVALID_ARGUMENT);
+    EXPECT_NE(std::string(e.what()).find("unknown method 'magic'"), std::string::npos) << e.what();
+  }
 }
 
 }  // namespace

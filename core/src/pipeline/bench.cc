@@ -13,6 +13,7 @@
 #include "lprnet/preprocess/filters.h"
 #include "lprnet/preprocess/unify.h"
 #include "lprnet/sim/pairs.h"
+#include "lprnet/sim/scene.h"
 #include "lprnet/solve/baselines.h"
 
 namespace lprnet::pipeline {
@@ -141,12 +142,15 @@ json RunBench(const BenchOptions& o, const model::Model& default_model) {
     out["runs"] = runs;
     return out;
   }
-  if (o.protocol != "paper" && o.protocol != "hetero")
-    throw std::invalid_argument("protocol must be paper, hetero or cross");
+  if (o.protocol != "paper" && o.protocol != "hetero" && o.protocol != "scene")
+    throw std::invalid_argument("protocol must be paper, hetero, scene or cross");
   if (o.pairs < 1) throw std::invalid_argument("pairs must be positive");
+  const bool scenes = o.protocol == "scene";
   std::vector<cloud::PointCloud> clouds;
   for (const char* f :
-       {"lidar/autzen_trim.las", "cross_source/pc.las", "lidar/Haus29_ID04_FWF_V13_amp.las"}) {
+       scenes ? std::vector<const char*>{}
+              : std::vector<const char*>{"lidar/autzen_trim.las", "cross_source/pc.las",
+                                         "lidar/Haus29_ID04_FWF_V13_amp.las"}) {
     cloud::PointCloud c = io::ReadCloud(o.data_dir + "/" + f);
     preprocess::ToMetres(c);
     c.crs = cloud::Crs{};  // simulated pairs share one frame
@@ -163,20 +167,34 @@ json RunBench(const BenchOptions& o, const model::Model& default_model) {
   int done = 0;
   for (int k = 0; k < o.pairs; ++k) {
     const uint64_t seed = o.seed + static_cast<uint64_t>(k);
-    const cloud::PointCloud tile =
-        BenchTile(clouds[static_cast<std::size_t>(k) % clouds.size()], 100 + k, 3000);
-    const sim::SimulatedPair p =
-        o.protocol == "paper" ? sim::SimulatePaper(tile, seed) : sim::SimulateHetero(tile, seed);
+    sim::SimulatedPair p;
+    if (scenes) {
+      // The project's own LiDAR / photogrammetry scenes (no outside data).
+      sim::SceneSettings ss;
+      ss.seed = seed;
+      ss.size_m = o.scene_size_m;
+      sim::Scene scene = sim::MakeScene(ss);
+      p.source = std::move(scene.photo);
+      p.target = std::move(scene.lidar);
+      p.gt = scene.gt;
+    } else {
+      const cloud::PointCloud tile =
+          BenchTile(clouds[static_cast<std::size_t>(k) % clouds.size()], 100 + k, 3000);
+      p = o.protocol == "paper" ? sim::SimulatePaper(tile, seed) : sim::SimulateHetero(tile, seed);
+    }
     const Eigen::Vector3d pivot = cloud::Centroid(p.source);
     for (std::size_t m = 0; m < o.methods.size(); ++m) {
       Eigen::Matrix4d est = Eigen::Matrix4d::Identity();
       double ms = 0;
       std::string error;
       try {
-        const RegisterResult r =
-            Register(p.source, p.target, model_of(o.methods[m]), MethodSettings(o.methods[m]));
+        RegisterSettings rs = MethodSettings(o.methods[m]);
+        rs.cancel = o.cancel;
+        const RegisterResult r = Register(p.source, p.target, model_of(o.methods[m]), rs);
         est = o.methods[m] == "lprnet-alone" ? r.transform_learned : r.transform;
         ms = r.ms;
+      } catch (const Cancelled&) {
+        throw;
       } catch (const std::exception& e) {
         error = e.what();  // a failure counts as the identity, never as a skip
       }

@@ -3,6 +3,7 @@
 // JSON (stable schema), Markdown and a PNG bar chart.
 #pragma once
 
+#include <atomic>
 #include <cstdint>
 #include <functional>
 #include <string>
@@ -17,12 +18,14 @@ namespace lprnet::pipeline {
 
 /// What to run.
 struct BenchOptions {
-  std::string protocol = "paper";  ///< paper | hetero | cross
+  std::string protocol = "paper";  ///< paper | hetero | cross | scene (generated scenes)
   std::vector<std::string> methods = {"default", "paper", "icp"};
   int pairs = 20;        ///< paper / hetero pairs (cross has one)
   uint64_t seed = 1000;  ///< First pair's seed.
   std::string data_dir = "../shared/data";
-  std::string models_root;  ///< Holds fmr/1 and pointnetlk/1 (for those methods).
+  std::string models_root;                    ///< Holds fmr/1 and pointnetlk/1 (for those methods).
+  double scene_size_m = 100;                  ///< Edge of the generated scenes (protocol scene).
+  const std::atomic<bool>* cancel = nullptr;  ///< Passed to every registration.
   std::function<void(int done, int total)> progress;
 };
 

@@ -52,6 +52,9 @@ class CloudAssembler {
   void Resize(std::size_t n);
 };
 
+/// A whole text file (PEM certificates and keys, JSON); throws std::runtime_error naming it.
+std::string ReadTextFile(const std::string& path);
+
 /// Name of a role for messages ("source", "target", "training").
 const char* RoleName(v1::Role role);
 
