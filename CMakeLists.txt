@@ -40,6 +40,7 @@ find_package(GDAL CONFIG REQUIRED)
 find_package(PCL 1.13 REQUIRED COMPONENTS common io kdtree search filters features registration
                                            sample_consensus)
 find_package(PNG REQUIRED)
+find_package(nanoflann CONFIG REQUIRED)  # header-only k-d tree behind ICP and the metrics
 find_package(Torch REQUIRED)
 find_package(spdlog REQUIRED)
 find_package(CLI11 CONFIG REQUIRED)

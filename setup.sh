@@ -6,7 +6,7 @@ cd "$(dirname "$0")"
 
 PACKAGES=(
   cmake ninja-build g++ lld ccache libopenblas0-openmp libtorch-dev
-  libeigen3-dev libpcl-dev libgdal-dev libproj-dev libpng-dev
+  libeigen3-dev libpcl-dev libnanoflann-dev libgdal-dev libproj-dev libpng-dev
   libgrpc++-dev prometheus-cpp-dev libprotobuf-dev protobuf-compiler protobuf-compiler-grpc grpc-proto
   libspdlog-dev libcli11-dev nlohmann-json3-dev
   libgtest-dev libgmock-dev libbenchmark-dev

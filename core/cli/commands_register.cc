@@ -40,7 +40,7 @@ void AddRegisterCommand(CLI::App& app) {
   cmd->add_option("--source", *source, "Cloud to move")->required();
   cmd->add_option("--target", *target, "Reference cloud")->required();
   cmd->add_option("--model", *model_dir, "Model directory (default: the embedded model)");
-  cmd->add_flag("--refine", *refine, "Refine with trimmed point-to-point ICP (default)");
+  cmd->add_flag("--refine", *refine, "Refine with trimmed ICP (default)");
   cmd->add_flag("--no-refine", *no_refine, "Report the learned solve without refinement");
   cmd->add_flag("--keep-ground", *keep_ground, "Do not remove ground (CSF) before solving");
   auto no_learned = std::make_shared<bool>(false), learned = std::make_shared<bool>(false);
@@ -52,8 +52,8 @@ void AddRegisterCommand(CLI::App& app) {
                   "icp-plane, gicp, ndt, fpfh-ransac, robust-icp")
       ->capture_default_str();
   cmd->add_option("--coarse", s->coarse,
-                  "Coarse stage for large offsets: auto (kept when it clearly helps), height, "
-                  "off")
+                  "Coarse stage for large offsets: auto (yaw peaks and the delivered pose, each "
+                  "verified by a quick ICP), height (the best peak, unverified), off")
       ->capture_default_str();
   auto ground_refine = std::make_shared<bool>(false),
        no_ground_refine = std::make_shared<bool>(false);
@@ -64,6 +64,13 @@ void AddRegisterCommand(CLI::App& app) {
                   "ICP correspondence gates, coarse to fine (m)")
       ->delimiter(',')
       ->capture_default_str();
+  auto metric = std::make_shared<std::string>("plane");
+  cmd->add_option("--icp-metric", *metric,
+                  "ICP minimises distances to the target's local planes (plane) or points (point)")
+      ->check(CLI::IsMember({"plane", "point"}))
+      ->capture_default_str();
+  cmd->add_flag("--height-shift", s->height_shift,
+                "After ICP, search a horizontal shift on 0.25 m height rasters, then ICP again");
   cmd->add_option("--icp-trim", s->icp.trim, "Share of the closest ICP pairs kept")
       ->capture_default_str();
   cmd->add_option("--icp-points", s->icp.max_points, "Source points ICP uses (evenly strided)")
@@ -76,6 +83,7 @@ void AddRegisterCommand(CLI::App& app) {
   cmd->add_flag("--force-crs", s->unify.force, "Accept a CRS on one side only");
   cmd->add_flag("--json", *as_json, "Print one JSON object");
   cmd->callback([=] {
+    s->icp.point_to_plane = *metric == "plane";
     if (*refine && *no_refine)
       throw std::invalid_argument("--refine and --no-refine exclude each other");
     s->refine = !*no_refine;

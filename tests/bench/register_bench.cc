@@ -2,6 +2,7 @@
 // strict / loose success, median RRE / RTE, RMSE-T and time, for the learned solve alone and
 // with refinement. Prints Markdown. Run from the repository root:
 //   build/tests/bench/lprnet_register_bench [PAIRS_PER_PROTOCOL] [DATA_DIR]
+#include <Eigen/Geometry>
 #include <algorithm>
 #include <cstdio>
 #include <cstdlib>
@@ -75,15 +76,16 @@ int main(int argc, char** argv) {
     const char* coarse;
     bool learned, with_ground;
     const char* method = "lprnet";
-    bool height = false;  // the height-raster shift after ICP
+    bool height = false;          // the height-raster shift after ICP
+    bool point_to_point = false;  // ICP on point distances (the default until 2026-12-13)
+    bool verify = true;           // coarse candidates verified by a quick ICP
   };
   // "baselines" as the third argument compares the classical methods instead.
   const bool baselines = argc > 3 && std::string(argv[3]) == "baselines";
   const bool only_default = argc > 3 && std::string(argv[3]) == "default";
   const std::vector<Chain> chains =
       baselines ? std::vector<Chain>{
-                      {"default (coarse + ICP, ICP with ground, height shift)", "auto", false,
-                       true, "lprnet", true},
+                      {"default (coarse + ICP, ICP with ground)", "auto", false, true},
                       {"PCL ICP point-to-point", "off", false, false, "icp"},
                       {"PCL ICP point-to-plane", "off", false, false, "icp-plane"},
                       {"PCL GICP", "off", false, false, "gicp"},
@@ -92,22 +94,32 @@ int main(int argc, char** argv) {
                       {"Fast Robust ICP", "off", false, false, "robust-icp"},
                   }
                 : only_default
-                ? std::vector<Chain>{{"default", "auto", false, true, "lprnet", true}}
+                ? std::vector<Chain>{{"default", "auto", false, true}}
                 : std::vector<Chain>{
                       {"LPRnet + ICP (the paper's chain)", "off", true, false},
                       {"ICP only", "off", false, false},
                       {"coarse + ICP", "auto", false, false},
-                      {"coarse + ICP, then ICP with ground", "auto", false, true},
-                      {"coarse + ICP, ICP with ground, height shift (default)", "auto", false,
-                       true, "lprnet", true},
-                      {"coarse + LPRnet + ICP, ICP with ground, height shift", "auto", true, true,
-                       "lprnet", true},
+                      {"coarse + ICP, then ICP with ground (default)", "auto", false, true},
+                      {"default + height shift", "auto", false, true, "lprnet", true},
+                      {"default, coarse peak unverified", "auto", false, true, "lprnet", false,
+                       false, false},
+                      {"previous default (point-to-point ICP, height shift, unverified)", "auto",
+                       false, true, "lprnet", true, true, false},
+                      {"coarse + LPRnet + ICP, ICP with ground", "auto", true, true},
                   };
 
   for (const char* protocol : {"paper", "hetero"}) {
+    // LPRNET_BENCH_PROTOCOL=paper|hetero runs one protocol only (for quicker experiments).
+    if (const char* only = std::getenv("LPRNET_BENCH_PROTOCOL"))
+      if (std::string(only) != protocol) continue;
     Score alone;  // the learned solve's own result, when the first chain has one
     std::vector<Score> scores(chains.size());
     for (int k = 0; k < pairs; ++k) {
+      // LPRNET_BENCH_ONLY=3,13,18 runs those pairs only (the same seeds as in a full run).
+      if (const char* only = std::getenv("LPRNET_BENCH_ONLY")) {
+        const std::string list = std::string(",") + only + ",";
+        if (list.find("," + std::to_string(k) + ",") == std::string::npos) continue;
+      }
       const cloud::PointCloud tile =
           pipeline::BenchTile(clouds[static_cast<std::size_t>(k) % clouds.size()], 100 + k, 3000);
       const sim::SimulatedPair p = std::string(protocol) == "paper"
@@ -121,6 +133,8 @@ int main(int argc, char** argv) {
         s.refine_with_ground = chains[c].with_ground;
         s.method = chains[c].method;
         s.height_shift = chains[c].height;
+        s.icp.point_to_plane = !chains[c].point_to_point;
+        s.coarse_verify = chains[c].verify;
         // Tuning knobs for experiments (the defaults are what the table reports).
         if (const char* v = std::getenv("LPRNET_ICP_MIN_UPDATE")) s.icp.min_update_m = std::atof(v);
         if (const char* v = std::getenv("LPRNET_ICP_ITERATIONS"))
@@ -130,19 +144,38 @@ int main(int argc, char** argv) {
         if (const char* v = std::getenv("LPRNET_HEIGHT_REACH")) s.height_reach_m = std::atof(v);
         if (const char* v = std::getenv("LPRNET_HEIGHT_ROUNDS"))
           s.height_shift_rounds = std::atoi(v);
+        if (const char* v = std::getenv("LPRNET_ICP_GATES")) {
+          s.icp.max_distance_m.clear();
+          for (const char* g = v; *g; ++g)
+            if (g == v || g[-1] == ',') s.icp.max_distance_m.push_back(std::atof(g));
+        }
+        if (const char* v = std::getenv("LPRNET_ICP_PLANE")) s.icp.point_to_plane = std::atoi(v);
         try {
           const pipeline::RegisterResult r = pipeline::Register(p.source, p.target, model, s);
           scores[c].Add(r.transform, p.gt, pivot, r.ms);
           if (std::getenv("LPRNET_BENCH_VERBOSE")) {
+            const Eigen::Vector3d miss = (r.transform * pivot.homogeneous()).head<3>() -
+                                         (p.gt * pivot.homogeneous()).head<3>();
+            const Eigen::Vector3d axis =
+                Eigen::AngleAxisd(Eigen::Matrix3d(r.transform.topLeftCorner<3, 3>() *
+                                                  p.gt.topLeftCorner<3, 3>().transpose()))
+                    .axis();
             std::fprintf(stderr,
-                         "%s %d %s: truth %.1f deg; coarse %s score %.2f -> %.1f deg; final %.2f "
-                         "deg %.2f m\n",
+                         "%s %d %s: truth %.1f deg (tilt %.1f yaw %.1f); coarse %s score %.2f -> %.1f deg; final %.2f "
+                         "deg %.2f m (error at the centroid %+.2f %+.2f %+.2f m, axis %+.2f %+.2f %+.2f)\n",
                          protocol, k, chains[c].name,
                          eval::RotationErrorDeg(Eigen::Matrix4d::Identity(), p.gt),
+                         std::acos(std::min(1.0, p.gt(2, 2))) * 180 / 3.14159265358979,
+                         std::atan2(p.gt(1, 0), p.gt(0, 0)) * 180 / 3.14159265358979,
                          r.coarse_applied ? "kept" : "dropped", r.coarse_score,
                          eval::RotationErrorDeg(r.transform_coarse, p.gt),
                          eval::RotationErrorDeg(r.transform, p.gt),
-                         eval::TranslationErrorM(r.transform, p.gt, pivot));
+                         eval::TranslationErrorM(r.transform, p.gt, pivot), miss.x(), miss.y(),
+                         miss.z(), axis.x(), axis.y(), axis.z());
+          }
+          if (std::getenv("LPRNET_BENCH_VERBOSE")) {
+            for (const auto& [stage, ms] : r.stage_ms) std::fprintf(stderr, "  %s %.0f ms", stage.c_str(), ms);
+            std::fprintf(stderr, "\n");
           }
           if (c == 0) alone.Add(r.transform_learned, p.gt, pivot, r.ms);
         } catch (const std::exception& e) {

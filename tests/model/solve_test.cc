@@ -154,3 +154,83 @@ TEST(Baseline, UnknownMethodIsAClearError) {
 
 }  // namespace
 }  // namespace lprnet::solve
+
+#include "lprnet/solve/icp.h"
+
+namespace lprnet::solve {
+namespace {
+
+// A regular scan lattice (0.42 m along x, 0.25 m along y, like one ALS strip) over gable-roofed
+// houses at UTM magnitude; the source is the same lattice, thinned and jittered, moved by one
+// scan-line spacing plus a small turn.
+struct LatticePair {
+  cloud::PointCloud source, target;
+  Eigen::Matrix4d truth;  // source -> target
+};
+
+LatticePair MakeLatticePair() {
+  const auto height = [](double x, double y) {
+    double z = 0.02 * x;  // a gentle slope
+    for (int h = 0; h < 9; ++h) {
+      const double cx = 8 + 12 * (h % 3), cy = 8 + 12 * (h / 3);
+      const double ux = std::fabs(x - cx), uy = std::fabs(y - cy);
+      if (ux < 4 && uy < 3) z = std::max(z, 0.02 * x + 6 - 0.8 * (h % 2 ? ux : uy));
+    }
+    return z;
+  };
+  const Eigen::Vector3d origin(500000, 5800000, 40);
+  LatticePair p;
+  std::mt19937 rng(3);
+  std::uniform_real_distribution<double> keep(0, 1);
+  std::normal_distribution<double> jitter(0, 0.02);
+  for (double y = 0; y < 40; y += 0.25) {
+    for (double x = 0; x < 40; x += 0.42) {
+      const Eigen::Vector3d q = origin + Eigen::Vector3d(x, y, height(x, y));
+      p.target.xyz.push_back(q);
+      if (keep(rng) < 0.6)
+        p.source.xyz.push_back(q + Eigen::Vector3d(jitter(rng), jitter(rng), jitter(rng)));
+    }
+  }
+  const Eigen::Matrix4d motion = cloud::RigidAboutPivot(
+      Eigen::Vector3d::UnitZ(), 0.3 * 3.14159265358979 / 180, cloud::Centroid(p.source),
+      Eigen::Vector3d(0, 0.25, 0.05));
+  cloud::TransformInPlace(p.source, motion);
+  p.truth = motion.inverse();
+  return p;
+}
+
+TEST(Icp, PointToPlaneHasNoFalseMinimumOneScanLineAway) {
+  const LatticePair p = MakeLatticePair();
+  IcpSettings s;
+  s.max_distance_m = {1.0, 0.5, 0.3};
+  s.point_to_plane = true;
+  const Eigen::Vector3d pivot = cloud::Centroid(p.source);
+  const IcpResult plane = RefineIcp(p.source, p.target, Eigen::Matrix4d::Identity(), s);
+  EXPECT_LT(eval::RotationErrorDeg(plane.transform, p.truth), 0.05);
+  EXPECT_LT(eval::TranslationErrorM(plane.transform, p.truth, pivot), 0.03);
+  // Point-to-point matches each point to its lattice neighbour and stays a line away.
+  s.point_to_plane = false;
+  const IcpResult point = RefineIcp(p.source, p.target, Eigen::Matrix4d::Identity(), s);
+  EXPECT_GT(eval::TranslationErrorM(point.transform, p.truth, pivot), 0.1);
+}
+
+TEST(Icp, PointToPlaneRecoversAKnownMotionAtUtmCoordinates) {
+  sim::SceneSettings s;
+  s.seed = 8;
+  s.size_m = 40;
+  s.make_photo = false;
+  const cloud::PointCloud target = sim::MakeScene(s).lidar;
+  cloud::PointCloud source = target;
+  const Eigen::Matrix4d motion = cloud::RigidAboutPivot(
+      Eigen::Vector3d(0.2, 0.1, 1).normalized(), 3.0 * 3.14159265358979 / 180,
+      cloud::Centroid(target), Eigen::Vector3d(1.2, -0.8, 0.3));
+  cloud::TransformInPlace(source, motion);
+  IcpSettings settings;
+  settings.point_to_plane = true;
+  const IcpResult r = RefineIcp(source, target, Eigen::Matrix4d::Identity(), settings);
+  EXPECT_LT(eval::RotationErrorDeg(r.transform, motion.inverse()), 0.05);
+  EXPECT_LT(eval::TranslationErrorM(r.transform, motion.inverse(), cloud::Centroid(source)), 0.02);
+}
+
+}  // namespace
+}  // namespace lprnet::solve

@@ -1,10 +1,15 @@
-// A PCL k-d tree over a cloud centred on its centroid (FLANN searches in float32, so
-// georeferenced coordinates are made small first). Internal, header-only.
+// A k-d tree (nanoflann) over a cloud centred on its centroid, searched in float32, so
+// georeferenced coordinates are made small first. Internal, header-only. nanoflann rather than
+// PCL's FLANN wrapper: that one allocates and enters an OpenMP region on every query (~3 us a
+// query here against ~0.3 us), and ICP asks millions of them.
 #pragma once
 
-#include <pcl/kdtree/kdtree_flann.h>
-#include <pcl/point_cloud.h>
-#include <pcl/point_types.h>
+#include <array>
+#include <cstdint>
+#include <memory>
+#include <vector>
+
+#include <nanoflann.hpp>
 
 #include "lprnet/cloud/point_cloud.h"
 #include "lprnet/cloud/transform.h"
@@ -13,37 +18,66 @@ namespace lprnet::detail {
 
 class CentredKdTree {
  public:
-  explicit CentredKdTree(const cloud::PointCloud& c)
-      : origin_(cloud::Centroid(c)), points_(pcl::make_shared<pcl::PointCloud<pcl::PointXYZ>>()) {
-    points_->resize(c.size());
-    for (std::size_t i = 0; i < c.size(); ++i) (*points_)[i] = ToPcl(c.xyz[i] - origin_);
-    tree_.setInputCloud(points_);
+  explicit CentredKdTree(const cloud::PointCloud& c) : origin_(cloud::Centroid(c)) {
+    points_.points.resize(c.size());
+    for (std::size_t i = 0; i < c.size(); ++i) {
+      const Eigen::Vector3d d = c.xyz[i] - origin_;
+      points_.points[i] = {static_cast<float>(d.x()), static_cast<float>(d.y()),
+                           static_cast<float>(d.z())};
+    }
+    index_ = std::make_unique<Index>(3, points_, nanoflann::KDTreeSingleIndexAdaptorParams(12));
   }
+  // The index refers to points_: the tree stays where it was built.
+  CentredKdTree(const CentredKdTree&) = delete;
+  CentredKdTree& operator=(const CentredKdTree&) = delete;
   /// The origin subtracted from every point.
   const Eigen::Vector3d& origin() const { return origin_; }
   /// Nearest point to a query already in the centred frame; false for an empty tree.
   bool NearestCentred(const Eigen::Vector3d& q, std::size_t* index, float* squared) const {
-    if (tree_.nearestKSearch(ToPcl(q), 1, index_, sq_) < 1) return false;
-    *index = static_cast<std::size_t>(index_[0]);
-    *squared = sq_[0];
+    if (points_.points.empty()) return false;
+    const float query[3] = {static_cast<float>(q.x()), static_cast<float>(q.y()),
+                            static_cast<float>(q.z())};
+    uint32_t i = 0;
+    if (index_->knnSearch(query, 1, &i, squared) < 1) return false;
+    *index = i;
     return true;
+  }
+  /// The k nearest points to a centred query, nearest first; fewer for a small tree.
+  std::size_t KNearestCentred(const Eigen::Vector3d& q, std::size_t k, std::vector<uint32_t>* index,
+                              std::vector<float>* squared) const {
+    index->resize(k);
+    squared->resize(k);
+    if (points_.points.empty() || k == 0) return 0;
+    const float query[3] = {static_cast<float>(q.x()), static_cast<float>(q.y()),
+                            static_cast<float>(q.z())};
+    const std::size_t n = index_->knnSearch(query, k, index->data(), squared->data());
+    index->resize(n);
+    squared->resize(n);
+    return n;
   }
   /// Point i in the centred frame.
   Eigen::Vector3d Centred(std::size_t i) const {
-    const auto& p = (*points_)[i];
-    return Eigen::Vector3d(p.x, p.y, p.z);
+    const auto& p = points_.points[i];
+    return Eigen::Vector3d(p[0], p[1], p[2]);
   }
+  std::size_t size() const { return points_.points.size(); }
 
  private:
-  static pcl::PointXYZ ToPcl(const Eigen::Vector3d& d) {
-    return pcl::PointXYZ(static_cast<float>(d.x()), static_cast<float>(d.y()),
-                         static_cast<float>(d.z()));
-  }
+  // nanoflann's dataset interface over the centred float copy.
+  struct Points {
+    std::vector<std::array<float, 3>> points;
+    std::size_t kdtree_get_point_count() const { return points.size(); }
+    float kdtree_get_pt(std::size_t i, std::size_t dim) const { return points[i][dim]; }
+    template <class Box>
+    bool kdtree_get_bbox(Box&) const {
+      return false;
+    }
+  };
+  using Index = nanoflann::KDTreeSingleIndexAdaptor<nanoflann::L2_Simple_Adaptor<float, Points>,
+                                                    Points, 3, uint32_t>;
   Eigen::Vector3d origin_;
-  pcl::PointCloud<pcl::PointXYZ>::Ptr points_;
-  pcl::KdTreeFLANN<pcl::PointXYZ> tree_;
-  mutable pcl::Indices index_ = pcl::Indices(1);
-  mutable std::vector<float> sq_ = std::vector<float>(1);
+  Points points_;
+  std::unique_ptr<Index> index_;
 };
 
 }  // namespace lprnet::detail

@@ -4,6 +4,7 @@
 #include <Eigen/SVD>
 #include <algorithm>
 #include <chrono>
+#include <memory>
 #include <stdexcept>
 
 #include "lprnet/cloud/transform.h"
@@ -34,6 +35,50 @@ std::size_t RemoveGround(cloud::PointCloud& c, const preprocess::CsfSettings& s)
 Eigen::Matrix4d ToUnits(const Eigen::Matrix4d& t, const preprocess::UnitScale& u) {
   const Eigen::Vector4d s(u.horizontal, u.horizontal, u.vertical, 1.0);
   return s.cwiseInverse().asDiagonal() * t * s.asDiagonal();
+}
+
+// The start the chain refines, verified after refinement rather than by the correlation alone:
+// the delivered pose, each yaw peak and, when the correlation is weak, yaws of +-10..30 deg
+// about the delivered pose, each refined by a quick ICP on the 1 m voxels. The refined pose
+// that puts most of the source within 0.5 m of the target wins (the delivered pose on ties):
+// on 60 heterogeneous pairs this took the loose success from 93 % to 100 % (docs/BENCHMARKS.md).
+struct VerifiedStart {
+  Eigen::Matrix4d transform = Eigen::Matrix4d::Identity();
+  std::size_t candidate = 0;  // 0: the delivered pose
+};
+
+template <class Check>
+VerifiedStart VerifyStarts(const cloud::PointCloud& sd, const cloud::PointCloud& td,
+                           const solve::CoarseResult& c, const RegisterSettings& s,
+                           const Check& check) {
+  std::vector<Eigen::Matrix4d> starts = {Eigen::Matrix4d::Identity()};
+  for (const auto& k : c.candidates) starts.push_back(k.transform);
+  if (c.score < s.coarse_confident) {
+    const Eigen::Vector3d centre = cloud::Centroid(sd);
+    for (double yaw : {-30.0, -20.0, -10.0, 10.0, 20.0, 30.0}) {
+      starts.push_back(cloud::RigidAboutPivot(Eigen::Vector3d::UnitZ(), yaw * M_PI / 180, centre,
+                                              Eigen::Vector3d::Zero()));
+    }
+  }
+  solve::IcpSettings quick = s.icp;
+  quick.max_distance_m = {8.0, 4.0, 2.0, 1.0};
+  quick.max_points = 5000;
+  quick.patience = 3;  // a ranking, not the final pose: stop once it stops improving
+  quick.cancel = s.cancel;
+  const solve::IcpTarget prepared(td);
+  VerifiedStart best;
+  double best_share = -1;
+  for (std::size_t k = 0; k < starts.size(); ++k) {
+    check();
+    const Eigen::Matrix4d refined = solve::RefineIcp(sd, prepared, starts[k], quick).transform;
+    const double share = solve::ShareWithin(sd, prepared, refined, 0.5);
+    if (share > best_share + 1e-9) {
+      best_share = share;
+      best.transform = refined;
+      best.candidate = k;
+    }
+  }
+  return best;
 }
 
 }  // namespace
@@ -130,25 +175,33 @@ RegisterResult Register(const cloud::PointCloud& source_in, const cloud::PointCl
     t = Clock::now();
     const cloud::PointCloud sd = preprocess::VoxelDownsample(source, 1.0);
     const cloud::PointCloud td = preprocess::VoxelDownsample(target, 1.0);
-    const solve::CoarseResult c = solve::CoarseAlign(sd, td, s.coarse_settings);
+    solve::CoarseSettings cs = s.coarse_settings;
+    cs.cancel = s.cancel;
+    const solve::CoarseResult c = solve::CoarseAlign(sd, td, cs);
+    check();
     r.coarse_score = c.score;
-    bool use = s.coarse == "height";
-    if (!use) {
-      // Kept only when it clearly improves on the delivered pose: near-aligned pairs stay
-      // with the identity (the 2 m raster search is coarser than what ICP starts from).
+    if (s.coarse == "height") {
+      coarse = c.transform;
+      r.coarse_applied = true;
+    } else if (!s.coarse_verify) {
+      // The best peak, kept only when it clearly improves on the delivered pose.
       cloud::PointCloud moved = sd;
       cloud::TransformInPlace(moved, c.transform);
       const double before = eval::NearestNeighbourRmse(sd, td, 1.0).inlier_fraction;
       const double after = eval::NearestNeighbourRmse(moved, td, 1.0).inlier_fraction;
-      use = after > before + 0.1;
+      r.coarse_applied = after > before + 0.1;
+      if (r.coarse_applied) coarse = c.transform;
+    } else {
+      r.stage_ms.emplace_back("coarse", MsSince(t));
+      t = Clock::now();
+      const VerifiedStart v = VerifyStarts(sd, td, c, s, check);
+      coarse = v.transform;
+      r.coarse_applied = v.candidate > 0;
     }
-    if (use) {
-      coarse = c.transform;
-      cloud::TransformInPlace(source, coarse);
-      r.coarse_applied = true;
-    }
+    cloud::TransformInPlace(source, coarse);
     r.transform_coarse = ToUnits(coarse, unify.target_units);
-    r.stage_ms.emplace_back("coarse", MsSince(t));
+    r.stage_ms.emplace_back(s.coarse_verify && s.coarse == "auto" ? "verify" : "coarse",
+                            MsSince(t));
   }
   check();
   if (s.crop_to_overlap) {
@@ -168,7 +221,9 @@ RegisterResult Register(const cloud::PointCloud& source_in, const cloud::PointCl
   if (s.remove_ground) {
     t = Clock::now();
     cloud::PointCloud source_ng = source, target_ng = target;
-    const std::size_t gs = RemoveGround(source_ng, s.csf), gt = RemoveGround(target_ng, s.csf);
+    const std::size_t gs = RemoveGround(source_ng, s.csf);
+    check();
+    const std::size_t gt = RemoveGround(target_ng, s.csf);
     // Mostly-ground areas (fields, car parks) leave too little to solve on: keep the ground
     // there rather than fail, and say so.
     const std::size_t enough = 4 * model.Grouping().groups;
@@ -263,14 +318,19 @@ RegisterResult Register(const cloud::PointCloud& source_in, const cloud::PointCl
   // Only the global baseline is refined further; the others are refinements themselves.
   if (s.refine && (lprnet || s.method == "fpfh-ransac")) {
     t = Clock::now();
-    solve::IcpResult icp = solve::RefineIcp(source, target, metric, s.icp);
+    solve::IcpSettings icp_settings = s.icp;
+    icp_settings.cancel = s.cancel;
+    solve::IcpResult icp = solve::RefineIcp(source, target, metric, icp_settings);
+    // The whole target is searched by the fine gates and every height-shift round: prepared once.
+    std::unique_ptr<solve::IcpTarget> whole;
+    if (all || s.height_shift) whole = std::make_unique<solve::IcpTarget>(all ? target_all : target);
     if (all) {
       // Then the fine gates again with the ground: structure found the pose, shared terrain
       // pins its height and tilt (ICP on ground from the start slides along flat terrain).
-      solve::IcpSettings fine = s.icp;
+      solve::IcpSettings fine = icp_settings;
       fine.max_distance_m = {1.0, 0.5, 0.3};
       const int before = icp.iterations;
-      icp = solve::RefineIcp(source_all, target_all, icp.transform, fine);
+      icp = solve::RefineIcp(source_all, *whole, icp.transform, fine);
       icp.iterations += before;
     }
     for (int round = 0; s.height_shift && round < s.height_shift_rounds; ++round) {
@@ -283,13 +343,14 @@ RegisterResult Register(const cloud::PointCloud& source_in, const cloud::PointCl
       Eigen::Matrix4d moved_start = icp.transform;
       moved_start(0, 3) += d.x();
       moved_start(1, 3) += d.y();
-      solve::IcpSettings fine = s.icp;
+      solve::IcpSettings fine = icp_settings;
       fine.max_distance_m = {0.5, 0.3};
       const int before = icp.iterations;
-      icp = solve::RefineIcp(hs, ht, moved_start, fine);
+      icp = solve::RefineIcp(hs, *whole, moved_start, fine);
       icp.iterations += before;
       r.height_shift_m += d.norm();
     }
+    check();
     metric = icp.transform;
     r.iterations += icp.iterations;
     moved = source;

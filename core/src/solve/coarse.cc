@@ -220,6 +220,7 @@ CoarseResult CoarseAlign(const cloud::PointCloud& source, const cloud::PointClou
   std::vector<Eigen::Vector3d> rotated(src.size());
   for (double yaw = -s.yaw_range_deg; yaw <= s.yaw_range_deg - 1e-9 || yaw == -s.yaw_range_deg;
        yaw += s.yaw_step_deg) {
+    if (s.cancel && s.cancel->load() && !all.empty()) break;
     const double a = yaw * kPi / 180;
     const Eigen::Matrix3d rz = Eigen::AngleAxisd(a, Eigen::Vector3d::UnitZ()).toRotationMatrix();
     for (std::size_t i = 0; i < src.size(); ++i) rotated[i] = rz * src[i];
@@ -254,16 +255,16 @@ CoarseResult CoarseAlign(const cloud::PointCloud& source, const cloud::PointClou
     d = std::min(d, 360 - d);
     if (d >= 20) r.runner_up = std::max(r.runner_up, c.score);
   }
-  const Eigen::Matrix3d rz =
-      Eigen::AngleAxisd(best->yaw * kPi / 180, Eigen::Vector3d::UnitZ()).toRotationMatrix();
-  const Eigen::Matrix3d rot = rz * level;
-  // Height: the median raw-height difference over the cells both rasters cover.
-  std::vector<Eigen::Vector3d> moved(src.size());
-  for (std::size_t i = 0; i < src.size(); ++i)
-    moved[i] = rz * src[i] + Eigen::Vector3d(best->shift.x(), best->shift.y(), 0);
-  std::vector<double> dz;
-  {
-    Grid gm = Rasterize(moved, s.cell_m);
+  // A candidate's full transform: its yaw and shift, then the median raw-height difference over
+  // the cells both rasters cover.
+  const auto full_transform = [&](const Candidate& c) {
+    const Eigen::Matrix3d rz =
+        Eigen::AngleAxisd(c.yaw * kPi / 180, Eigen::Vector3d::UnitZ()).toRotationMatrix();
+    std::vector<Eigen::Vector3d> moved(src.size());
+    for (std::size_t i = 0; i < src.size(); ++i)
+      moved[i] = rz * src[i] + Eigen::Vector3d(c.shift.x(), c.shift.y(), 0);
+    std::vector<double> dz;
+    const Grid gm = Rasterize(moved, s.cell_m);
     for (int j = 0; j < gm.h; ++j) {
       for (int i = 0; i < gm.w; ++i) {
         const double zs = gm.z[static_cast<std::size_t>(j) * gm.w + i];
@@ -276,16 +277,36 @@ CoarseResult CoarseAlign(const cloud::PointCloud& source, const cloud::PointClou
         if (!std::isnan(zt)) dz.push_back(zt - zs);
       }
     }
+    double shift_z = 0;
+    if (!dz.empty()) {
+      std::nth_element(dz.begin(), dz.begin() + dz.size() / 2, dz.end());
+      shift_z = dz[dz.size() / 2];
+    }
+    // x_t = ct + rot (x_s - cs) + shift.
+    const Eigen::Matrix3d rot = rz * level;
+    Eigen::Matrix4d t = Eigen::Matrix4d::Identity();
+    t.topLeftCorner<3, 3>() = rot;
+    t.topRightCorner<3, 1>() = ct + Eigen::Vector3d(c.shift.x(), c.shift.y(), shift_z) - rot * cs;
+    return t;
+  };
+  r.transform = full_transform(*best);
+  // Local maxima over the (circular) yaw sweep, best first.
+  std::vector<std::size_t> peaks;
+  for (std::size_t i = 0; i < all.size(); ++i) {
+    const double prev = all[(i + all.size() - 1) % all.size()].score;
+    const double next = all[(i + 1) % all.size()].score;
+    if (all.size() < 3 || (all[i].score >= prev && all[i].score >= next)) peaks.push_back(i);
   }
-  double shift_z = 0;
-  if (!dz.empty()) {
-    std::nth_element(dz.begin(), dz.begin() + dz.size() / 2, dz.end());
-    shift_z = dz[dz.size() / 2];
+  std::sort(peaks.begin(), peaks.end(),
+            [&](std::size_t a, std::size_t b) { return all[a].score > all[b].score; });
+  for (std::size_t i : peaks) {
+    if (static_cast<int>(r.candidates.size()) >= s.candidates) break;
+    CoarseCandidate c;
+    c.yaw_deg = all[i].yaw;
+    c.score = all[i].score;
+    c.transform = &all[i] == &*best ? r.transform : full_transform(all[i]);
+    r.candidates.push_back(c);
   }
-  // x_t = ct + rot (x_s - cs) + shift.
-  const Eigen::Vector3d shift(best->shift.x(), best->shift.y(), shift_z);
-  r.transform.topLeftCorner<3, 3>() = rot;
-  r.transform.topRightCorner<3, 1>() = ct + shift - rot * cs;
   return r;
 }
 

@@ -1,20 +1,137 @@
 #include "lprnet/solve/icp.h"
 
+#include <Eigen/Cholesky>
+#include <Eigen/Eigenvalues>
 #include <Eigen/Geometry>
 #include <algorithm>
 #include <cmath>
+#include <limits>
 
 #include "../common/centred_kdtree.h"
 #include "lprnet/cloud/transform.h"
 
 namespace lprnet::solve {
+namespace {
+
+// Unit normal of the target's local plane at point i (centred frame), computed once per point
+// on demand; zero where the neighbourhood is a line or too small to say.
+class LazyNormals {
+ public:
+  LazyNormals(const detail::CentredKdTree& tree, std::size_t n, int k)
+      : tree_(tree), k_(k), normal_(n), done_(n, false) {}
+  LazyNormals(const LazyNormals&) = delete;
+  const Eigen::Vector3d& At(std::size_t i) {
+    if (done_[i]) return normal_[i];
+    done_[i] = true;
+    normal_[i].setZero();
+    const std::size_t n =
+        tree_.KNearestCentred(tree_.Centred(i), static_cast<std::size_t>(k_), &index_, &squared_);
+    if (n < 5) return normal_[i];
+    Eigen::Vector3d mean = Eigen::Vector3d::Zero();
+    for (std::size_t j = 0; j < n; ++j) mean += tree_.Centred(static_cast<std::size_t>(index_[j]));
+    mean /= static_cast<double>(n);
+    Eigen::Matrix3d cov = Eigen::Matrix3d::Zero();
+    for (std::size_t j = 0; j < n; ++j) {
+      const Eigen::Vector3d d = tree_.Centred(static_cast<std::size_t>(index_[j])) - mean;
+      cov += d * d.transpose();
+    }
+    const Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d> es(cov);
+    if (es.eigenvalues()(1) < 1e-6 * std::max(1e-12, es.eigenvalues()(2))) return normal_[i];
+    normal_[i] = es.eigenvectors().col(0);
+    return normal_[i];
+  }
+
+ private:
+  const detail::CentredKdTree& tree_;
+  int k_;
+  std::vector<Eigen::Vector3d> normal_;
+  std::vector<bool> done_;
+  std::vector<uint32_t> index_;
+  std::vector<float> squared_;
+};
+
+// Linearised point-to-plane step (small rotation w, translation d) about the current pose,
+// lightly damped so directions the planes do not constrain (flat ground) barely move.
+void PlaneStep(const std::vector<Eigen::Vector3d>& moved, const Eigen::Matrix3Xd& dst,
+               const std::vector<Eigen::Vector3d>& normals, Eigen::Matrix3d* rot,
+               Eigen::Vector3d* trans) {
+  Eigen::Matrix<double, 6, 6> h = Eigen::Matrix<double, 6, 6>::Zero();
+  Eigen::Matrix<double, 6, 1> g = Eigen::Matrix<double, 6, 1>::Zero();
+  for (std::size_t k = 0; k < moved.size(); ++k) {
+    const Eigen::Vector3d& n = normals[k];
+    Eigen::Matrix<double, 6, 1> j;
+    j.head<3>() = moved[k].cross(n);
+    j.tail<3>() = n;
+    const double r = n.dot(moved[k] - dst.col(static_cast<Eigen::Index>(k)));
+    h += j * j.transpose();
+    g += j * r;
+  }
+  h.diagonal().array() += 1e-6 * h.trace() + 1e-9;
+  const Eigen::Matrix<double, 6, 1> x = h.ldlt().solve(-g);
+  const Eigen::Vector3d w = x.head<3>();
+  const Eigen::Matrix3d dr =
+      w.norm() > 0 ? Eigen::AngleAxisd(w.norm(), w.normalized()).toRotationMatrix()
+                   : Eigen::Matrix3d::Identity();
+  *rot = dr * *rot;
+  *trans = dr * *trans + x.tail<3>();
+}
+
+}  // namespace
+
+struct IcpTarget::Impl {
+  Impl(const cloud::PointCloud& target, int k) : tree(target), normals(tree, target.size(), k) {}
+  detail::CentredKdTree tree;
+  LazyNormals normals;
+  std::size_t size = 0;
+};
+
+IcpTarget::IcpTarget(const cloud::PointCloud& target, int normal_neighbours)
+    : impl_(std::make_unique<Impl>(target, normal_neighbours)) {
+  impl_->size = target.size();
+}
+
+IcpTarget::~IcpTarget() = default;
+
+std::size_t IcpTarget::size() const { return impl_->size; }
+
+struct IcpAccess {
+  static IcpTarget::Impl& Of(const IcpTarget& t) { return *t.impl_; }
+};
+
+double ShareWithin(const cloud::PointCloud& source, const IcpTarget& target,
+                   const Eigen::Matrix4d& transform, double distance, std::size_t max_points) {
+  if (source.empty() || target.size() == 0) return 0;
+  const detail::CentredKdTree& tree = IcpAccess::Of(target).tree;
+  const std::size_t stride = std::max<std::size_t>(1, source.size() / std::max<std::size_t>(1, max_points));
+  const Eigen::Matrix3d rot = transform.topLeftCorner<3, 3>();
+  const Eigen::Vector3d trans = transform.topRightCorner<3, 1>() - tree.origin();
+  std::size_t near = 0, total = 0;
+  for (std::size_t i = 0; i < source.size(); i += stride, ++total) {
+    std::size_t index;
+    float squared;
+    near += tree.NearestCentred(rot * source.xyz[i] + trans, &index, &squared) &&
+            squared <= distance * distance;
+  }
+  return static_cast<double>(near) / static_cast<double>(total);
+}
 
 IcpResult RefineIcp(const cloud::PointCloud& source, const cloud::PointCloud& target,
                     const Eigen::Matrix4d& initial, const IcpSettings& s) {
+  if (source.empty() || target.size() < 3) {
+    IcpResult r;
+    r.transform = initial;
+    return r;
+  }
+  return RefineIcp(source, IcpTarget(target), initial, s);
+}
+
+IcpResult RefineIcp(const cloud::PointCloud& source, const IcpTarget& prepared,
+                    const Eigen::Matrix4d& initial, const IcpSettings& s) {
   IcpResult r;
   r.transform = initial;
-  if (source.empty() || target.size() < 3) return r;
-  const detail::CentredKdTree tree(target);
+  if (source.empty() || prepared.size() < 3) return r;
+  const detail::CentredKdTree& tree = IcpAccess::Of(prepared).tree;
+  LazyNormals& normals = IcpAccess::Of(prepared).normals;
   const Eigen::Vector3d origin = tree.origin();
   const std::size_t stride =
       std::max<std::size_t>(1, source.size() / std::max<std::size_t>(1, s.max_points));
@@ -25,21 +142,33 @@ IcpResult RefineIcp(const cloud::PointCloud& source, const cloud::PointCloud& ta
   Eigen::Vector3d trans = rot * origin + initial.topRightCorner<3, 1>() - origin;
   std::vector<std::pair<double, std::size_t>> pairs;
   std::vector<std::size_t> match(src.size());
+  std::vector<Eigen::Vector3d> plane_src, plane_n;
   for (double gate : s.max_distance_m) {
+    double best_rms = std::numeric_limits<double>::infinity();
+    int stalled = 0;
     for (int it = 0; it < s.iterations_per_stage; ++it) {
+      if (s.cancel && s.cancel->load()) break;
+      // Pairs keyed by what is minimised: the distance to the matched point or to its plane.
       pairs.clear();
       for (std::size_t i = 0; i < src.size(); ++i) {
         std::size_t index;
         float squared;
-        if (!tree.NearestCentred(rot * src[i] + trans, &index, &squared)) continue;
-        const double d = std::sqrt(static_cast<double>(squared));
+        const Eigen::Vector3d q = rot * src[i] + trans;
+        if (!tree.NearestCentred(q, &index, &squared)) continue;
+        double d = std::sqrt(static_cast<double>(squared));
         if (d > gate) continue;
+        if (s.point_to_plane) {
+          const Eigen::Vector3d& n = normals.At(index);
+          if (n.squaredNorm() == 0) continue;
+          d = std::fabs(n.dot(q - tree.Centred(index)));
+        }
         match[i] = index;
         pairs.emplace_back(d, i);
       }
-      if (pairs.size() < 3) break;
-      // Trimmed: the closest share of the pairs only, so non-overlapping parts do not pull.
-      const auto keep = std::max<std::size_t>(3, static_cast<std::size_t>(s.trim * pairs.size()));
+      if (pairs.size() < 6) break;
+      // Trimmed: the closest share of the pairs only, so non-overlapping parts (and, for
+      // planes, canopy whose local "planes" are noise) do not pull.
+      const auto keep = std::max<std::size_t>(6, static_cast<std::size_t>(s.trim * pairs.size()));
       std::nth_element(pairs.begin(), pairs.begin() + static_cast<std::ptrdiff_t>(keep - 1),
                        pairs.end());
       pairs.resize(keep);
@@ -50,9 +179,22 @@ IcpResult RefineIcp(const cloud::PointCloud& source, const cloud::PointCloud& ta
         b.col(static_cast<Eigen::Index>(k)) = tree.Centred(match[pairs[k].second]);
         sum_sq += pairs[k].first * pairs[k].first;
       }
-      const Eigen::Matrix4d u = Eigen::umeyama(a, b, false);
-      const Eigen::Matrix3d new_rot = u.topLeftCorner<3, 3>();
-      const Eigen::Vector3d new_trans = u.topRightCorner<3, 1>();
+      Eigen::Matrix3d new_rot = rot;
+      Eigen::Vector3d new_trans = trans;
+      if (s.point_to_plane) {
+        plane_src.resize(keep);
+        plane_n.resize(keep);
+        for (std::size_t k = 0; k < keep; ++k) {
+          const std::size_t i = pairs[k].second;
+          plane_src[k] = rot * src[i] + trans;
+          plane_n[k] = normals.At(match[i]);
+        }
+        PlaneStep(plane_src, b, plane_n, &new_rot, &new_trans);
+      } else {
+        const Eigen::Matrix4d u = Eigen::umeyama(a, b, false);
+        new_rot = u.topLeftCorner<3, 3>();
+        new_trans = u.topRightCorner<3, 1>();
+      }
       // Largest displacement of the sample caused by this update.
       double moved = 0;
       for (const Eigen::Vector3d& p :
@@ -65,6 +207,14 @@ IcpResult RefineIcp(const cloud::PointCloud& source, const cloud::PointCloud& ta
       r.rmse_m = std::sqrt(sum_sq / keep);
       r.pairs = keep;
       if (moved < s.min_update_m) break;
+      // Noisy data can leave the pose wandering in a flat basin: stop once the trimmed
+      // residual has not improved for a few iterations.
+      if (r.rmse_m < best_rms * (1 - s.min_gain)) {
+        best_rms = r.rmse_m;
+        stalled = 0;
+      } else if (s.patience > 0 && ++stalled >= s.patience) {
+        break;
+      }
     }
   }
   Eigen::Matrix4d t = Eigen::Matrix4d::Identity();

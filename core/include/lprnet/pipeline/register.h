@@ -50,11 +50,19 @@ struct RegisterSettings {
   /// After ICP on the non-ground points, repeat its fine gates with the ground: heterogeneous
   /// pairs 33 % -> 72 % strict (docs/BENCHMARKS.md).
   bool refine_with_ground = true;
-  /// After ICP, a horizontal shift from 0.25 m height rasters, then the fine ICP gates again:
-  /// ICP alone stops 0.4-0.9 m off on flat tiles (paper pairs 77 % -> 92 % strict).
-  bool height_shift = true;
+  /// After ICP, a horizontal shift from 0.25 m height rasters, then the fine ICP gates again.
+  /// It rescued point-to-point ICP stuck a scan line off; with point-to-plane ICP it costs
+  /// (hetero 97 % -> 95 % strict, docs/BENCHMARKS.md), so it is off by default.
+  bool height_shift = false;
   double height_reach_m = 2.5;  ///< Shifts searched: +-this.
   int height_shift_rounds = 3;  ///< Shift + ICP repeated while a shift is found.
+  /// Coarse candidates (and the delivered pose) are each refined by a quick ICP and the one
+  /// that explains most of the source wins; off: the best correlation peak, kept when it
+  /// raises the share within 1 m by 0.1.
+  bool coarse_verify = true;
+  /// Below this correlation score the coarse stage also tries yaws of +-10..30 deg about the
+  /// delivered pose (flat or wooded tiles correlate weakly).
+  double coarse_confident = 0.5;
   solve::IcpSettings icp;
   /// Checked between stages and tiles; when it becomes true, Register throws Cancelled.
   const std::atomic<bool>* cancel = nullptr;
@@ -90,8 +98,10 @@ struct RegisterResult {
   double rmse_unrefined = 0;  ///< Of the tile consensus (transform_learned).
   bool reprojected = false;
   std::string method = "lprnet";  ///< What solved it.
-  bool coarse_applied = false;    ///< The coarse stage moved the source first.
-  Eigen::Matrix4d transform_coarse = Eigen::Matrix4d::Identity();  ///< Its transform.
+  /// A coarse candidate (not the delivered pose) won the verification and moved the source.
+  bool coarse_applied = false;
+  /// The coarse stage's transform: the verified start after its quick ICP.
+  Eigen::Matrix4d transform_coarse = Eigen::Matrix4d::Identity();
   double coarse_score = 0;                                         ///< Its correlation (0..1).
   double height_shift_m = 0;  ///< Shift the height-raster step moved ICP's result by.
   /// The learned consensus was used (a majority of tiles agreed and it lowered the NN-RMSE of

@@ -4,6 +4,9 @@
 // the median raster difference. Reaches hundreds of metres and any yaw; ICP refines after.
 #pragma once
 
+#include <atomic>
+#include <vector>
+
 #include <Eigen/Core>
 
 #include "lprnet/cloud/point_cloud.h"
@@ -18,6 +21,16 @@ struct CoarseSettings {
   double window_m = 24.0;  ///< Local-minimum window: heights above it cancel terrain and
                            ///< vertical offsets, leaving buildings and trees.
   bool level = true;       ///< Align the dominant normals first (tilted sources).
+  int candidates = 6;      ///< Yaw peaks returned (best first), for a caller to verify.
+  /// When it becomes true the yaw sweep stops early (the caller then abandons the result).
+  const std::atomic<bool>* cancel = nullptr;
+};
+
+/// One local maximum of the correlation over yaw, with its shift and height.
+struct CoarseCandidate {
+  Eigen::Matrix4d transform = Eigen::Matrix4d::Identity();  ///< Source -> target.
+  double yaw_deg = 0;
+  double score = 0;
 };
 
 /// Outcome of the coarse search.
@@ -27,6 +40,7 @@ struct CoarseResult {
   double tilt_deg = 0;                                      ///< Levelling rotation applied first.
   double score = 0;      ///< Normalised correlation of the best match (0..1).
   double runner_up = 0;  ///< Best score at least 20 deg of yaw away (ambiguity).
+  std::vector<CoarseCandidate> candidates;  ///< Yaw peaks, best first (the first is `transform`).
 };
 
 /// Both clouds in metres, any magnitude (centred inside); needs a few thousand points each.

@@ -1,7 +1,11 @@
-// Trimmed point-to-point ICP, used as the refinement after the learned solve: on heterogeneous
-// pairs point-to-point keeps a correct pose far better than point-to-plane (DESIGN.md).
+// Trimmed ICP, point-to-plane by default, used as the refinement after the coarse or learned
+// stage. Point-to-point locks onto the scan lattice when the source was sampled like the target
+// (one scan-line spacing off); distances to the target's local planes have no such minima
+// (docs/BENCHMARKS.md: hetero pairs 77 % -> 97 % strict with the change).
 #pragma once
 
+#include <atomic>
+#include <memory>
 #include <vector>
 
 #include <Eigen/Core>
@@ -15,8 +19,15 @@ struct IcpSettings {
   std::vector<double> max_distance_m = {8.0, 4.0, 2.0, 1.0, 0.5, 0.3};  ///< Gates, coarse to fine.
   int iterations_per_stage = 20;
   double trim = 0.9;               ///< Keep this share of the closest pairs (partial overlap).
-  double min_update_m = 2e-3;      ///< Stop a stage when points move less than this.
+  double min_update_m = 2e-3;      ///< Stop a stage when points move less than this,
+  int patience = 0;                ///< or (when > 0) when the trimmed residual has not fallen
+  double min_gain = 0.01;          ///< by this share for `patience` iterations.
   std::size_t max_points = 20000;  ///< Source points used (evenly strided).
+  /// Minimise distances to the target's local planes (PCA of `normal_neighbours` points)
+  /// instead of to its points: no false minima one scan-line spacing away on regular scans.
+  bool point_to_plane = true;
+  /// When it becomes true ICP stops after the current iteration (the caller abandons it).
+  const std::atomic<bool>* cancel = nullptr;
 };
 
 /// Outcome of ICP.
@@ -27,7 +38,32 @@ struct IcpResult {
   std::size_t pairs = 0;
 };
 
+/// A target prepared once for several ICP runs: its centred k-d tree and its local-plane
+/// normals (PCA of `normal_neighbours` points, computed on first use). One thread at a time.
+class IcpTarget {
+ public:
+  explicit IcpTarget(const cloud::PointCloud& target, int normal_neighbours = 12);
+  ~IcpTarget();
+  IcpTarget(const IcpTarget&) = delete;
+  IcpTarget& operator=(const IcpTarget&) = delete;
+  std::size_t size() const;
+
+ private:
+  friend struct IcpAccess;
+  struct Impl;
+  std::unique_ptr<Impl> impl_;
+};
+
+/// Share of the source (evenly strided, at most max_points) within `distance` of the target
+/// once moved by `transform`: how much of it a pose explains.
+double ShareWithin(const cloud::PointCloud& source, const IcpTarget& target,
+                   const Eigen::Matrix4d& transform, double distance,
+                   std::size_t max_points = 20000);
+
 /// Refines `initial` (source -> target); both clouds in metres, any magnitude (centred inside).
+IcpResult RefineIcp(const cloud::PointCloud& source, const IcpTarget& target,
+                    const Eigen::Matrix4d& initial, const IcpSettings& settings = {});
+/// The same against a cloud prepared for this one run.
 IcpResult RefineIcp(const cloud::PointCloud& source, const cloud::PointCloud& target,
                     const Eigen::Matrix4d& initial, const IcpSettings& settings = {});
 
