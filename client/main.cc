@@ -112,10 +112,13 @@ int main(int argc, char** argv) {
   reg->add_flag("--no-refine", no_refine, "Report the learned solve without refinement");
   reg->add_flag("--no-learned", no_learned, "Skip the learned solve (the default)");
   bool learned = false, no_ground_refine = false;
-  std::string coarse, method;
+  std::string coarse, method, icp_metric;
+  bool height_shift = false;
   reg->add_flag("--learned", learned, "Add the paper's learned solve before ICP");
   reg->add_flag("--no-refine-with-ground", no_ground_refine, "ICP on non-ground points only");
   reg->add_option("--coarse", coarse, "auto | height | off");
+  reg->add_option("--icp-metric", icp_metric, "plane | point (ICP distances)");
+  reg->add_flag("--height-shift", height_shift, "Height-raster shift after ICP");
   reg->add_option("--method", method,
                   "lprnet | icp | icp-plane | gicp | ndt | fpfh-ransac | robust-icp");
   reg->add_flag("--keep-ground", keep_ground, "Do not remove ground before solving");
@@ -133,6 +136,8 @@ int main(int argc, char** argv) {
     if (no_ground_refine) ro.settings.set_refine_with_ground(false);
     ro.settings.set_coarse(coarse);
     ro.settings.set_method(method);
+    ro.settings.set_icp_metric(icp_metric);
+    if (height_shift) ro.settings.set_height_shift(true);
     if (keep_ground) ro.settings.set_remove_ground(false);
     ro.settings.set_force_crs(force_crs);
     ro.model = model;

@@ -15,6 +15,12 @@ pipeline::RegisterSettings ToCore(const v1::RegisterSettings& p) {
   if (p.has_refine_with_ground()) s.refine_with_ground = p.refine_with_ground();
   if (!p.coarse().empty()) s.coarse = p.coarse();
   if (!p.method().empty()) s.method = p.method();
+  if (!p.icp_metric().empty()) {
+    if (p.icp_metric() != "plane" && p.icp_metric() != "point")
+      throw std::invalid_argument("icp_metric must be plane or point, not '" + p.icp_metric() + "'");
+    s.icp.point_to_plane = p.icp_metric() == "plane";
+  }
+  if (p.has_height_shift()) s.height_shift = p.height_shift();
   if (p.has_remove_ground()) s.remove_ground = p.remove_ground();
   if (p.tile_size_m() < 0 || !std::isfinite(p.tile_size_m()))
     throw std::invalid_argument("tile_size_m must be positive");

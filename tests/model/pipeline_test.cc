@@ -181,3 +181,38 @@ TEST(Coarse, HeightShiftFindsAHorizontalOffsetAndLeavesAMatchAlone) {
 
 }  // namespace
 }  // namespace lprnet::pipeline
+
+#include "lprnet/io/formats.h"
+#include "lprnet/pipeline/bench.h"
+#include "lprnet/preprocess/filters.h"
+#include "lprnet/preprocess/unify.h"
+#include "lprnet/sim/pairs.h"
+#include "test_util.h"
+
+namespace lprnet::pipeline {
+namespace {
+
+// Heterogeneous pair 28 of the benchmark (a tile of the real cross-source LiDAR, 11 deg of
+// tilt): the height rasters' best correlation peak is 70 deg off; the verification by a quick
+// ICP from every peak and the delivered pose finds the right start.
+TEST(Coarse, VerificationOverrulesAWrongCorrelationPeakOnRealData) {
+  cloud::PointCloud lidar = io::ReadCloud(lprnet::testing::DataFile("cross_source/pc.las"));
+  preprocess::ToMetres(lidar);
+  lidar.crs = cloud::Crs{};
+  const sim::SimulatedPair p = sim::SimulateHetero(BenchTile(lidar, 128, 3000), 1028);
+  const solve::CoarseResult peak = solve::CoarseAlign(preprocess::VoxelDownsample(p.source, 1.0),
+                                                      preprocess::VoxelDownsample(p.target, 1.0));
+  EXPECT_GT(eval::RotationErrorDeg(peak.transform, p.gt), 30.0);
+  const model::Model m = model::Model::Load(LPRNET_DEFAULT_MODEL);
+  const Eigen::Vector3d pivot = cloud::Centroid(p.source);
+  RegisterSettings s;
+  const RegisterResult verified = Register(p.source, p.target, m, s);
+  EXPECT_LT(eval::RotationErrorDeg(verified.transform, p.gt), 1.0);
+  EXPECT_LT(eval::TranslationErrorM(verified.transform, p.gt, pivot), 0.1);
+  s.coarse_verify = false;  // the best peak alone
+  const RegisterResult unverified = Register(p.source, p.target, m, s);
+  EXPECT_GT(eval::RotationErrorDeg(unverified.transform, p.gt), 30.0);
+}
+
+}  // namespace
+}  // namespace lprnet::pipeline

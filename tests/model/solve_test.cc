@@ -114,22 +114,36 @@ TEST(Iclk, StartingAtTheTruthStaysThere) {
 namespace lprnet::solve {
 namespace {
 
-class Baseline : public ::testing::TestWithParam<std::string> {};
+// A 40 m generated scene at UTM magnitude and a copy of it moved about a tilted axis.
+struct MovedScene {
+  cloud::PointCloud source, target;
+  Eigen::Matrix4d truth;  // source -> target
+};
 
-// Every comparison method recovers a small known motion of a generated scene at UTM magnitude.
-TEST_P(Baseline, RecoversASmallKnownMotion) {
+MovedScene MakeMovedScene(double degrees, const Eigen::Vector3d& shift) {
   sim::SceneSettings s;
   s.seed = 8;
   s.size_m = 40;
   s.make_photo = false;
-  const cloud::PointCloud target = sim::MakeScene(s).lidar;
-  cloud::PointCloud source = target;
-  const Eigen::Matrix4d motion = cloud::RigidAboutPivot(
-      Eigen::Vector3d(0.2, 0.1, 1).normalized(), 1.5 * 3.14159265358979 / 180,
-      cloud::Centroid(target), Eigen::Vector3d(0.6, -0.4, 0.2));
-  cloud::TransformInPlace(source, motion);
-  const BaselineResult r = RunBaseline(GetParam(), source, target, Eigen::Matrix4d::Identity());
-  const Eigen::Matrix4d truth = motion.inverse();
+  MovedScene m;
+  m.target = sim::MakeScene(s).lidar;
+  m.source = m.target;
+  const Eigen::Matrix4d motion =
+      cloud::RigidAboutPivot(Eigen::Vector3d(0.2, 0.1, 1).normalized(),
+                             degrees * 3.14159265358979 / 180, cloud::Centroid(m.target), shift);
+  cloud::TransformInPlace(m.source, motion);
+  m.truth = motion.inverse();
+  return m;
+}
+
+class Baseline : public ::testing::TestWithParam<std::string> {};
+
+// Every comparison method recovers a small known motion of a generated scene at UTM magnitude.
+TEST_P(Baseline, RecoversASmallKnownMotion) {
+  const MovedScene m = MakeMovedScene(1.5, Eigen::Vector3d(0.6, -0.4, 0.2));
+  const cloud::PointCloud& source = m.source;
+  const BaselineResult r = RunBaseline(GetParam(), source, m.target, Eigen::Matrix4d::Identity());
+  const Eigen::Matrix4d& truth = m.truth;
   // FPFH + RANSAC is a global initialiser on a 1.5 m grid (ICP follows it in the pipeline).
   const bool global = GetParam() == "fpfh-ransac";
   EXPECT_LT(eval::RotationErrorDeg(r.transform, truth), global ? 3.0 : 0.5) << GetParam();
@@ -215,21 +229,12 @@ TEST(Icp, PointToPlaneHasNoFalseMinimumOneScanLineAway) {
 }
 
 TEST(Icp, PointToPlaneRecoversAKnownMotionAtUtmCoordinates) {
-  sim::SceneSettings s;
-  s.seed = 8;
-  s.size_m = 40;
-  s.make_photo = false;
-  const cloud::PointCloud target = sim::MakeScene(s).lidar;
-  cloud::PointCloud source = target;
-  const Eigen::Matrix4d motion = cloud::RigidAboutPivot(
-      Eigen::Vector3d(0.2, 0.1, 1).normalized(), 3.0 * 3.14159265358979 / 180,
-      cloud::Centroid(target), Eigen::Vector3d(1.2, -0.8, 0.3));
-  cloud::TransformInPlace(source, motion);
+  const MovedScene m = MakeMovedScene(3.0, Eigen::Vector3d(1.2, -0.8, 0.3));
   IcpSettings settings;
   settings.point_to_plane = true;
-  const IcpResult r = RefineIcp(source, target, Eigen::Matrix4d::Identity(), settings);
-  EXPECT_LT(eval::RotationErrorDeg(r.transform, motion.inverse()), 0.05);
-  EXPECT_LT(eval::TranslationErrorM(r.transform, motion.inverse(), cloud::Centroid(source)), 0.02);
+  const IcpResult r = RefineIcp(m.source, m.target, Eigen::Matrix4d::Identity(), settings);
+  EXPECT_LT(eval::RotationErrorDeg(r.transform, m.truth), 0.05);
+  EXPECT_LT(eval::TranslationErrorM(r.transform, m.truth, cloud::Centroid(m.source)), 0.02);
 }
 
 }  // namespace

@@ -186,6 +186,11 @@ TEST(Service, EveryBadInputGetsInvalidArgumentWithItsReason) {
             {{HeaderMessage(no_crs, scene.lidar)}, ChunkMessages(no_crs, v1::ROLE_SOURCE), target}),
         "force_crs");
   }
+  {
+    auto metric = header;
+    metric.mutable_header()->mutable_settings()->set_icp_metric("manhattan");
+    expect(Concat({{metric}, source, target}), "icp_metric must be plane or point");
+  }
   expect(Concat({{header}, source}), "ended after 0 of the");  // target never sent
   expect(Concat({{header}, {header}}), "second header");
   {
