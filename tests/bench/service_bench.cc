@@ -74,17 +74,26 @@ int main(int argc, char** argv) {
     const sim::Scene scene = sim::MakeScene(s);
     const std::size_t points = scene.photo.size() + scene.lidar.size();
     const model::Model m = model::Model::Load(LPRNET_DEFAULT_MODEL);
-    auto t = Clock::now();
+    // Alternated three times, medians reported: on this shared 2-vCPU machine a single pair of
+    // runs differed by up to ±25 % in either order.
     const pipeline::RegisterSettings defaults;
-    pipeline::Register(scene.photo, scene.lidar, m, defaults);
-    const double local = Seconds(t);
     client::Client c(address);
-    t = Clock::now();
-    c.Register(scene.photo, scene.lidar);
-    const double remote = Seconds(t);
-    std::printf("| Register, %.0f m scene (%zu points): in process | %.2f s |\n", overhead_size,
-                points, local);
-    std::printf("| Register, same pair through the service | %.2f s (%+.1f %%) |\n", remote,
+    std::vector<double> locals, remotes;
+    for (int round = 0; round < 3; ++round) {
+      auto t = Clock::now();
+      c.Register(scene.photo, scene.lidar);
+      remotes.push_back(Seconds(t));
+      t = Clock::now();
+      pipeline::Register(scene.photo, scene.lidar, m, defaults);
+      locals.push_back(Seconds(t));
+    }
+    std::sort(locals.begin(), locals.end());
+    std::sort(remotes.begin(), remotes.end());
+    const double local = locals[1], remote = remotes[1];
+    std::printf("| Register, %.0f m scene (%zu points): in process, median of 3 | %.2f s |\n",
+                overhead_size, points, local);
+    std::printf("| Register, same pair through the service, median of 3 | %.2f s (%+.1f %%) |\n",
+                remote,
                 100 * (remote - local) / local);
   }
 

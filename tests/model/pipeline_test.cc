@@ -216,3 +216,29 @@ TEST(Coarse, VerificationOverrulesAWrongCorrelationPeakOnRealData) {
 
 }  // namespace
 }  // namespace lprnet::pipeline
+
+namespace lprnet::pipeline {
+namespace {
+
+// Heterogeneous pair 2 of the benchmark (a tile of the single-strip Haus29 LiDAR, scan lattice
+// 0.42 x 0.25 m): point-to-point ICP settles one scan line (0.25 m) off, point-to-plane does not.
+TEST(Pipeline, PointToPlaneIcpAvoidsTheScanLatticeOnRealData) {
+  cloud::PointCloud lidar =
+      io::ReadCloud(lprnet::testing::DataFile("lidar/Haus29_ID04_FWF_V13_amp.las"));
+  preprocess::ToMetres(lidar);
+  lidar.crs = cloud::Crs{};
+  const sim::SimulatedPair p = sim::SimulateHetero(BenchTile(lidar, 102, 3000), 1002);
+  const model::Model m = model::Model::Load(LPRNET_DEFAULT_MODEL);
+  const Eigen::Vector3d pivot = cloud::Centroid(p.source);
+  RegisterSettings s;
+  s.coarse_verify = false;  // the same start for both metrics: the best correlation peak
+  const RegisterResult plane = Register(p.source, p.target, m, s);
+  EXPECT_LT(eval::RotationErrorDeg(plane.transform, p.gt), 1.0);
+  EXPECT_LT(eval::TranslationErrorM(plane.transform, p.gt, pivot), 0.1);
+  s.icp.point_to_plane = false;
+  const RegisterResult point = Register(p.source, p.target, m, s);
+  EXPECT_GT(eval::TranslationErrorM(point.transform, p.gt, pivot), 0.2);
+}
+
+}  // namespace
+}  // namespace lprnet::pipeline
