@@ -17,7 +17,8 @@ pipeline::RegisterSettings ToCore(const v1::RegisterSettings& p) {
   if (!p.method().empty()) s.method = p.method();
   if (!p.icp_metric().empty()) {
     if (p.icp_metric() != "plane" && p.icp_metric() != "point")
-      throw std::invalid_argument("icp_metric must be plane or point, not '" + p.icp_metric() + "'");
+      throw std::invalid_argument("icp_metric must be plane or point, not '" + p.icp_metric() +
+                                  "'");
     s.icp.point_to_plane = p.icp_metric() == "plane";
   }
   if (p.has_height_shift()) s.height_shift = p.height_shift();

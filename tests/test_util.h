@@ -10,8 +10,17 @@
 #include <vector>
 
 #include <gtest/gtest.h>
+#include <Eigen/Core>
+
+#include "lprnet/cloud/point_cloud.h"
 
 namespace lprnet::testing {
+
+/// A registration case with its answer.
+struct KnownPair {
+  cloud::PointCloud source, target;
+  Eigen::Matrix4d truth = Eigen::Matrix4d::Identity();  ///< Maps source onto target.
+};
 
 /// The shared real-data folder; LPRNET_DATA_DIR in the environment overrides the build default.
 inline std::filesystem::path DataDir() {

@@ -160,21 +160,24 @@ int main(int argc, char** argv) {
                 Eigen::AngleAxisd(Eigen::Matrix3d(r.transform.topLeftCorner<3, 3>() *
                                                   p.gt.topLeftCorner<3, 3>().transpose()))
                     .axis();
-            std::fprintf(stderr,
-                         "%s %d %s: truth %.1f deg (tilt %.1f yaw %.1f); coarse %s score %.2f -> %.1f deg; final %.2f "
-                         "deg %.2f m (error at the centroid %+.2f %+.2f %+.2f m, axis %+.2f %+.2f %+.2f)\n",
-                         protocol, k, chains[c].name,
-                         eval::RotationErrorDeg(Eigen::Matrix4d::Identity(), p.gt),
-                         std::acos(std::min(1.0, p.gt(2, 2))) * 180 / 3.14159265358979,
-                         std::atan2(p.gt(1, 0), p.gt(0, 0)) * 180 / 3.14159265358979,
-                         r.coarse_applied ? "kept" : "dropped", r.coarse_score,
-                         eval::RotationErrorDeg(r.transform_coarse, p.gt),
-                         eval::RotationErrorDeg(r.transform, p.gt),
-                         eval::TranslationErrorM(r.transform, p.gt, pivot), miss.x(), miss.y(),
-                         miss.z(), axis.x(), axis.y(), axis.z());
+            std::fprintf(
+                stderr,
+                "%s %d %s: truth %.1f deg (tilt %.1f yaw %.1f); coarse %s score %.2f -> %.1f deg; "
+                "final %.2f "
+                "deg %.2f m (error at the centroid %+.2f %+.2f %+.2f m, axis %+.2f %+.2f %+.2f)\n",
+                protocol, k, chains[c].name,
+                eval::RotationErrorDeg(Eigen::Matrix4d::Identity(), p.gt),
+                std::acos(std::min(1.0, p.gt(2, 2))) * 180 / 3.14159265358979,
+                std::atan2(p.gt(1, 0), p.gt(0, 0)) * 180 / 3.14159265358979,
+                r.coarse_applied ? "kept" : "dropped", r.coarse_score,
+                eval::RotationErrorDeg(r.transform_coarse, p.gt),
+                eval::RotationErrorDeg(r.transform, p.gt),
+                eval::TranslationErrorM(r.transform, p.gt, pivot), miss.x(), miss.y(), miss.z(),
+                axis.x(), axis.y(), axis.z());
           }
           if (std::getenv("LPRNET_BENCH_VERBOSE")) {
-            for (const auto& [stage, ms] : r.stage_ms) std::fprintf(stderr, "  %s %.0f ms", stage.c_str(), ms);
+            for (const auto& [stage, ms] : r.stage_ms)
+              std::fprintf(stderr, "  %s %.0f ms", stage.c_str(), ms);
             std::fprintf(stderr, "\n");
           }
           if (c == 0) alone.Add(r.transform_learned, p.gt, pivot, r.ms);

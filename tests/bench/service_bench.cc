@@ -93,8 +93,7 @@ int main(int argc, char** argv) {
     std::printf("| Register, %.0f m scene (%zu points): in process, median of 3 | %.2f s |\n",
                 overhead_size, points, local);
     std::printf("| Register, same pair through the service, median of 3 | %.2f s (%+.1f %%) |\n",
-                remote,
-                100 * (remote - local) / local);
+                remote, 100 * (remote - local) / local);
   }
 
   {  // Load: many clients at once on small pairs.

@@ -7,6 +7,7 @@
 #include "lprnet/eval/metrics.h"
 #include "lprnet/pipeline/register.h"
 #include "lprnet/sim/scene.h"
+#include "test_util.h"
 
 namespace lprnet::pipeline {
 namespace {
@@ -107,12 +108,7 @@ namespace {
 
 // The photogrammetry view of a scene moved much further than ICP reaches: 25 deg of yaw, a
 // 3 deg tilt and 150 m / 40 m of shift.
-struct FarPair {
-  cloud::PointCloud source, target;
-  Eigen::Matrix4d truth;  // source -> target
-};
-
-FarPair MakeFarPair() {
+lprnet::testing::KnownPair MakeFarPair() {
   sim::SceneSettings s;
   s.seed = 6;
   s.size_m = 100;
@@ -120,7 +116,7 @@ FarPair MakeFarPair() {
   s.origin_y = 5000000;
   s.misalignment = {0.0, 0.0};
   const sim::Scene scene = sim::MakeScene(s);
-  FarPair p;
+  lprnet::testing::KnownPair p;
   p.target = scene.lidar;
   p.source = scene.photo;
   const Eigen::Matrix4d away = cloud::RigidAboutPivot(
@@ -132,15 +128,22 @@ FarPair MakeFarPair() {
 }
 
 TEST(Coarse, FindsYawTiltAndHundredsOfMetres) {
-  const FarPair p = MakeFarPair();
+  const lprnet::testing::KnownPair p = MakeFarPair();
   const solve::CoarseResult c = solve::CoarseAlign(p.source, p.target);
   EXPECT_LT(eval::RotationErrorDeg(c.transform, p.truth), 2.5);
   EXPECT_LT(eval::TranslationErrorM(c.transform, p.truth, cloud::Centroid(p.source)), 2.5);
   EXPECT_GT(c.score, c.runner_up);
+  // The peaks handed to the verification: the best first, then falling scores.
+  ASSERT_FALSE(c.candidates.empty());
+  EXPECT_LE(c.candidates.size(), 6u);
+  EXPECT_TRUE(c.candidates.front().transform.isApprox(c.transform));
+  EXPECT_DOUBLE_EQ(c.candidates.front().score, c.score);
+  for (std::size_t k = 1; k < c.candidates.size(); ++k)
+    EXPECT_LE(c.candidates[k].score, c.candidates[k - 1].score);
 }
 
 TEST(Coarse, PipelineUsesItWhenNeededAndNotOtherwise) {
-  const FarPair p = MakeFarPair();
+  const lprnet::testing::KnownPair p = MakeFarPair();
   const model::Model m = model::Model::Load(LPRNET_DEFAULT_MODEL);
   RegisterSettings s;
   s.coarse = "off";

@@ -11,6 +11,7 @@
 #include "lprnet/sim/scene.h"
 #include "lprnet/solve/iclk.h"
 #include "lprnet/solve/se3.h"
+#include "test_util.h"
 
 namespace lprnet::solve {
 namespace {
@@ -115,17 +116,12 @@ namespace lprnet::solve {
 namespace {
 
 // A 40 m generated scene at UTM magnitude and a copy of it moved about a tilted axis.
-struct MovedScene {
-  cloud::PointCloud source, target;
-  Eigen::Matrix4d truth;  // source -> target
-};
-
-MovedScene MakeMovedScene(double degrees, const Eigen::Vector3d& shift) {
+lprnet::testing::KnownPair MakeMovedScene(double degrees, const Eigen::Vector3d& shift) {
   sim::SceneSettings s;
   s.seed = 8;
   s.size_m = 40;
   s.make_photo = false;
-  MovedScene m;
+  lprnet::testing::KnownPair m;
   m.target = sim::MakeScene(s).lidar;
   m.source = m.target;
   const Eigen::Matrix4d motion =
@@ -140,7 +136,7 @@ class Baseline : public ::testing::TestWithParam<std::string> {};
 
 // Every comparison method recovers a small known motion of a generated scene at UTM magnitude.
 TEST_P(Baseline, RecoversASmallKnownMotion) {
-  const MovedScene m = MakeMovedScene(1.5, Eigen::Vector3d(0.6, -0.4, 0.2));
+  const lprnet::testing::KnownPair m = MakeMovedScene(1.5, Eigen::Vector3d(0.6, -0.4, 0.2));
   const cloud::PointCloud& source = m.source;
   const BaselineResult r = RunBaseline(GetParam(), source, m.target, Eigen::Matrix4d::Identity());
   const Eigen::Matrix4d& truth = m.truth;
@@ -177,12 +173,7 @@ namespace {
 // A regular scan lattice (0.42 m along x, 0.25 m along y, like one ALS strip) over gable-roofed
 // houses at UTM magnitude; the source is the same lattice, thinned and jittered, moved by one
 // scan-line spacing plus a small turn.
-struct LatticePair {
-  cloud::PointCloud source, target;
-  Eigen::Matrix4d truth;  // source -> target
-};
-
-LatticePair MakeLatticePair() {
+lprnet::testing::KnownPair MakeLatticePair() {
   const auto height = [](double x, double y) {
     double z = 0.02 * x;  // a gentle slope
     for (int h = 0; h < 9; ++h) {
@@ -193,7 +184,7 @@ LatticePair MakeLatticePair() {
     return z;
   };
   const Eigen::Vector3d origin(500000, 5800000, 40);
-  LatticePair p;
+  lprnet::testing::KnownPair p;
   std::mt19937 rng(3);
   std::uniform_real_distribution<double> keep(0, 1);
   std::normal_distribution<double> jitter(0, 0.02);
@@ -205,16 +196,16 @@ LatticePair MakeLatticePair() {
         p.source.xyz.push_back(q + Eigen::Vector3d(jitter(rng), jitter(rng), jitter(rng)));
     }
   }
-  const Eigen::Matrix4d motion = cloud::RigidAboutPivot(
-      Eigen::Vector3d::UnitZ(), 0.3 * 3.14159265358979 / 180, cloud::Centroid(p.source),
-      Eigen::Vector3d(0, 0.25, 0.05));
+  const Eigen::Matrix4d motion =
+      cloud::RigidAboutPivot(Eigen::Vector3d::UnitZ(), 0.3 * 3.14159265358979 / 180,
+                             cloud::Centroid(p.source), Eigen::Vector3d(0, 0.25, 0.05));
   cloud::TransformInPlace(p.source, motion);
   p.truth = motion.inverse();
   return p;
 }
 
 TEST(Icp, PointToPlaneHasNoFalseMinimumOneScanLineAway) {
-  const LatticePair p = MakeLatticePair();
+  const lprnet::testing::KnownPair p = MakeLatticePair();
   IcpSettings s;
   s.max_distance_m = {1.0, 0.5, 0.3};
   s.point_to_plane = true;
@@ -229,7 +220,7 @@ TEST(Icp, PointToPlaneHasNoFalseMinimumOneScanLineAway) {
 }
 
 TEST(Icp, PointToPlaneRecoversAKnownMotionAtUtmCoordinates) {
-  const MovedScene m = MakeMovedScene(3.0, Eigen::Vector3d(1.2, -0.8, 0.3));
+  const lprnet::testing::KnownPair m = MakeMovedScene(3.0, Eigen::Vector3d(1.2, -0.8, 0.3));
   IcpSettings settings;
   settings.point_to_plane = true;
   const IcpResult r = RefineIcp(m.source, m.target, Eigen::Matrix4d::Identity(), settings);

@@ -41,7 +41,7 @@ Eigen::Matrix4d ToUnits(const Eigen::Matrix4d& t, const preprocess::UnitScale& u
 // the delivered pose, each yaw peak and, when the correlation is weak, yaws of +-10..30 deg
 // about the delivered pose, each refined by a quick ICP on the 1 m voxels. The refined pose
 // that puts most of the source within 0.5 m of the target wins (the delivered pose on ties):
-// on 60 heterogeneous pairs this took the loose success from 93 % to 100 % (docs/BENCHMARKS.md).
+// on 60 heterogeneous pairs 88 % / 95 % -> 93 % / 100 % strict / loose (docs/BENCHMARKS.md).
 struct VerifiedStart {
   Eigen::Matrix4d transform = Eigen::Matrix4d::Identity();
   std::size_t candidate = 0;  // 0: the delivered pose
@@ -180,10 +180,11 @@ RegisterResult Register(const cloud::PointCloud& source_in, const cloud::PointCl
     const solve::CoarseResult c = solve::CoarseAlign(sd, td, cs);
     check();
     r.coarse_score = c.score;
+    const bool verified = s.coarse == "auto" && s.coarse_verify;
     if (s.coarse == "height") {
       coarse = c.transform;
       r.coarse_applied = true;
-    } else if (!s.coarse_verify) {
+    } else if (!verified) {
       // The best peak, kept only when it clearly improves on the delivered pose.
       cloud::PointCloud moved = sd;
       cloud::TransformInPlace(moved, c.transform);
@@ -200,8 +201,7 @@ RegisterResult Register(const cloud::PointCloud& source_in, const cloud::PointCl
     }
     cloud::TransformInPlace(source, coarse);
     r.transform_coarse = ToUnits(coarse, unify.target_units);
-    r.stage_ms.emplace_back(s.coarse_verify && s.coarse == "auto" ? "verify" : "coarse",
-                            MsSince(t));
+    r.stage_ms.emplace_back(verified ? "verify" : "coarse", MsSince(t));
   }
   check();
   if (s.crop_to_overlap) {
@@ -323,7 +323,8 @@ RegisterResult Register(const cloud::PointCloud& source_in, const cloud::PointCl
     solve::IcpResult icp = solve::RefineIcp(source, target, metric, icp_settings);
     // The whole target is searched by the fine gates and every height-shift round: prepared once.
     std::unique_ptr<solve::IcpTarget> whole;
-    if (all || s.height_shift) whole = std::make_unique<solve::IcpTarget>(all ? target_all : target);
+    if (all || s.height_shift)
+      whole = std::make_unique<solve::IcpTarget>(all ? target_all : target);
     if (all) {
       // Then the fine gates again with the ground: structure found the pose, shared terrain
       // pins its height and tilt (ICP on ground from the start slides along flat terrain).

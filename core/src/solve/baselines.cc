@@ -230,8 +230,13 @@ BaselineResult RunBaseline(const std::string& method, const cloud::PointCloud& s
     throw std::invalid_argument("too few points for " + method);
   BaselineResult out;
   Eigen::Matrix4f guess = init.cast<float>();
-  auto finish = [&](auto& reg, auto& aligned) {
+  // One PCL registration from `guess` on the given clouds (NDT ignores the distance gate).
+  auto run = [&](auto& reg, const auto& in, const auto& ref) {
+    reg.setInputSource(in);
+    reg.setInputTarget(ref);
+    reg.setMaxCorrespondenceDistance(s.max_distance_m);
     reg.setMaximumIterations(s.iterations);
+    typename std::decay_t<decltype(*in)> aligned;
     reg.align(aligned, guess);
     out.transform = reg.getFinalTransformation().template cast<double>();
     out.converged = reg.hasConverged();
@@ -239,36 +244,19 @@ BaselineResult RunBaseline(const std::string& method, const cloud::PointCloud& s
   };
   if (method == "icp") {
     pcl::IterativeClosestPoint<pcl::PointXYZ, pcl::PointXYZ> icp;
-    icp.setInputSource(src);
-    icp.setInputTarget(dst);
-    icp.setMaxCorrespondenceDistance(s.max_distance_m);
-    Cloud aligned;
-    finish(icp, aligned);
+    run(icp, src, dst);
   } else if (method == "icp-plane") {
-    const CloudN::Ptr sn = WithNormals(src, s.normal_radius_m),
-                      tn = WithNormals(dst, s.normal_radius_m);
     pcl::IterativeClosestPointWithNormals<pcl::PointNormal, pcl::PointNormal> icp;
-    icp.setInputSource(sn);
-    icp.setInputTarget(tn);
-    icp.setMaxCorrespondenceDistance(s.max_distance_m);
-    CloudN aligned;
-    finish(icp, aligned);
+    run(icp, WithNormals(src, s.normal_radius_m), WithNormals(dst, s.normal_radius_m));
   } else if (method == "gicp") {
     pcl::GeneralizedIterativeClosestPoint<pcl::PointXYZ, pcl::PointXYZ> gicp;
-    gicp.setInputSource(src);
-    gicp.setInputTarget(dst);
-    gicp.setMaxCorrespondenceDistance(s.max_distance_m);
-    Cloud aligned;
-    finish(gicp, aligned);
+    run(gicp, src, dst);
   } else if (method == "ndt") {
     pcl::NormalDistributionsTransform<pcl::PointXYZ, pcl::PointXYZ> ndt;
-    ndt.setInputSource(src);
-    ndt.setInputTarget(dst);
     ndt.setResolution(static_cast<float>(s.ndt_resolution_m));
     ndt.setStepSize(0.5);
     ndt.setTransformationEpsilon(1e-4);
-    Cloud aligned;
-    finish(ndt, aligned);
+    run(ndt, src, dst);
   } else if (method == "fpfh-ransac") {
     // Global: FPFH correspondences, prerejective RANSAC; the initial pose is not used. Its
     // cost is iterations x points (no early exit in PCL), so it runs on a coarser grid.

@@ -50,6 +50,11 @@ class LazyNormals {
   std::vector<float> squared_;
 };
 
+// Every stride-th point keeps at most about `max_points` of `n`.
+std::size_t Stride(std::size_t n, std::size_t max_points) {
+  return std::max<std::size_t>(1, n / std::max<std::size_t>(1, max_points));
+}
+
 // Linearised point-to-plane step (small rotation w, translation d) about the current pose,
 // lightly damped so directions the planes do not constrain (flat ground) barely move.
 void PlaneStep(const std::vector<Eigen::Vector3d>& moved, const Eigen::Matrix3Xd& dst,
@@ -69,9 +74,9 @@ void PlaneStep(const std::vector<Eigen::Vector3d>& moved, const Eigen::Matrix3Xd
   h.diagonal().array() += 1e-6 * h.trace() + 1e-9;
   const Eigen::Matrix<double, 6, 1> x = h.ldlt().solve(-g);
   const Eigen::Vector3d w = x.head<3>();
-  const Eigen::Matrix3d dr =
-      w.norm() > 0 ? Eigen::AngleAxisd(w.norm(), w.normalized()).toRotationMatrix()
-                   : Eigen::Matrix3d::Identity();
+  const Eigen::Matrix3d dr = w.norm() > 0
+                                 ? Eigen::AngleAxisd(w.norm(), w.normalized()).toRotationMatrix()
+                                 : Eigen::Matrix3d::Identity();
   *rot = dr * *rot;
   *trans = dr * *trans + x.tail<3>();
 }
@@ -82,17 +87,14 @@ struct IcpTarget::Impl {
   Impl(const cloud::PointCloud& target, int k) : tree(target), normals(tree, target.size(), k) {}
   detail::CentredKdTree tree;
   LazyNormals normals;
-  std::size_t size = 0;
 };
 
 IcpTarget::IcpTarget(const cloud::PointCloud& target, int normal_neighbours)
-    : impl_(std::make_unique<Impl>(target, normal_neighbours)) {
-  impl_->size = target.size();
-}
+    : impl_(std::make_unique<Impl>(target, normal_neighbours)) {}
 
 IcpTarget::~IcpTarget() = default;
 
-std::size_t IcpTarget::size() const { return impl_->size; }
+std::size_t IcpTarget::size() const { return impl_->tree.size(); }
 
 struct IcpAccess {
   static IcpTarget::Impl& Of(const IcpTarget& t) { return *t.impl_; }
@@ -102,7 +104,7 @@ double ShareWithin(const cloud::PointCloud& source, const IcpTarget& target,
                    const Eigen::Matrix4d& transform, double distance, std::size_t max_points) {
   if (source.empty() || target.size() == 0) return 0;
   const detail::CentredKdTree& tree = IcpAccess::Of(target).tree;
-  const std::size_t stride = std::max<std::size_t>(1, source.size() / std::max<std::size_t>(1, max_points));
+  const std::size_t stride = Stride(source.size(), max_points);
   const Eigen::Matrix3d rot = transform.topLeftCorner<3, 3>();
   const Eigen::Vector3d trans = transform.topRightCorner<3, 1>() - tree.origin();
   std::size_t near = 0, total = 0;
@@ -133,8 +135,7 @@ IcpResult RefineIcp(const cloud::PointCloud& source, const IcpTarget& prepared,
   const detail::CentredKdTree& tree = IcpAccess::Of(prepared).tree;
   LazyNormals& normals = IcpAccess::Of(prepared).normals;
   const Eigen::Vector3d origin = tree.origin();
-  const std::size_t stride =
-      std::max<std::size_t>(1, source.size() / std::max<std::size_t>(1, s.max_points));
+  const std::size_t stride = Stride(source.size(), s.max_points);
   std::vector<Eigen::Vector3d> src;  // centred source sample, before the current transform
   for (std::size_t i = 0; i < source.size(); i += stride) src.push_back(source.xyz[i] - origin);
   // The transform in the centred frame: x_c' = R x_c + t with x_c = x - origin.

@@ -25,9 +25,8 @@ namespace lprnet::pipeline {
 /// Every stage's switches, with the defaults the CLI uses.
 struct RegisterSettings {
   preprocess::UnifySettings unify;
-  /// Coarse stage for large offsets (before cropping): "auto" searches and keeps the result
-  /// only when it puts clearly more of the source within 1 m of the target; "height" always
-  /// keeps it; "off" skips it.
+  /// Coarse stage for large offsets (before cropping): "auto" searches and then picks the start
+  /// as `coarse_verify` says; "height" always keeps the best correlation peak; "off" skips it.
   std::string coarse = "auto";
   /// "lprnet" (tiles, learned solve, guard, ICP) or a baseline of solve/baselines.h, which then
   /// replaces the learned solve and ICP (fpfh-ransac is followed by ICP).
@@ -52,13 +51,13 @@ struct RegisterSettings {
   bool refine_with_ground = true;
   /// After ICP, a horizontal shift from 0.25 m height rasters, then the fine ICP gates again.
   /// It rescued point-to-point ICP stuck a scan line off; with point-to-plane ICP it costs
-  /// (hetero 97 % -> 95 % strict, docs/BENCHMARKS.md), so it is off by default.
+  /// (hetero 93 % / 100 % -> 92 % / 95 %, docs/BENCHMARKS.md), so it is off by default.
   bool height_shift = false;
   double height_reach_m = 2.5;  ///< Shifts searched: +-this.
   int height_shift_rounds = 3;  ///< Shift + ICP repeated while a shift is found.
-  /// Coarse candidates (and the delivered pose) are each refined by a quick ICP and the one
-  /// that explains most of the source wins; off: the best correlation peak, kept when it
-  /// raises the share within 1 m by 0.1.
+  /// "auto": the delivered pose and the coarse candidates are each refined by a quick ICP and
+  /// the one that explains most of the source wins; false: the best correlation peak, kept
+  /// when it raises the share within 1 m by 0.1.
   bool coarse_verify = true;
   /// Below this correlation score the coarse stage also tries yaws of +-10..30 deg about the
   /// delivered pose (flat or wooded tiles correlate weakly).
@@ -102,7 +101,7 @@ struct RegisterResult {
   bool coarse_applied = false;
   /// The coarse stage's transform: the verified start after its quick ICP.
   Eigen::Matrix4d transform_coarse = Eigen::Matrix4d::Identity();
-  double coarse_score = 0;                                         ///< Its correlation (0..1).
+  double coarse_score = 0;    ///< Its correlation (0..1).
   double height_shift_m = 0;  ///< Shift the height-raster step moved ICP's result by.
   /// The learned consensus was used (a majority of tiles agreed and it lowered the NN-RMSE of
   /// the solved points); otherwise refinement starts from the identity.

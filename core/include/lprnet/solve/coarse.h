@@ -38,8 +38,8 @@ struct CoarseResult {
   Eigen::Matrix4d transform = Eigen::Matrix4d::Identity();  ///< Source -> target.
   double yaw_deg = 0;                                       ///< Of the best match.
   double tilt_deg = 0;                                      ///< Levelling rotation applied first.
-  double score = 0;      ///< Normalised correlation of the best match (0..1).
-  double runner_up = 0;  ///< Best score at least 20 deg of yaw away (ambiguity).
+  double score = 0;                         ///< Normalised correlation of the best match (0..1).
+  double runner_up = 0;                     ///< Best score at least 20 deg of yaw away (ambiguity).
   std::vector<CoarseCandidate> candidates;  ///< Yaw peaks, best first (the first is `transform`).
 };
 

@@ -1,7 +1,7 @@
 // Trimmed ICP, point-to-plane by default, used as the refinement after the coarse or learned
 // stage. Point-to-point locks onto the scan lattice when the source was sampled like the target
 // (one scan-line spacing off); distances to the target's local planes have no such minima
-// (docs/BENCHMARKS.md: hetero pairs 77 % -> 97 % strict with the change).
+// (docs/BENCHMARKS.md: hetero pairs 77 % -> 88 % strict with the change alone).
 #pragma once
 
 #include <atomic>
@@ -23,8 +23,8 @@ struct IcpSettings {
   int patience = 0;                ///< or (when > 0) when the trimmed residual has not fallen
   double min_gain = 0.01;          ///< by this share for `patience` iterations.
   std::size_t max_points = 20000;  ///< Source points used (evenly strided).
-  /// Minimise distances to the target's local planes (PCA of `normal_neighbours` points)
-  /// instead of to its points: no false minima one scan-line spacing away on regular scans.
+  /// Minimise distances to the target's local planes (IcpTarget's normals) instead of to its
+  /// points, trimming by that distance: no false minima a scan-line spacing away.
   bool point_to_plane = true;
   /// When it becomes true ICP stops after the current iteration (the caller abandons it).
   const std::atomic<bool>* cancel = nullptr;
