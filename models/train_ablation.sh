@@ -2,13 +2,13 @@
 # Trains the Table V ablation variants (grouping x embedding x integrator, the paper's MAE
 # objective) on the project's generated scenes and benchmarks each one's learned solve on
 # paper-protocol pairs from the real LiDAR. Usage (from the repository root, after ./setup.sh):
-#   models/train_ablation.sh OUTDIR [STEPS=300] [PAIRS=20] [DATA=../shared/data]
+#   models/train_ablation.sh OUTDIR [STEPS=300] [PAIRS=20] [DATA=tests/data]
 set -euo pipefail
 cd "$(dirname "$0")/.."
 out=${1:?output folder}
 steps=${2:-300}
 pairs=${3:-20}
-data_dir=${4:-../shared/data}
+data_dir=${4:-tests/data}
 lprnet=build/core/cli/lprnet
 mkdir -p "$out"
 source models/training_scenes.sh

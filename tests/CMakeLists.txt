@@ -1,6 +1,6 @@
-# Tests that need the shared real data read it from LPRNET_DATA_DIR (default: ../shared/data
-# beside the checkout) and fail, never skip, when it is missing.
-set(LPRNET_DATA_DIR "${CMAKE_SOURCE_DIR}/../shared/data" CACHE PATH "Real point clouds for tests")
+# Tests that need real data read it from LPRNET_DATA_DIR (default: tests/data, kept in the
+# repository) and fail, never skip, when it is missing.
+set(LPRNET_DATA_DIR "${CMAKE_SOURCE_DIR}/tests/data" CACHE PATH "Real point clouds for tests")
 
 add_executable(lprnet_core_tests
   core/cloud_test.cc

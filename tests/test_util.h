@@ -22,7 +22,7 @@ struct KnownPair {
   Eigen::Matrix4d truth = Eigen::Matrix4d::Identity();  ///< Maps source onto target.
 };
 
-/// The shared real-data folder; LPRNET_DATA_DIR in the environment overrides the build default.
+/// The real-data folder (tests/data); LPRNET_DATA_DIR in the environment overrides the build default.
 inline std::filesystem::path DataDir() {
   const char* env = std::getenv("LPRNET_DATA_DIR");
   return std::filesystem::path(env && *env ? env : LPRNET_DATA_DIR);
@@ -32,7 +32,7 @@ inline std::filesystem::path DataDir() {
 inline std::string DataFile(const std::string& relative) {
   const auto p = DataDir() / relative;
   EXPECT_TRUE(std::filesystem::exists(p))
-      << "missing test data " << p << " (set LPRNET_DATA_DIR to the shared data folder)";
+      << "missing test data " << p << " (tests/data in the repository, or LPRNET_DATA_DIR)";
   return p.string();
 }
 

@@ -40,7 +40,9 @@ void AddBenchCommand(CLI::App& app) {
   cmd->add_option("--out", *out, "Folder for bench.json, bench.md and bench.png")->required();
   cmd->add_option("--pairs", o->pairs, "Pairs (paper / hetero)")->capture_default_str();
   cmd->add_option("--seed", o->seed, "Seed of the first pair")->capture_default_str();
-  cmd->add_option("--data", o->data_dir, "The shared data folder")->capture_default_str();
+  o->data_dir = LPRNET_BENCH_DATA;
+  cmd->add_option("--data", o->data_dir, "Folder of the real clouds (lidar/, cross_source/)")
+      ->capture_default_str();
   cmd->add_option("--model", *model_dir, "Model directory (default: the embedded model)");
   cmd->add_flag("--json", *as_json, "Print the JSON result");
   cmd->callback([=] {

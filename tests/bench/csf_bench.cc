@@ -49,7 +49,7 @@ void Row(const char* name, const lprnet::cloud::PointCloud& c, int repeats) {
 }  // namespace
 
 int main(int argc, char** argv) {
-  const std::string data = argc > 1 ? argv[1] : "../shared/data";
+  const std::string data = argc > 1 ? argv[1] : "tests/data";
   std::printf("| cloud | points | particles | iterations | ms (median) | accuracy | kappa |\n");
   std::printf("|---|---|---|---|---|---|---|\n");
   lprnet::sim::SceneSettings s;

@@ -56,7 +56,7 @@ struct Score {
 
 int main(int argc, char** argv) {
   const int pairs = argc > 1 ? std::atoi(argv[1]) : 20;
-  const std::string data = argc > 2 ? argv[2] : "../shared/data";
+  const std::string data = argc > 2 ? argv[2] : "tests/data";
   const model::Model model = model::Model::Load("models/default/1");
   std::vector<cloud::PointCloud> clouds;
   for (const char* f :

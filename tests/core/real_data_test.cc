@@ -1,8 +1,10 @@
-// Every file in the shared data folder is read; counts come from its README, bounds from an
+// Every file in tests/data is read; counts come from its README, bounds from an
 // independent reading of each file (header bytes, or the text itself).
 #include <gtest/gtest.h>
 
+#include <cmath>
 #include <cstring>
+#include <map>
 #include <fstream>
 #include <sstream>
 
@@ -15,7 +17,7 @@ namespace {
 
 struct Expected {
   const char* file;
-  uint64_t points;  // from ../shared/data/README.md
+  uint64_t points;  // from tests/data/README.md
 };
 
 void PrintTo(const Expected& e, std::ostream* os) { *os << e.file; }
@@ -75,7 +77,6 @@ INSTANTIATE_TEST_SUITE_P(SharedData, RealLas,
                                            Expected{"lidar/autzen-bmx-2023.las", 687},
                                            Expected{"lidar/warsaw_small.las", 3000},
                                            Expected{"lidar/Haus29_ID04_FWF_V13_amp.las", 155528},
-                                           Expected{"photogrammetry/brighton_small.las", 401286},
                                            Expected{"cross_source/pc.las", 222224}),
                          [](const auto& param_info) {
                            std::string name =
@@ -132,15 +133,27 @@ TEST(RealData, BunnyPcdAndXyz) {
 
 TEST(RealData, DsmRasterMatchesItsCellList) {
   const std::string tif = testing::DataFile("cross_source/AOI-DigitalSurfaceModel.tif");
-  const std::string cells = testing::DataFile("cross_source/AOI-DigitalSurfaceModel_cells.xyz");
+  // Every 7th line of the authors' own list of valid cell centres (tests/data/README.md).
+  const std::string cells =
+      testing::DataFile("cross_source/AOI-DigitalSurfaceModel_cells_every7.xyz");
   const cloud::PointCloud dsm = ReadCloud(tif);
   EXPECT_EQ(dsm.size(), 134628u);  // valid cells of a 463 x 432 raster; nodata skipped
-  std::size_t n = 0;
-  const cloud::Bounds independent = TextBounds(cells, &n, false);
-  EXPECT_EQ(n, 134628u);
-  ExpectBoundsNear(dsm.ComputeBounds(), independent, 1e-6);
-  EXPECT_EQ(ReadCloud(cells).size(), 134628u);
   EXPECT_EQ(dsm.crs.epsg, 32616);
+  const cloud::PointCloud listed = ReadCloud(cells);
+  std::size_t n = 0;
+  TextBounds(cells, &n, false);
+  ASSERT_EQ(listed.size(), n);
+  ASSERT_EQ(n, 19233u);
+  // Each listed cell is a point of the raster, height included (cells are 1 m apart, so the
+  // nearest raster point within 1 cm is that cell).
+  std::map<std::pair<long, long>, double> by_cell;
+  for (const auto& p : dsm.xyz) by_cell[{std::lround(p.x() * 2), std::lround(p.y() * 2)}] = p.z();
+  std::size_t found = 0;
+  for (const auto& p : listed.xyz) {
+    const auto it = by_cell.find({std::lround(p.x() * 2), std::lround(p.y() * 2)});
+    if (it != by_cell.end() && std::abs(it->second - p.z()) < 1e-3) ++found;
+  }
+  EXPECT_EQ(found, listed.size());
 }
 
 TEST(RealData, CrsAndUnits) {

@@ -22,7 +22,7 @@ struct BenchOptions {
   std::vector<std::string> methods = {"default", "paper", "icp"};
   int pairs = 20;        ///< paper / hetero pairs (cross has one)
   uint64_t seed = 1000;  ///< First pair's seed.
-  std::string data_dir = "../shared/data";
+  std::string data_dir = "tests/data";
   std::string models_root;                    ///< Holds fmr/1 and pointnetlk/1 (for those methods).
   double scene_size_m = 100;                  ///< Edge of the generated scenes (protocol scene).
   const std::atomic<bool>* cancel = nullptr;  ///< Passed to every registration.
