@@ -11,6 +11,8 @@ option(LPRNET_FUZZ "Build only the libFuzzer targets (needs clang)" OFF)
 set(CMAKE_CXX_STANDARD 17)
 set(CMAKE_CXX_STANDARD_REQUIRED ON)
 set(CMAKE_CXX_EXTENSIONS OFF)
+# PIC everywhere: the CLI's torch plugin (a shared module) is linked from the static libraries.
+set(CMAKE_POSITION_INDEPENDENT_CODE ON)
 set(CMAKE_EXPORT_COMPILE_COMMANDS ON)
 if(NOT CMAKE_BUILD_TYPE AND NOT CMAKE_CONFIGURATION_TYPES)
   message(STATUS "No build type given; use -DCMAKE_BUILD_TYPE=Release for speed")

@@ -9,3 +9,4 @@ add_executable(lprnet-client main.cc)
 target_link_libraries(lprnet-client PRIVATE lprnet::client lprnet::io CLI11::CLI11
                                             nlohmann_json::nlohmann_json)
 lprnet_set_warnings(lprnet-client)
+add_dependencies(lprnet-client lprnet_modules_built)

@@ -3,6 +3,7 @@
 #include <google/protobuf/util/json_util.h>
 
 #include <CLI/CLI.hpp>
+#include <cctype>
 #include <cstdio>
 #include <filesystem>
 #include <fstream>
@@ -11,6 +12,7 @@
 #include <sstream>
 
 #include "lprnet/client/client.h"
+#include "lprnet/io/atomic_file.h"
 #include "lprnet/io/formats.h"
 
 namespace {
@@ -49,9 +51,18 @@ std::string ToJson(const google::protobuf::Message& m) {
 }
 
 void WriteAtomically(const std::string& path, const std::string& text) {
-  const std::string temp = path + ".tmp";
-  std::ofstream(temp) << text << "\n";
-  std::filesystem::rename(temp, path);
+  lprnet::io::WriteFileAtomically(path, text + "\n");
+}
+
+// "icp-plane" -> METHOD_ICP_PLANE; an unknown name is refused here, before any upload.
+template <class E, class ParseFn>
+E WireEnum(const std::string& prefix, const std::string& name, const char* flag, ParseFn parse) {
+  std::string wire = prefix;
+  for (char c : name) wire += c == '-' ? '_' : static_cast<char>(std::toupper(static_cast<unsigned char>(c)));
+  E value{};
+  if (name.empty() || !parse(wire, &value) || wire.find("UNSPECIFIED") != std::string::npos)
+    throw CLI::ValidationError(std::string(flag) + ": unknown value '" + name + "'");
+  return value;
 }
 
 void PrintJob(const lprnet::v1::Job& j) {
@@ -113,14 +124,13 @@ int main(int argc, char** argv) {
   reg->add_flag("--no-learned", no_learned, "Skip the learned solve (the default)");
   bool learned = false, no_ground_refine = false;
   std::string coarse, method, icp_metric;
-  bool height_shift = false;
   reg->add_flag("--learned", learned, "Add the paper's learned solve before ICP");
   reg->add_flag("--no-refine-with-ground", no_ground_refine, "ICP on non-ground points only");
-  reg->add_option("--coarse", coarse, "auto | height | off");
+  reg->add_option("--coarse", coarse, "auto | off");
   reg->add_option("--icp-metric", icp_metric, "plane | point (ICP distances)");
-  reg->add_flag("--height-shift", height_shift, "Height-raster shift after ICP");
   reg->add_option("--method", method,
-                  "lprnet | icp | icp-plane | gicp | ndt | fpfh-ransac | robust-icp");
+                  "lprnet | fmr | pointnetlk | icp | icp-plane | gicp | ndt | fpfh-ransac | "
+                  "robust-icp");
   reg->add_flag("--keep-ground", keep_ground, "Do not remove ground before solving");
   reg->add_flag("--force-crs", force_crs, "Accept a CRS on one side only");
   reg->add_option("-o,--output", fused, "Write the fused cloud here (streamed back)");
@@ -134,10 +144,16 @@ int main(int argc, char** argv) {
     if (no_learned) ro.settings.set_learned(false);
     if (learned) ro.settings.set_learned(true);
     if (no_ground_refine) ro.settings.set_refine_with_ground(false);
-    ro.settings.set_coarse(coarse);
-    ro.settings.set_method(method);
-    ro.settings.set_icp_metric(icp_metric);
-    if (height_shift) ro.settings.set_height_shift(true);
+    // The wire's enum names are the CLI's names upper-cased behind a prefix.
+    if (!coarse.empty())
+      ro.settings.set_coarse(WireEnum<lprnet::v1::CoarseMode>("COARSE_", coarse, "--coarse",
+                                                              lprnet::v1::CoarseMode_Parse));
+    if (!method.empty())
+      ro.settings.set_method(WireEnum<lprnet::v1::Method>("METHOD_", method, "--method",
+                                                          lprnet::v1::Method_Parse));
+    if (!icp_metric.empty())
+      ro.settings.set_icp_metric(WireEnum<lprnet::v1::IcpMetric>(
+          "ICP_METRIC_", icp_metric, "--icp-metric", lprnet::v1::IcpMetric_Parse));
     if (keep_ground) ro.settings.set_remove_ground(false);
     ro.settings.set_force_crs(force_crs);
     ro.model = model;

@@ -4,24 +4,55 @@
 #include <stdexcept>
 #include <string>
 
+#include <nlohmann/json.hpp>
+#include <utility>
+#include <vector>
+
 #include "lprnet/pipeline/report.h"
 
 namespace lprnet::server {
+
+namespace {
+
+template <class Proto, class Core>
+Core FromEnum(Proto value, const std::vector<std::pair<Proto, Core>>& table, Core unset,
+              Proto unspecified, const char* what) {
+  if (value == unspecified) return unset;
+  for (const auto& [p, c] : table)
+    if (p == value) return c;
+  throw std::invalid_argument(std::string("unknown ") + what + " " +
+                              std::to_string(static_cast<int>(value)));
+}
+
+const std::vector<std::pair<v1::Method, pipeline::Method>>& Methods() {
+  using pipeline::Method;
+  static const std::vector<std::pair<v1::Method, Method>> table = {
+      {v1::METHOD_LPRNET, Method::kLprnet},          {v1::METHOD_FMR, Method::kFmr},
+      {v1::METHOD_POINTNETLK, Method::kPointNetLk},  {v1::METHOD_ICP, Method::kIcp},
+      {v1::METHOD_ICP_PLANE, Method::kIcpPlane},     {v1::METHOD_GICP, Method::kGicp},
+      {v1::METHOD_NDT, Method::kNdt},                {v1::METHOD_FPFH_RANSAC, Method::kFpfhRansac},
+      {v1::METHOD_ROBUST_ICP, Method::kRobustIcp}};
+  return table;
+}
+
+}  // namespace
 
 pipeline::RegisterSettings ToCore(const v1::RegisterSettings& p) {
   pipeline::RegisterSettings s;
   if (p.has_refine()) s.refine = p.refine();
   if (p.has_learned()) s.learned = p.learned();
   if (p.has_refine_with_ground()) s.refine_with_ground = p.refine_with_ground();
-  if (!p.coarse().empty()) s.coarse = p.coarse();
-  if (!p.method().empty()) s.method = p.method();
-  if (!p.icp_metric().empty()) {
-    if (p.icp_metric() != "plane" && p.icp_metric() != "point")
-      throw std::invalid_argument("icp_metric must be plane or point, not '" + p.icp_metric() +
-                                  "'");
-    s.icp.point_to_plane = p.icp_metric() == "plane";
-  }
-  if (p.has_height_shift()) s.height_shift = p.height_shift();
+  s.method = FromEnum(p.method(), Methods(), pipeline::Method::kLprnet, v1::METHOD_UNSPECIFIED,
+                      "method");
+  s.coarse = FromEnum<v1::CoarseMode, pipeline::CoarseMode>(
+      p.coarse(),
+      {{v1::COARSE_AUTO, pipeline::CoarseMode::kAuto}, {v1::COARSE_OFF, pipeline::CoarseMode::kOff}},
+      pipeline::CoarseMode::kAuto, v1::COARSE_MODE_UNSPECIFIED, "coarse mode");
+  s.icp.metric = FromEnum<v1::IcpMetric, solve::IcpMetric>(
+      p.icp_metric(),
+      {{v1::ICP_METRIC_PLANE, solve::IcpMetric::kPlane},
+       {v1::ICP_METRIC_POINT, solve::IcpMetric::kPoint}},
+      solve::IcpMetric::kPlane, v1::ICP_METRIC_UNSPECIFIED, "icp_metric");
   if (p.has_remove_ground()) s.remove_ground = p.remove_ground();
   if (p.tile_size_m() < 0 || !std::isfinite(p.tile_size_m()))
     throw std::invalid_argument("tile_size_m must be positive");
@@ -67,6 +98,14 @@ void ToProto(const pipeline::RegisterResult& r, v1::RegisterResponse* out) {
   out->set_ground_source(r.ground_source);
   out->set_ground_target(r.ground_target);
   out->set_ground_kept(r.ground_kept);
+  MatrixToProto(r.transform_coarse, out->mutable_transform_coarse());
+  out->set_inliers(r.inliers);
+  out->set_inliers_initial(r.inliers_initial);
+  for (const auto& [wire, core] : Methods())
+    if (core == r.method) out->set_method(wire);
+  out->set_coarse_applied(r.coarse_applied);
+  out->set_coarse_score(r.coarse_score);
+  out->set_coarse_share(r.coarse_share);
   for (const auto& t : r.tiles) {
     v1::TileResult* p = out->add_tiles();
     for (double v : {t.rect.xmin, t.rect.ymin, t.rect.xmax, t.rect.ymax}) p->add_rect(v);
@@ -82,6 +121,37 @@ void ToProto(const pipeline::RegisterResult& r, v1::RegisterResponse* out) {
   for (const auto& [stage, ms] : r.stage_ms) (*out->mutable_stage_ms())[stage] = ms;
   out->set_ms(r.ms);
   out->set_report_json(pipeline::RegisterJson(r).dump());
+}
+
+void ToProto(const pipeline::PairMetrics& m, v1::EvaluateResponse* out) {
+  out->set_nn_rmse_before(m.before.nn_rmse);
+  out->set_dsm_diff_before(m.before.dsm_diff);
+  if (m.after) {
+    out->set_nn_rmse_after(m.after->nn_rmse);
+    out->set_dsm_diff_after(m.after->dsm_diff);
+  }
+  if (m.gt) {
+    out->set_has_ground_truth(true);
+    out->set_rre_deg(m.gt->rre_deg);
+    out->set_rte_m(m.gt->rte_m);
+    out->set_rmse_t(m.gt->rmse_t);
+  }
+  out->set_report_json(pipeline::MetricsJson(m).dump());
+}
+
+void ToProto(const pipeline::BenchResult& b, v1::EvaluateResponse* out) {
+  for (const auto& row : b.methods) {
+    v1::BenchmarkRow* p = out->add_rows();
+    p->set_method(row.method);
+    p->set_pairs(static_cast<uint32_t>(row.pairs));
+    p->set_strict(row.strict);
+    p->set_loose(row.loose);
+    p->set_median_rre_deg(row.median_rre_deg);
+    p->set_median_rte_m(row.median_rte_m);
+    p->set_rmse_t(row.rmse_t);
+    p->set_median_ms(row.median_ms);
+  }
+  out->set_report_json(nlohmann::json{{"benchmark", pipeline::BenchJson(b)["methods"]}}.dump());
 }
 
 }  // namespace lprnet::server

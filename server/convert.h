@@ -7,7 +7,9 @@
 
 #include <Eigen/Core>
 
+#include "lprnet/pipeline/bench.h"
 #include "lprnet/pipeline/register.h"
+#include "lprnet/pipeline/report.h"
 #include "lprnet/v1/service.pb.h"
 
 namespace lprnet::server {
@@ -16,6 +18,10 @@ namespace lprnet::server {
 pipeline::RegisterSettings ToCore(const v1::RegisterSettings& settings);
 /// The response, report_json included.
 void ToProto(const pipeline::RegisterResult& result, v1::RegisterResponse* response);
+/// Evaluate's answer for a transform / ground truth, report_json included.
+void ToProto(const pipeline::PairMetrics& metrics, v1::EvaluateResponse* response);
+/// Evaluate's answer for a benchmark: one row per method, report_json included.
+void ToProto(const pipeline::BenchResult& bench, v1::EvaluateResponse* response);
 /// 16 row-major doubles; empty gives nullopt; another length or a non-finite value throws
 /// std::invalid_argument naming `what`.
 std::optional<Eigen::Matrix4d> MatrixFromProto(const google::protobuf::RepeatedField<double>& m,

@@ -10,6 +10,7 @@
 #include <random>
 #include <sstream>
 
+#include "lprnet/io/atomic_file.h"
 #include "lprnet/model/train.h"
 
 namespace lprnet::server {
@@ -35,13 +36,7 @@ std::string NewId() {
 }
 
 void WriteAtomically(const fs::path& path, const std::string& text) {
-  const fs::path temp = path.string() + ".tmp";
-  {
-    std::ofstream out(temp, std::ios::binary | std::ios::trunc);
-    out << text;
-    if (!out) throw std::runtime_error("cannot write " + temp.string());
-  }
-  fs::rename(temp, path);
+  io::WriteFileAtomically(path.string(), text);
 }
 
 template <typename Message>

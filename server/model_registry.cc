@@ -1,5 +1,8 @@
 #include "model_registry.h"
 
+#include "lprnet/io/atomic_file.h"
+#include "lprnet/solve/iclk.h"
+
 #include <algorithm>
 #include <filesystem>
 #include <fstream>
@@ -101,8 +104,9 @@ std::shared_ptr<const LoadedModel> ModelRegistry::Load(const ModelEntry& entry) 
   // Loading takes a while; other requests keep being served meanwhile.
   std::shared_ptr<const LoadedModel> loaded;
   try {
+    model::Model m = model::Model::Load(entry.dir);
     loaded = std::make_shared<const LoadedModel>(
-        LoadedModel{entry.name, entry.version, entry.dir, model::Model::Load(entry.dir)});
+        LoadedModel{entry.name, entry.version, entry.dir, m, solve::MakeLearnedSolver(m)});
   } catch (const std::exception& e) {
     throw ModelNotFound("model '" + entry.name + "/" + entry.version +
                         "' does not load: " + e.what());
@@ -171,9 +175,8 @@ std::shared_ptr<const LoadedModel> ModelRegistry::SetDefault(const std::string& 
   auto loaded = Load(Find(name, version));
   if (!root_.empty()) {
     fs::create_directories(root_);
-    const fs::path temp = fs::path(root_) / ".DEFAULT.tmp";
-    std::ofstream(temp) << loaded->name << "/" << loaded->version << "\n";
-    fs::rename(temp, fs::path(root_) / "DEFAULT");
+    io::WriteFileAtomically((fs::path(root_) / "DEFAULT").string(),
+                            loaded->name + "/" + loaded->version + "\n");
   }
   std::lock_guard<std::mutex> lock(mutex_);
   default_ = loaded;

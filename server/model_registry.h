@@ -11,6 +11,7 @@
 #include <vector>
 
 #include "lprnet/model/model.h"
+#include "lprnet/solve/learned.h"
 
 namespace lprnet::server {
 
@@ -18,6 +19,7 @@ namespace lprnet::server {
 struct LoadedModel {
   std::string name, version, dir;
   model::Model model;
+  std::shared_ptr<const solve::LearnedSolver> solver;  ///< The same weights, for Register.
 };
 
 /// One version on disk.

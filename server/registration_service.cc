@@ -97,26 +97,32 @@ grpc::Status DoRegister(Shared& shared, grpc::ServerContext* context, Stream* st
   } catch (const std::invalid_argument& e) {
     return Invalid(e.what());
   }
-  // fmr / pointnetlk run with the repository's model of that name unless one is named.
-  std::string spec = header.model();
-  if (spec.empty() && (settings->method == "fmr" || settings->method == "pointnetlk"))
-    spec = settings->method;
+  // Only a learned chain uses a model: fmr / pointnetlk the repository's model of that name
+  // unless one is named, the learned stage the named one or the default. A classical chain's
+  // result never depends on which model is loaded.
   std::shared_ptr<const LoadedModel> model;
-  if (grpc::Status s = ResolveModel(shared, spec, &model); !s.ok()) return s;
+  const bool learned = pipeline::IsLearnedVariant(settings->method) ||
+                       (settings->learned && settings->method == pipeline::Method::kLprnet);
+  if (learned || !header.model().empty()) {  // a named model must exist, used or not
+    std::string spec = header.model();
+    if (spec.empty() && pipeline::IsLearnedVariant(settings->method))
+      spec = pipeline::MethodName(settings->method);
+    if (grpc::Status s = ResolveModel(shared, spec, &model); !s.ok()) return s;
+    if (!learned) model = nullptr;
+  }
   if (grpc::Status s = IngestPair<Stream, Request>(shared, context, stream, header.source(),
                                                    header.target(), pair);
       !s.ok()) {
     return s;
   }
-  log.Note("model=" + model->name + "/" + model->version);
+  if (model) log.Note("model=" + model->name + "/" + model->version);
   log.Note("source_points=" + std::to_string(pair->source.size()));
   log.Note("target_points=" + std::to_string(pair->target.size()));
-  const std::size_t needed = static_cast<std::size_t>(model->model.config().input_points);
   for (const auto* c : {&pair->source, &pair->target}) {
-    if (c->size() < needed) {
+    if (c->size() < settings->min_points) {
       return Invalid(std::string("the ") + (c == &pair->source ? "source" : "target") +
                      " cloud has " + std::to_string(c->size()) +
-                     " points; registration needs at least " + std::to_string(needed));
+                     " points; registration needs at least " + std::to_string(settings->min_points));
     }
   }
   try {
@@ -133,12 +139,13 @@ grpc::Status DoRegister(Shared& shared, grpc::ServerContext* context, Stream* st
   settings->cancel = &cancel;
   pipeline::RegisterResult result;
   grpc::Status status = WithCancellation(context, cancel, [&] {
-    result = pipeline::Register(pair->source, pair->target, model->model, *settings);
+    result = pipeline::Register(pair->source, pair->target, *settings,
+                                model ? model->solver.get() : nullptr);
   });
   settings->cancel = nullptr;
   if (!status.ok()) return status;
   ToProto(result, response);
-  response->set_model(model->name + "/" + model->version);
+  if (model) response->set_model(model->name + "/" + model->version);
   response->set_request_id(log.id());
   log.Note("rmse=" + std::to_string(result.rmse));
   return grpc::Status::OK;
@@ -213,9 +220,8 @@ grpc::Status RegistrationService::Evaluate(grpc::ServerContext* context,
     if (b.pairs() < 1 || b.pairs() > 64) return log.Done(Invalid("benchmark pairs must be 1..64"));
     std::vector<std::string> methods(b.methods().begin(), b.methods().end());
     if (methods.empty()) methods = {"default", "paper"};
-    // RunBench refuses unknown methods (INVALID_ARGUMENT) before any work.
-    std::shared_ptr<const LoadedModel> model;
-    if (grpc::Status s = ResolveModel(shared_, b.model(), &model); !s.ok()) return log.Done(s);
+    // RunBench refuses unknown methods (INVALID_ARGUMENT) before any work and asks for the
+    // model of each learned method: the named (or default) one, or fmr / pointnetlk.
     std::atomic<bool> cancel{false};
     pipeline::BenchOptions bo;
     bo.protocol = "scene";
@@ -224,23 +230,17 @@ grpc::Status RegistrationService::Evaluate(grpc::ServerContext* context,
     bo.seed = b.seed() > 0 ? b.seed() : 1;
     if (b.scene_size_m() > 0) bo.scene_size_m = b.scene_size_m();
     bo.cancel = &cancel;
-    nlohmann::json result;
-    grpc::Status s = WithCancellation(context, cancel, [&] {
-      result = pipeline::RunBench(bo, model->model);
-      for (const auto& row : result["methods"]) {
-        v1::BenchmarkRow* out = response->add_rows();
-        out->set_method(row["method"].get<std::string>());
-        out->set_pairs(row["pairs"].get<uint32_t>());
-        out->set_strict(row["strict"].get<double>());
-        out->set_loose(row["loose"].get<double>());
-        out->set_median_rre_deg(row["median_rre_deg"].get<double>());
-        out->set_median_rte_m(row["median_rte_m"].get<double>());
-        out->set_rmse_t(row["rmse_t"].get<double>());
-        out->set_median_ms(row["median_ms"].get<double>());
-      }
-    });
+    std::vector<std::shared_ptr<const LoadedModel>> held;  // resident while the bench runs
+    bo.solver = [&](pipeline::Method m) {
+      const std::string spec = pipeline::IsLearnedVariant(m) ? pipeline::MethodName(m) : b.model();
+      std::shared_ptr<const LoadedModel> model;
+      if (grpc::Status s = ResolveModel(shared_, spec, &model); !s.ok())
+        throw std::invalid_argument(s.error_message());
+      held.push_back(model);
+      return model->solver;
+    };
+    grpc::Status s = WithCancellation(context, cancel, [&] { ToProto(pipeline::RunBench(bo), response); });
     if (!s.ok()) return log.Done(s);
-    response->set_report_json(nlohmann::json{{"benchmark", result["methods"]}}.dump());
     log.Note("benchmark_pairs=" + std::to_string(b.pairs()));
     return log.Done(grpc::Status::OK);
   }
@@ -264,26 +264,10 @@ grpc::Status RegistrationService::Evaluate(grpc::ServerContext* context,
   if (grpc::Status s = CheckCrs(pair.source, pair.target, ms.unify.force); !s.ok())
     return log.Done(s);
   std::atomic<bool> cancel{false};
-  nlohmann::json j;
-  grpc::Status s = WithCancellation(
-      context, cancel, [&] { j = pipeline::ComputeMetrics(pair.source, pair.target, ms); });
+  grpc::Status s = WithCancellation(context, cancel, [&] {
+    ToProto(pipeline::ComputeMetrics(pair.source, pair.target, ms), response);
+  });
   if (!s.ok()) return log.Done(s);
-  const auto number = [](const nlohmann::json& v) {
-    return v.is_number() ? v.get<double>() : std::numeric_limits<double>::quiet_NaN();
-  };
-  response->set_nn_rmse_before(number(j["before"]["nn_rmse"]));
-  response->set_dsm_diff_before(number(j["before"]["dsm_diff"]));
-  if (j.contains("after")) {
-    response->set_nn_rmse_after(number(j["after"]["nn_rmse"]));
-    response->set_dsm_diff_after(number(j["after"]["dsm_diff"]));
-  }
-  if (j.contains("gt")) {
-    response->set_has_ground_truth(true);
-    response->set_rre_deg(j["gt"]["rre_deg"].get<double>());
-    response->set_rte_m(j["gt"]["rte_m"].get<double>());
-    response->set_rmse_t(j["gt"]["rmse_t"].get<double>());
-  }
-  response->set_report_json(j.dump());
   log.Note("source_points=" + std::to_string(pair.source.size()));
   return log.Done(grpc::Status::OK);
 }

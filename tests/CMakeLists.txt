@@ -2,6 +2,7 @@
 # repository) and fail, never skip, when it is missing.
 set(LPRNET_DATA_DIR "${CMAKE_SOURCE_DIR}/tests/data" CACHE PATH "Real point clouds for tests")
 
+# Everything but the network: no torch is linked or loaded, so one process per test is cheap.
 add_executable(lprnet_core_tests
   core/cloud_test.cc
   core/las_roundtrip_test.cc
@@ -12,36 +13,44 @@ add_executable(lprnet_core_tests
   core/preprocess_test.cc
   core/sim_test.cc
   core/metrics_test.cc
-  core/patch_test.cc)
+  core/patch_test.cc
+  core/se3_test.cc
+  core/icp_test.cc
+  core/baseline_test.cc
+  core/coarse_test.cc
+  core/register_test.cc)
 target_link_libraries(lprnet_core_tests PRIVATE lprnet::core GTest::gtest_main
                                                 nlohmann_json::nlohmann_json)
 target_include_directories(lprnet_core_tests PRIVATE ${CMAKE_CURRENT_SOURCE_DIR})
 target_compile_definitions(lprnet_core_tests PRIVATE
   LPRNET_DATA_DIR="${LPRNET_DATA_DIR}"
   LPRNET_CLI="$<TARGET_FILE:lprnet>")
-add_dependencies(lprnet_core_tests lprnet)
+add_dependencies(lprnet_core_tests lprnet lprnet_torch lprnet_modules_built)
 lprnet_set_warnings(lprnet_core_tests)
 # Regenerates tests/fuzz/corpus with lprnet's own writer.
 add_executable(lprnet_fuzz_seeds fuzz/make_seeds.cc)
 target_link_libraries(lprnet_fuzz_seeds PRIVATE lprnet::io)
 
 include(GoogleTest)
-# These binaries do not link torch, so one process per test is cheap and isolates crashes.
 gtest_discover_tests(lprnet_core_tests DISCOVERY_TIMEOUT 30)
 
 # The torch-linked suite is one ctest test: every torch process pays ~0.5 s to start.
-add_executable(lprnet_model_tests model/model_test.cc model/train_test.cc model/solve_test.cc model/pipeline_test.cc)
-target_link_libraries(lprnet_model_tests PRIVATE lprnet::core GTest::gtest_main ${TORCH_LIBRARIES})
+add_executable(lprnet_model_tests model/chamfer_test.cc model/model_test.cc model/train_test.cc
+                                  model/iclk_test.cc model/learned_chain_test.cc)
+target_link_libraries(lprnet_model_tests PRIVATE lprnet::core lprnet::learned GTest::gtest_main
+                                                 ${TORCH_LIBRARIES})
 target_include_directories(lprnet_model_tests PRIVATE ${CMAKE_CURRENT_SOURCE_DIR} ${CMAKE_SOURCE_DIR}/core/src/model)
 target_compile_definitions(lprnet_model_tests PRIVATE LPRNET_DATA_DIR="${LPRNET_DATA_DIR}"
                            LPRNET_DEFAULT_MODEL="${LPRNET_DEFAULT_MODEL_DIR}")
 lprnet_set_warnings(lprnet_model_tests)
+add_dependencies(lprnet_model_tests lprnet_modules_built)
 add_test(NAME lprnet_model_tests COMMAND lprnet_model_tests)
 set_tests_properties(lprnet_model_tests PROPERTIES TIMEOUT 900)
 
 if(LPRNET_BUILD_SERVICE)
   add_executable(lprnet_server_tests server/server_process_test.cc server/service_test.cc)
   target_link_libraries(lprnet_server_tests PRIVATE lprnet_service lprnet::client lprnet::core
+                                                    lprnet::learned
                                                     nlohmann_json::nlohmann_json GTest::gtest_main)
   target_include_directories(lprnet_server_tests PRIVATE ${CMAKE_CURRENT_SOURCE_DIR})
   target_compile_definitions(lprnet_server_tests PRIVATE LPRNET_SERVER="$<TARGET_FILE:lprnet-server>"

@@ -13,6 +13,9 @@
 #include <Eigen/Core>
 
 #include "lprnet/cloud/point_cloud.h"
+#include "lprnet/cloud/transform.h"
+#include "lprnet/sim/scene.h"
+#include <Eigen/LU>
 
 namespace lprnet::testing {
 
@@ -21,6 +24,23 @@ struct KnownPair {
   cloud::PointCloud source, target;
   Eigen::Matrix4d truth = Eigen::Matrix4d::Identity();  ///< Maps source onto target.
 };
+
+/// A 40 m generated scene at UTM magnitude and a copy of it moved about a tilted axis.
+inline KnownPair MovedScene(double degrees, const Eigen::Vector3d& shift) {
+  sim::SceneSettings s;
+  s.seed = 8;
+  s.size_m = 40;
+  s.make_photo = false;
+  KnownPair m;
+  m.target = sim::MakeScene(s).lidar;
+  m.source = m.target;
+  const Eigen::Matrix4d motion =
+      cloud::RigidAboutPivot(Eigen::Vector3d(0.2, 0.1, 1).normalized(),
+                             degrees * 3.14159265358979 / 180, cloud::Centroid(m.target), shift);
+  cloud::TransformInPlace(m.source, motion);
+  m.truth = motion.inverse();
+  return m;
+}
 
 /// The real-data folder (tests/data); LPRNET_DATA_DIR in the environment overrides the build default.
 inline std::filesystem::path DataDir() {

@@ -1,5 +1,6 @@
 #include "cli_util.h"
 
+#include <cstdlib>
 #include <filesystem>
 
 #include "lprnet/io/formats.h"
@@ -17,7 +18,17 @@ void WriteScene(const sim::Scene& scene, const std::string& dir) {
 }
 
 json ComputeMetrics(const MetricsOptions& o) {
-  return pipeline::ComputeMetrics(io::ReadCloud(o.source), io::ReadCloud(o.target), o);
+  return pipeline::MetricsJson(
+      pipeline::ComputeMetrics(io::ReadCloud(o.source), io::ReadCloud(o.target), o));
+}
+
+std::string DefaultModelDir() {
+  if (const char* env = std::getenv("LPRNET_DEFAULT_MODEL"); env && *env) return env;
+  return LPRNET_DEFAULT_MODEL;
+}
+
+std::string VariantModelsRoot() {
+  return (std::filesystem::path(DefaultModelDir()) / ".." / "..").lexically_normal().string();
 }
 
 }  // namespace lprnet::cli

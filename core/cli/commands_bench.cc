@@ -10,16 +10,16 @@
 
 #include "cli_util.h"
 #include "commands.h"
-#include "lprnet/model/model.h"
+#include "lprnet/io/atomic_file.h"
+#include "lprnet/pipeline/report.h"
+#include "torch_plugin.h"
 #include "lprnet/pipeline/bench.h"
 
 namespace lprnet::cli {
 namespace {
 
 void WriteText(const std::filesystem::path& path, const std::string& text) {
-  const std::filesystem::path temp = path.string() + ".tmp";
-  std::ofstream(temp) << text;
-  std::filesystem::rename(temp, path);
+  io::WriteFileAtomically(path.string(), text);
 }
 
 }  // namespace
@@ -32,10 +32,13 @@ void AddBenchCommand(CLI::App& app) {
   auto methods = std::make_shared<std::string>("default,paper,icp");
   auto out = std::make_shared<std::string>(), model_dir = std::make_shared<std::string>();
   auto as_json = std::make_shared<bool>(false);
-  cmd->add_option("--protocol", o->protocol, "paper | hetero | cross")->capture_default_str();
+  cmd->add_option("--protocol", o->protocol, "paper | hetero | cross | scene")
+      ->capture_default_str();
+  cmd->add_option("--scene-size", o->scene_size_m, "Edge of the generated scenes (scene, m)")
+      ->capture_default_str();
   cmd->add_option("--methods", *methods,
-                  "Comma-separated: default, paper, lprnet-alone, fmr, pointnetlk, icp, "
-                  "icp-plane, gicp, ndt, fpfh-ransac, robust-icp")
+                  "Comma-separated: default, default+learned, paper, lprnet-alone, our-icp, fmr, "
+                  "pointnetlk, icp, icp-plane, gicp, ndt, fpfh-ransac, robust-icp")
       ->capture_default_str();
   cmd->add_option("--out", *out, "Folder for bench.json, bench.md and bench.png")->required();
   cmd->add_option("--pairs", o->pairs, "Pairs (paper / hetero)")->capture_default_str();
@@ -55,17 +58,21 @@ void AddBenchCommand(CLI::App& app) {
       if (tty) std::fprintf(stderr, "\rbench: %d / %d registrations", done, total);
       if (tty && done == total) std::fprintf(stderr, "\n");
     };
-    const model::Model m = model::Model::Load(model_dir->empty() ? DefaultModelDir() : *model_dir);
-    o->models_root = VariantModelsRoot();
-    const nlohmann::json r = pipeline::RunBench(*o, m);
+    // --model replaces the embedded model; fmr / pointnetlk keep their own.
+    const std::string named = *model_dir;
+    o->solver = [named](pipeline::Method m) {
+      return LoadLearnedSolver(ModelDirFor(m, pipeline::IsLearnedVariant(m) ? "" : named));
+    };
+    const pipeline::BenchResult r = pipeline::RunBench(*o);
+    const nlohmann::json j = pipeline::BenchJson(r);
     const std::filesystem::path dir(*out);
     std::filesystem::create_directories(dir);
-    WriteText(dir / "bench.json", r.dump(2) + "\n");
+    WriteText(dir / "bench.json", j.dump(2) + "\n");
     const std::string md = pipeline::BenchMarkdown(r);
     WriteText(dir / "bench.md", md);
     pipeline::WriteBenchChart(r, (dir / "bench.png").string());
     if (*as_json) {
-      std::cout << r.dump() << "\n";
+      std::cout << j.dump() << "\n";
     } else {
       std::cout << md;
     }

@@ -14,7 +14,6 @@
 #include "lprnet/eval/metrics.h"
 #include "lprnet/io/error.h"
 #include "lprnet/io/formats.h"
-#include "lprnet/model/model.h"
 #include "lprnet/pipeline/register.h"
 #include "lprnet/sim/scene.h"
 
@@ -157,16 +156,15 @@ void AddIoCommands(CLI::App& app) {
       const Stopwatch clock;
       const sim::Scene scene = sim::MakeScene(settings);
       WriteScene(scene, folder.string());
-      // Register the pair with the embedded model, then score the result against the truth.
+      // Register the pair with the default chain, then score the result against the truth.
       const cloud::PointCloud photo = io::ReadCloud((folder / "photo.las").string());
       const cloud::PointCloud lidar = io::ReadCloud((folder / "lidar.las").string());
       const pipeline::RegisterSettings defaults;
-      const pipeline::RegisterResult reg =
-          pipeline::Register(photo, lidar, model::Model::Load(DefaultModelDir()), defaults);
+      const pipeline::RegisterResult reg = pipeline::Register(photo, lidar, defaults);
       pipeline::MetricsSettings o;
       o.transform = reg.transform;
       o.gt = scene.gt;
-      json j = pipeline::ComputeMetrics(photo, lidar, o);
+      json j = pipeline::MetricsJson(pipeline::ComputeMetrics(photo, lidar, o));
       const Eigen::Matrix4d identity = Eigen::Matrix4d::Identity();
       const Eigen::Vector3d pivot = cloud::Centroid(photo);
       j["misalignment"] = {{"rotation_deg", eval::RotationErrorDeg(identity, scene.gt)},

@@ -23,12 +23,6 @@ namespace {
 namespace fs = std::filesystem;
 using nlohmann::json;
 
-// A transform computed in metres expressed in the file's own units: S^-1 T S.
-Eigen::Matrix4d ToFileUnits(const Eigen::Matrix4d& t, const preprocess::UnitScale& u) {
-  const Eigen::Vector4d s(u.horizontal, u.horizontal, u.vertical, 1.0);
-  return s.cwiseInverse().asDiagonal() * t * s.asDiagonal();
-}
-
 std::string OutputExtension(const std::string& input) {
   const io::Format f = io::FormatFromPath(input);
   return (f == io::Format::kPly || f == io::Format::kPcd || f == io::Format::kXyz)
@@ -119,7 +113,7 @@ void AddSimulate(CLI::App& app) {
     const std::string ext = OutputExtension(*in);
     io::WriteCloud((fs::path(*dir) / ("source" + ext)).string(), pair.source);
     io::WriteCloud((fs::path(*dir) / ("target" + ext)).string(), pair.target);
-    sim::WriteTransform((fs::path(*dir) / "gt.txt").string(), ToFileUnits(pair.gt, units));
+    sim::WriteTransform((fs::path(*dir) / "gt.txt").string(), preprocess::TransformFromMetres(pair.gt, units));
     std::fprintf(stderr,
                  "%s pair: %zu source / %zu target points, %.1f%% removed, %.2f deg, %.2f m\n",
                  protocol->c_str(), pair.source.size(), pair.target.size(), 100 * pair.occlusion,

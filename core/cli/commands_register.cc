@@ -9,23 +9,15 @@
 
 #include "cli_util.h"
 #include "commands.h"
+#include "lprnet/io/atomic_file.h"
 #include "lprnet/io/formats.h"
-#include "lprnet/model/model.h"
 #include "lprnet/pipeline/register.h"
 #include "lprnet/pipeline/report.h"
+#include "torch_plugin.h"
 
 namespace lprnet::cli {
 
 using nlohmann::json;
-
-std::string DefaultModelDir() {
-  if (const char* env = std::getenv("LPRNET_DEFAULT_MODEL"); env && *env) return env;
-  return LPRNET_DEFAULT_MODEL;
-}
-
-std::string VariantModelsRoot() {
-  return (std::filesystem::path(DefaultModelDir()) / ".." / "..").lexically_normal().string();
-}
 
 void AddRegisterCommand(CLI::App& app) {
   auto* cmd = app.add_subcommand("register",
@@ -47,13 +39,15 @@ void AddRegisterCommand(CLI::App& app) {
   cmd->add_flag("--learned", *learned,
                 "Add the paper's learned solve (the model) before ICP; off by default");
   cmd->add_flag("--no-learned", *no_learned, "Skip the learned solve (the default)");
-  cmd->add_option("--method", s->method,
+  auto method = std::make_shared<std::string>("lprnet");
+  cmd->add_option("--method", *method,
                   "lprnet, fmr, pointnetlk (learned, shared-MLP models), or a baseline: icp, "
                   "icp-plane, gicp, ndt, fpfh-ransac, robust-icp")
       ->capture_default_str();
-  cmd->add_option("--coarse", s->coarse,
+  auto coarse = std::make_shared<std::string>("auto");
+  cmd->add_option("--coarse", *coarse,
                   "Coarse stage for large offsets: auto (yaw peaks and the delivered pose, each "
-                  "verified by a quick ICP), height (the best peak, unverified), off")
+                  "verified by a quick ICP) or off")
       ->capture_default_str();
   auto ground_refine = std::make_shared<bool>(false),
        no_ground_refine = std::make_shared<bool>(false);
@@ -69,8 +63,6 @@ void AddRegisterCommand(CLI::App& app) {
                   "ICP minimises distances to the target's local planes (plane) or points (point)")
       ->check(CLI::IsMember({"plane", "point"}))
       ->capture_default_str();
-  cmd->add_flag("--height-shift", s->height_shift,
-                "After ICP, search a horizontal shift on 0.25 m height rasters, then ICP again");
   cmd->add_option("--icp-trim", s->icp.trim, "Share of the closest ICP pairs kept")
       ->capture_default_str();
   cmd->add_option("--icp-points", s->icp.max_points, "Source points ICP uses (evenly strided)")
@@ -83,7 +75,9 @@ void AddRegisterCommand(CLI::App& app) {
   cmd->add_flag("--force-crs", s->unify.force, "Accept a CRS on one side only");
   cmd->add_flag("--json", *as_json, "Print one JSON object");
   cmd->callback([=] {
-    s->icp.point_to_plane = *metric == "plane";
+    s->method = pipeline::ParseMethod(*method);
+    s->coarse = pipeline::ParseCoarseMode(*coarse);
+    s->icp.metric = pipeline::ParseIcpMetric(*metric);
     if (*refine && *no_refine)
       throw std::invalid_argument("--refine and --no-refine exclude each other");
     s->refine = !*no_refine;
@@ -95,16 +89,16 @@ void AddRegisterCommand(CLI::App& app) {
       throw std::invalid_argument(
           "--refine-with-ground and --no-refine-with-ground exclude each other");
     s->refine_with_ground = !*no_ground_refine;
-    // fmr / pointnetlk run with their shipped shared-MLP models unless --model names one.
-    const bool variant = s->method == "fmr" || s->method == "pointnetlk";
-    const std::string dir = !model_dir->empty() ? *model_dir
-                            : variant           ? VariantModelsRoot() + "/" + s->method + "/1"
-                                                : DefaultModelDir();
-    const model::Model m = model::Model::Load(dir);
+    // Only a learned chain loads weights (and the model runtime); fmr / pointnetlk run with
+    // their shipped shared-MLP models unless --model names one.
+    const bool learned =
+        pipeline::IsLearnedVariant(s->method) || (s->learned && s->method == pipeline::Method::kLprnet);
+    const std::shared_ptr<const solve::LearnedSolver> solver =
+        learned ? LoadLearnedSolver(ModelDirFor(s->method, *model_dir)) : nullptr;
     io::LasMetadata target_meta;
     const cloud::PointCloud src = io::ReadCloud(*source);
     const cloud::PointCloud dst = io::ReadCloud(*target, {}, &target_meta);
-    const pipeline::RegisterResult r = pipeline::Register(src, dst, m, *s);
+    const pipeline::RegisterResult r = pipeline::Register(src, dst, *s, solver.get());
     json j = pipeline::RegisterJson(r);
     if (!fused->empty()) {
       const bool las = io::FormatFromPath(*target) == io::Format::kLas;
@@ -112,11 +106,7 @@ void AddRegisterCommand(CLI::App& app) {
                      las ? &target_meta : nullptr);
       j["output"] = *fused;
     }
-    if (!report->empty()) {
-      const std::string temp = *report + ".tmp";
-      std::ofstream(temp) << j.dump(2) << "\n";
-      std::filesystem::rename(temp, *report);
-    }
+    if (!report->empty()) io::WriteFileAtomically(*report, j.dump(2) + "\n");
     if (*as_json) {
       std::cout << j.dump() << "\n";
       return;
@@ -126,9 +116,11 @@ void AddRegisterCommand(CLI::App& app) {
       std::printf("  %12.8f %12.8f %12.8f %16.4f\n", row[0].get<double>(), row[1].get<double>(),
                   row[2].get<double>(), row[3].get<double>());
     }
-    std::printf("NN-RMSE (1 m cap) %.3f m -> %.3f m (before ICP %.3f m); %zu tiles, %s, %.0f ms\n",
-                r.rmse_initial, r.rmse, r.rmse_unrefined, r.tiles.size(),
-                r.converged ? "converged" : "not converged", r.ms);
+    std::printf(
+        "NN-RMSE (1 m cap) of the solved points %.3f m -> %.3f m (%.0f %% -> %.0f %% within 1 m; "
+        "before ICP %.3f m); %s, %d iterations, %.0f ms\n",
+        r.rmse_initial, r.rmse, 100 * r.inliers_initial, 100 * r.inliers, r.rmse_unrefined,
+        r.converged ? "converged" : "not converged", r.iterations, r.ms);
   });
 }
 

@@ -73,7 +73,6 @@ int main(int argc, char** argv) {
     s.size_m = overhead_size;
     const sim::Scene scene = sim::MakeScene(s);
     const std::size_t points = scene.photo.size() + scene.lidar.size();
-    const model::Model m = model::Model::Load(LPRNET_DEFAULT_MODEL);
     // Alternated three times, medians reported: on this shared 2-vCPU machine a single pair of
     // runs differed by up to ±25 % in either order.
     const pipeline::RegisterSettings defaults;
@@ -84,7 +83,7 @@ int main(int argc, char** argv) {
       c.Register(scene.photo, scene.lidar);
       remotes.push_back(Seconds(t));
       t = Clock::now();
-      pipeline::Register(scene.photo, scene.lidar, m, defaults);
+      pipeline::Register(scene.photo, scene.lidar, defaults);
       locals.push_back(Seconds(t));
     }
     std::sort(locals.begin(), locals.end());

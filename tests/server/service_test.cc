@@ -111,13 +111,22 @@ TEST(Service, RegisterEqualsTheInProcessCoreAndFusesEveryPoint) {
   const auto remote = c.Register(scene.photo, scene.lidar, ro);
 
   const pipeline::RegisterSettings defaults;
-  const auto local = pipeline::Register(OverTheWire(scene.photo), OverTheWire(scene.lidar),
-                                        model::Model::Load(LPRNET_DEFAULT_MODEL), defaults);
+  const auto local =
+      pipeline::Register(OverTheWire(scene.photo), OverTheWire(scene.lidar), defaults);
   ASSERT_EQ(remote.response.transform_size(), 16);
   for (int i = 0; i < 16; ++i)
     EXPECT_NEAR(remote.response.transform(i), local.transform(i / 4, i % 4), 1e-6) << i;
   EXPECT_NEAR(remote.response.rmse(), local.rmse, 1e-9);
-  EXPECT_EQ(remote.response.model(), "default/1");
+  EXPECT_EQ(remote.response.model(), "");  // the classical chain uses no model
+  EXPECT_EQ(remote.response.method(), v1::METHOD_LPRNET);
+  EXPECT_EQ(remote.response.converged(), local.converged);
+  EXPECT_EQ(remote.response.iterations(), local.iterations);
+  EXPECT_NEAR(remote.response.inliers(), local.inliers, 1e-12);
+  // Naming another model changes nothing in a classical registration.
+  client::RegisterOptions other = ro;
+  other.model = "pointnetlk";
+  const auto again = c.Register(scene.photo, scene.lidar, other);
+  for (int i = 0; i < 16; ++i) EXPECT_EQ(again.response.transform(i), remote.response.transform(i));
   // The report is the CLI's JSON: the same keys, the same transform.
   const auto j = nlohmann::json::parse(remote.response.report_json());
   for (const char* key : {"transform", "converged", "iterations", "rmse", "ms", "tiles"})
@@ -172,9 +181,9 @@ TEST(Service, EveryBadInputGetsInvalidArgumentWithItsReason) {
   {
     cloud::PointCloud few;
     few.crs = scene.photo.crs;
-    few.xyz.assign(scene.photo.xyz.begin(), scene.photo.xyz.begin() + 50);
+    few.xyz.assign(scene.photo.xyz.begin(), scene.photo.xyz.begin() + 20);
     expect(Concat({{HeaderMessage(few, scene.lidar)}, ChunkMessages(few, v1::ROLE_SOURCE), target}),
-           "registration needs at least");
+           "registration needs at least 32");
   }
   expect(Concat({{HeaderMessage(scene.photo, scene.lidar, "nosuch")}, source, target}),
          "unknown model 'nosuch'");
@@ -188,8 +197,8 @@ TEST(Service, EveryBadInputGetsInvalidArgumentWithItsReason) {
   }
   {
     auto metric = header;
-    metric.mutable_header()->mutable_settings()->set_icp_metric("manhattan");
-    expect(Concat({{metric}, source, target}), "icp_metric must be plane or point");
+    metric.mutable_header()->mutable_settings()->set_icp_metric(static_cast<v1::IcpMetric>(7));
+    expect(Concat({{metric}, source, target}), "unknown icp_metric 7");
   }
   expect(Concat({{header}, source}), "ended after 0 of the");  // target never sent
   expect(Concat({{header}, {header}}), "second header");
@@ -402,8 +411,11 @@ TEST(Service, TrainJobLifecycleCancelAndResumeAfterRestart) {
         << done.message();
     EXPECT_EQ(done.version(), "2");
     EXPECT_EQ(c.ListJobs().size(), 3u);
-    // Registration now uses the trained default.
-    EXPECT_EQ(c.Register(SmallScene().photo, SmallScene().lidar).response.model(), "survey/1");
+    // The learned chain now uses the trained default (the classical one uses no model).
+    client::RegisterOptions learned;
+    learned.settings.set_learned(true);
+    EXPECT_EQ(c.Register(SmallScene().photo, SmallScene().lidar, learned).response.model(),
+              "survey/1");
   }
 }
 
@@ -528,7 +540,7 @@ TEST(Service, EvaluateScoresATransformAndRunsASeededBenchmark) {
     ADD_FAILURE() << "an unknown benchmark method was accepted";
   } catch (const client::RpcError& e) {
     EXPECT_EQ(e.code, grpc::StatusCode::INVALID_ARGUMENT);
-    EXPECT_NE(std::string(e.what()).find("unknown method 'magic'"), std::string::npos) << e.what();
+    EXPECT_NE(std::string(e.what()).find("unknown bench method 'magic'"), std::string::npos) << e.what();
   }
 }
 
@@ -548,7 +560,10 @@ TEST(Service, ServingReplicasFollowTheDefaultSetByTheTrainerAndRefuseTraining) {
   replica_options.reload_s = 0.05;
   Server replica(replica_options);
   client::Client t(Address(trainer)), r(Address(replica));
-  EXPECT_EQ(r.Register(SmallScene().photo, SmallScene().lidar).response.model(), "default/1");
+  client::RegisterOptions learned;
+  learned.settings.set_learned(true);  // only the learned chain uses (and reports) a model
+  EXPECT_EQ(r.Register(SmallScene().photo, SmallScene().lidar, learned).response.model(),
+            "default/1");
   t.SetDefaultModel("b");
   std::string served;
   for (int i = 0; i < 100 && served != "b/7"; ++i) {
@@ -648,7 +663,7 @@ TEST(Service, LearnedVariantsUseTheShippedModelsOfTheirName) {
   for (const auto& m : c.ListModels()) listed |= m.name() == "pointnetlk" && m.version() == "1";
   EXPECT_TRUE(listed);
   client::RegisterOptions ro;
-  ro.settings.set_method("fmr");
+  ro.settings.set_method(v1::METHOD_FMR);
   const auto r = c.Register(SmallScene().photo, SmallScene().lidar, ro);
   EXPECT_EQ(r.response.model(), "fmr/1");
   EXPECT_GT(r.response.tiles_size(), 0);

@@ -1,6 +1,7 @@
 #include "lprnet/cloud/transform.h"
 
 #include <Eigen/Geometry>
+#include <Eigen/SVD>
 
 namespace lprnet::cloud {
 
@@ -26,6 +27,13 @@ Eigen::Matrix4d RigidAboutPivot(const Eigen::Vector3d& axis, double angle_rad,
   m.topLeftCorner<3, 3>() = r;
   m.topRightCorner<3, 1>() = pivot - r * pivot + translation;
   return m;
+}
+
+Eigen::Matrix3d NearestRotation(const Eigen::Matrix3d& m) {
+  const Eigen::JacobiSVD<Eigen::Matrix3d> svd(m, Eigen::ComputeFullU | Eigen::ComputeFullV);
+  Eigen::Matrix3d u = svd.matrixU();
+  if ((u * svd.matrixV().transpose()).determinant() < 0) u.col(2) *= -1;
+  return u * svd.matrixV().transpose();
 }
 
 }  // namespace lprnet::cloud

@@ -5,6 +5,7 @@
 #include <cerrno>
 #include <filesystem>
 
+#include "lprnet/io/atomic_file.h"
 #include "lprnet/io/error.h"
 
 namespace lprnet::io::detail {
@@ -58,3 +59,13 @@ void AtomicFile::Commit() {
 }
 
 }  // namespace lprnet::io::detail
+
+namespace lprnet::io {
+
+void WriteFileAtomically(const std::string& path, const std::string& contents) {
+  detail::AtomicFile out(path);
+  out.Write(contents.data(), contents.size());
+  out.Commit();
+}
+
+}  // namespace lprnet::io

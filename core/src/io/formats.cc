@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <filesystem>
 
+#include "../common/modules.h"
 #include "lprnet/io/error.h"
 
 namespace lprnet::io {
@@ -170,5 +171,12 @@ void WriteCloud(const std::string& path, const cloud::PointCloud& cloud,
                     "': GeoTIFF is an input format only; write .las, .ply, .pcd or .xyz");
   }
 }
+
+// PCL and GDAL live in modules loaded on first use (common/modules.h).
+cloud::PointCloud ReadPcd(const std::string& path) { return detail::Pcl().read_pcd(path); }
+void WritePcd(const std::string& path, const cloud::PointCloud& cloud) {
+  detail::Pcl().write_pcd(path, cloud);
+}
+cloud::PointCloud ReadGeoTiff(const std::string& path) { return detail::Gdal().read_geotiff(path); }
 
 }  // namespace lprnet::io

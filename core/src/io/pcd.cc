@@ -1,4 +1,4 @@
-// PCD through PCL's reader/writer (the only file that includes PCL I/O headers).
+// PCD through PCL's reader/writer; part of the lprnet-pcl module (common/modules.h).
 #include <pcl/PCLPointCloud2.h>
 #include <pcl/console/print.h>
 #include <pcl/io/pcd_io.h>
@@ -12,6 +12,7 @@
 
 #include "lprnet/io/error.h"
 #include "lprnet/io/formats.h"
+#include "../modules/pcl_impl.h"
 
 namespace lprnet::io {
 namespace {
@@ -155,7 +156,7 @@ void ValidatePcdHeader(const std::string& path) {
 
 }  // namespace
 
-cloud::PointCloud ReadPcd(const std::string& path) {
+cloud::PointCloud ReadPcdFile(const std::string& path) {
   pcl::console::setVerbosityLevel(pcl::console::L_ALWAYS);  // errors come back as IoError
   pcl::PCLPointCloud2 pc;
   pcl::PCDReader reader;
@@ -208,7 +209,7 @@ cloud::PointCloud ReadPcd(const std::string& path) {
   return c;
 }
 
-void WritePcd(const std::string& path, const cloud::PointCloud& c) {
+void WritePcdFile(const std::string& path, const cloud::PointCloud& c) {
   c.CheckConsistent();
   pcl::PCLPointCloud2 pc;
   uint32_t offset = 0;
@@ -268,3 +269,12 @@ void WritePcd(const std::string& path, const cloud::PointCloud& c) {
 }
 
 }  // namespace lprnet::io
+
+namespace lprnet::detail {
+
+cloud::PointCloud ReadPcdWithPcl(const std::string& path) { return io::ReadPcdFile(path); }
+void WritePcdWithPcl(const std::string& path, const cloud::PointCloud& cloud) {
+  io::WritePcdFile(path, cloud);
+}
+
+}  // namespace lprnet::detail

@@ -1,4 +1,5 @@
-// GeoTIFF (any GDAL raster) DSM: valid cell centres become points.
+// GeoTIFF (any GDAL raster) DSM: valid cell centres become points. Part of the lprnet-gdal
+// module (common/modules.h).
 #include <gdal_priv.h>
 
 #include <cmath>
@@ -7,10 +8,11 @@
 #include "lprnet/io/crs.h"
 #include "lprnet/io/error.h"
 #include "lprnet/io/formats.h"
+#include "../modules/gdal_impl.h"
 
 namespace lprnet::io {
 
-cloud::PointCloud ReadGeoTiff(const std::string& path) {
+cloud::PointCloud ReadGeoTiffFile(const std::string& path) {
   static std::once_flag once;
   std::call_once(once, [] {
     GDALRegister_GTiff();
@@ -51,3 +53,11 @@ cloud::PointCloud ReadGeoTiff(const std::string& path) {
 }
 
 }  // namespace lprnet::io
+
+namespace lprnet::detail {
+
+cloud::PointCloud ReadGeoTiffWithGdal(const std::string& path) {
+  return io::ReadGeoTiffFile(path);
+}
+
+}  // namespace lprnet::detail

@@ -1,28 +1,79 @@
 #include "lprnet/pipeline/register.h"
 
-#include <Eigen/Geometry>
-#include <Eigen/SVD>
+#include <Eigen/LU>
 #include <algorithm>
 #include <chrono>
-#include <memory>
+#include <cmath>
+#include <optional>
 #include <stdexcept>
 
 #include "lprnet/cloud/transform.h"
 #include "lprnet/eval/metrics.h"
 #include "lprnet/io/crs.h"
-#include "lprnet/preprocess/filters.h"
-#include "lprnet/solve/baselines.h"
 
 namespace lprnet::pipeline {
 namespace {
 
 using Clock = std::chrono::steady_clock;
 
+// One table per enum: the name each value has on the command line and the wire.
+template <class E>
+using Names = std::vector<std::pair<E, const char*>>;
+
+const Names<Method>& MethodNames() {
+  static const Names<Method> names = {
+      {Method::kLprnet, "lprnet"},         {Method::kFmr, "fmr"},
+      {Method::kPointNetLk, "pointnetlk"}, {Method::kIcp, "icp"},
+      {Method::kIcpPlane, "icp-plane"},    {Method::kGicp, "gicp"},
+      {Method::kNdt, "ndt"},               {Method::kFpfhRansac, "fpfh-ransac"},
+      {Method::kRobustIcp, "robust-icp"}};
+  return names;
+}
+const Names<CoarseMode>& CoarseNames() {
+  static const Names<CoarseMode> names = {{CoarseMode::kAuto, "auto"}, {CoarseMode::kOff, "off"}};
+  return names;
+}
+const Names<solve::IcpMetric>& MetricNames() {
+  static const Names<solve::IcpMetric> names = {{solve::IcpMetric::kPlane, "plane"},
+                                                {solve::IcpMetric::kPoint, "point"}};
+  return names;
+}
+
+template <class E>
+E Parse(const Names<E>& names, const std::string& name, const char* what) {
+  std::string valid;
+  for (const auto& [value, text] : names) {
+    if (name == text) return value;
+    valid += (valid.empty() ? "" : ", ") + std::string(text);
+  }
+  throw std::invalid_argument(std::string(what) + " must be one of " + valid + ", not '" + name +
+                              "'");
+}
+
+template <class E>
+const char* NameOf(const Names<E>& names, E value) {
+  for (const auto& [v, text] : names)
+    if (v == value) return text;
+  return "?";
+}
+
 double MsSince(Clock::time_point t) {
   return std::chrono::duration<double, std::milli>(Clock::now() - t).count();
 }
 
-// Keeps the non-ground points (CSF) and counts the ground.
+std::optional<solve::Baseline> BaselineOf(Method m) {
+  switch (m) {
+    case Method::kIcp: return solve::Baseline::kIcp;
+    case Method::kIcpPlane: return solve::Baseline::kIcpPlane;
+    case Method::kGicp: return solve::Baseline::kGicp;
+    case Method::kNdt: return solve::Baseline::kNdt;
+    case Method::kFpfhRansac: return solve::Baseline::kFpfhRansac;
+    case Method::kRobustIcp: return solve::Baseline::kRobustIcp;
+    default: return std::nullopt;
+  }
+}
+
+// Keeps the non-ground points (CSF); returns how many were ground.
 std::size_t RemoveGround(cloud::PointCloud& c, const preprocess::CsfSettings& s) {
   const preprocess::CsfResult r = preprocess::ClothSimulationFilter(c, s);
   std::vector<bool> keep(c.size());
@@ -31,57 +82,273 @@ std::size_t RemoveGround(cloud::PointCloud& c, const preprocess::CsfSettings& s)
   return r.ground_count;
 }
 
-// A transform found in metres, expressed in the target's units: S^-1 T S.
-Eigen::Matrix4d ToUnits(const Eigen::Matrix4d& t, const preprocess::UnitScale& u) {
-  const Eigen::Vector4d s(u.horizontal, u.horizontal, u.vertical, 1.0);
-  return s.cwiseInverse().asDiagonal() * t * s.asDiagonal();
-}
+// The state the stages hand on. Clouds are unified (one CRS, metres); `source` has been moved
+// by `coarse`, and `start` is the pose (on top of it) refinement begins from.
+class Chain {
+ public:
+  Chain(const RegisterSettings& s, const solve::LearnedSolver* learned)
+      : s_(s), solver_(learned), baseline_(BaselineOf(s.method)) {}
 
-// The start the chain refines, verified after refinement rather than by the correlation alone:
-// the delivered pose, each yaw peak and, when the correlation is weak, yaws of +-10..30 deg
-// about the delivered pose, each refined by a quick ICP on the 1 m voxels. The refined pose
-// that puts most of the source within 0.5 m of the target wins (the delivered pose on ties):
-// on 60 heterogeneous pairs 88 % / 95 % -> 93 % / 100 % strict / loose (docs/BENCHMARKS.md).
-struct VerifiedStart {
-  Eigen::Matrix4d transform = Eigen::Matrix4d::Identity();
-  std::size_t candidate = 0;  // 0: the delivered pose
+  RegisterResult Run(const cloud::PointCloud& source, const cloud::PointCloud& target) {
+    const auto start = Clock::now();
+    r_.method = s_.method;
+    Timed("unify", [&] { Unify(source, target); });
+    if (s_.coarse == CoarseMode::kAuto) Coarse();
+    if (s_.crop_to_overlap) Timed("crop", [&] { preprocess::CropToOverlap(source_, target_, s_.overlap); });
+    if (s_.remove_ground) Timed("ground", [&] { Ground(); });
+    CheckEnough();
+    if (solver_ && (s_.learned || IsLearnedVariant(s_.method))) Timed("solve", [&] { Learned(); });
+    Measure();
+    if (baseline_) Timed(MethodName(s_.method), [&] { Baseline(); });
+    if (s_.refine && (!baseline_ || *baseline_ == solve::Baseline::kFpfhRansac))
+      Timed("refine", [&] { Refine(); });
+    Finish();
+    r_.ms = MsSince(start);
+    return std::move(r_);
+  }
+
+ private:
+  template <class Fn>
+  void Timed(const std::string& name, Fn fn) {
+    Check();
+    const auto t = Clock::now();
+    fn();
+    r_.stage_ms.emplace_back(name, MsSince(t));
+  }
+  void Check() const {
+    if (s_.cancel && s_.cancel->load()) throw Cancelled();
+  }
+  // Coordinates only: attributes are not needed to solve.
+  void Unify(const cloud::PointCloud& source, const cloud::PointCloud& target) {
+    source_.xyz = source.xyz;
+    source_.crs = source.crs;
+    target_.xyz = target.xyz;
+    target_.crs = target.crs;
+    const preprocess::UnifyReport u = preprocess::UnifyCrs(source_, target_, s_.unify);
+    r_.reprojected = u.reprojected;
+    units_ = u.target_units;
+  }
+
+  void Coarse() {
+    const cloud::PointCloud sd = preprocess::VoxelDownsample(source_, s_.verify.voxel_m);
+    const cloud::PointCloud td = preprocess::VoxelDownsample(target_, s_.verify.voxel_m);
+    solve::CoarseResult c;
+    Timed("coarse", [&] {
+      solve::CoarseSettings cs = s_.coarse_settings;
+      cs.cancel = s_.cancel;
+      c = solve::CoarseAlign(sd, td, cs);
+    });
+    r_.coarse_score = c.score;
+    Timed("verify", [&] { Verify(sd, td, c); });
+    cloud::TransformInPlace(source_, coarse_);
+  }
+
+  // The start is verified after refinement, not by the correlation alone (docs/BENCHMARKS.md:
+  // unverified peaks lost 5 points strict on heterogeneous pairs).
+  void Verify(const cloud::PointCloud& sd, const cloud::PointCloud& td,
+              const solve::CoarseResult& c) {
+    std::vector<Eigen::Matrix4d> starts = {Eigen::Matrix4d::Identity()};
+    for (const auto& k : c.candidates) starts.push_back(k.transform);
+    if (c.score < s_.verify.confident) {
+      const Eigen::Vector3d centre = cloud::Centroid(sd);
+      for (double yaw : s_.verify.extra_yaws_deg) {
+        starts.push_back(cloud::RigidAboutPivot(Eigen::Vector3d::UnitZ(), yaw * M_PI / 180,
+                                                centre, Eigen::Vector3d::Zero()));
+      }
+    }
+    solve::IcpSettings quick = s_.verify.Quick(s_.icp);
+    quick.cancel = s_.cancel;
+    const solve::IcpTarget prepared(td);
+    double best = -1;
+    for (std::size_t k = 0; k < starts.size(); ++k) {
+      Check();
+      const Eigen::Matrix4d refined = solve::RefineIcp(sd, prepared, starts[k], quick).transform;
+      const double share = solve::ShareWithin(sd, prepared, refined, s_.verify.within_m);
+      if (share > best + 1e-9) {
+        best = share;
+        coarse_ = refined;
+        r_.coarse_applied = k > 0;
+      }
+    }
+    r_.coarse_share = best;
+  }
+
+  void Ground() {
+    // The fine ICP gates may use the ground the solve does without.
+    if (s_.refine_with_ground) {
+      source_all_ = source_;
+      target_all_ = target_;
+    }
+    cloud::PointCloud source_ng = source_, target_ng = target_;
+    const std::size_t gs = RemoveGround(source_ng, s_.csf);
+    Check();
+    const std::size_t gt = RemoveGround(target_ng, s_.csf);
+    if (source_ng.size() < s_.min_points_without_ground ||
+        target_ng.size() < s_.min_points_without_ground) {
+      r_.ground_kept = true;
+      source_all_ = target_all_ = cloud::PointCloud{};
+      return;
+    }
+    source_ = std::move(source_ng);
+    target_ = std::move(target_ng);
+    r_.ground_source = gs;
+    r_.ground_target = gt;
+  }
+
+  void CheckEnough() const {
+    if (source_.size() < s_.min_points || target_.size() < s_.min_points) {
+      throw std::invalid_argument(
+          "too few points left to register after cropping and ground removal (" +
+          std::to_string(source_.size()) + " source, " + std::to_string(target_.size()) +
+          " target; at least " + std::to_string(s_.min_points) + " each)");
+    }
+  }
+
+  // Tiles over the target's footprint, each solved on its own, then their robust consensus;
+  // used as the start only when a majority agrees and it fits better than the coarse pose.
+  void Learned() {
+    preprocess::TileSettings ts;
+    ts.size = s_.tile_size_m;
+    const auto rects = preprocess::MakeTileGrid(target_.ComputeBounds(), ts);
+    const auto target_members = preprocess::AssignToTiles(target_, rects);
+    const auto source_members = preprocess::AssignToTiles(source_, rects);
+    std::vector<Eigen::Vector3d> centres;
+    const auto solve_tile = [&](const cloud::PointCloud& src, const cloud::PointCloud& dst,
+                                const preprocess::TileRect& rect) {
+      Check();
+      const solve::IclkResult tile = solver_->Solve(src, dst, Eigen::Matrix4d::Identity(), s_.iclk);
+      TileResult& tr = r_.tiles.emplace_back();
+      tr.rect = rect;
+      tr.source_points = src.size();
+      tr.target_points = dst.size();
+      tr.transform = tile.transform;
+      tr.iterations = tile.iterations;
+      tr.converged = tile.converged;
+      tr.mismatch_initial = tile.mismatch_initial;
+      tr.mismatch_final = tile.mismatch_final;
+      r_.iterations += tile.iterations;
+      centres.push_back(cloud::Centroid(dst));
+    };
+    const std::size_t min_points = solver_->MinTilePoints();
+    for (std::size_t k = 0; k < rects.size(); ++k) {
+      if (target_members[k].size() < min_points || source_members[k].size() < min_points) continue;
+      solve_tile(preprocess::Subset(source_, source_members[k]),
+                 preprocess::Subset(target_, target_members[k]), rects[k]);
+    }
+    if (r_.tiles.empty()) {  // too small to tile: one solve over everything
+      const cloud::Bounds b = target_.ComputeBounds();
+      preprocess::TileRect whole;
+      whole.xmin = b.min.x();
+      whole.ymin = b.min.y();
+      whole.xmax = b.max.x();
+      whole.ymax = b.max.y();
+      solve_tile(source_, target_, whole);
+    }
+    const Eigen::Matrix4d consensus = CombineTiles(r_.tiles, centres, s_.consensus_deg, s_.consensus_m);
+    learned_ = consensus;
+    const auto inliers = static_cast<std::size_t>(std::count_if(
+        r_.tiles.begin(), r_.tiles.end(), [](const TileResult& t) { return t.inlier; }));
+    const double rmse_consensus = Nn(consensus).rmse, rmse_coarse = Nn(Eigen::Matrix4d::Identity()).rmse;
+    r_.learned_accepted = 2 * inliers > r_.tiles.size() && rmse_consensus <= rmse_coarse;
+    if (r_.learned_accepted) start_ = consensus;
+  }
+
+  // The figures before solving, on the points the chain solves on (at the delivered pose: the
+  // coarse motion undone) and where refinement starts.
+  void Measure() {
+    const eval::NnStats initial = Nn(coarse_.inverse());
+    r_.rmse_initial = initial.rmse;
+    r_.inliers_initial = initial.inlier_fraction;
+    r_.rmse_unrefined = Nn(start_).rmse;
+  }
+
+  // A comparison method in place of the learned solve, on the same preprocessed clouds (with
+  // the ground where the chain's refinement would use it).
+  void Baseline() {
+    const bool all = !source_all_.empty();
+    const solve::BaselineResult b = solve::RunBaseline(
+        *baseline_, all ? source_all_ : source_, all ? target_all_ : target_, start_, s_.baseline);
+    start_ = b.transform;  // where ICP starts after the global method
+    final_ = b.transform;
+    r_.iterations += b.iterations;
+    converged_ = b.converged;
+  }
+
+  // ICP on the non-ground points, then its fine gates with the ground: structure finds the pose,
+  // shared terrain pins its height and tilt (ICP on ground from the start slides along it).
+  void Refine() {
+    solve::IcpSettings icp = s_.icp;
+    icp.cancel = s_.cancel;
+    solve::IcpResult out = solve::RefineIcp(source_, target_, start_, icp);
+    r_.iterations += out.iterations;
+    if (!source_all_.empty()) {
+      Check();
+      icp.max_distance_m = s_.ground_gates_m;
+      out = solve::RefineIcp(source_all_, target_all_, out.transform, icp);
+      r_.iterations += out.iterations;
+    }
+    Check();
+    final_ = out.transform;
+    converged_ = out.converged;
+  }
+
+  void Finish() {
+    if (!final_) {  // nothing refined: the learned start (or the coarse pose) is the answer
+      final_ = start_;
+      converged_ = std::all_of(r_.tiles.begin(), r_.tiles.end(),
+                               [](const TileResult& t) { return !t.inlier || t.converged; });
+      converged_ = converged_ && !r_.tiles.empty();
+    }
+    const eval::NnStats after = Nn(*final_);
+    r_.rmse = after.rmse;
+    r_.inliers = after.inlier_fraction;
+    r_.converged = converged_;
+    r_.transform = preprocess::TransformFromMetres(*final_ * coarse_, units_);
+    r_.transform_unrefined = preprocess::TransformFromMetres(start_ * coarse_, units_);
+    r_.transform_learned = preprocess::TransformFromMetres(learned_ * coarse_, units_);
+    r_.transform_coarse = preprocess::TransformFromMetres(coarse_, units_);
+  }
+
+  // NN-RMSE (1 m cap) of the solved source moved by `t` against the solved target.
+  eval::NnStats Nn(const Eigen::Matrix4d& t) const {
+    cloud::PointCloud moved;
+    moved.xyz = source_.xyz;
+    cloud::TransformInPlace(moved, t);
+    return eval::NearestNeighbourRmse(moved, target_, 1.0);
+  }
+
+  const RegisterSettings& s_;
+  const solve::LearnedSolver* solver_;
+  const std::optional<solve::Baseline> baseline_;
+  RegisterResult r_;
+  preprocess::UnitScale units_;
+  cloud::PointCloud source_, target_, source_all_, target_all_;
+  Eigen::Matrix4d coarse_ = Eigen::Matrix4d::Identity();
+  Eigen::Matrix4d learned_ = Eigen::Matrix4d::Identity();
+  Eigen::Matrix4d start_ = Eigen::Matrix4d::Identity();
+  std::optional<Eigen::Matrix4d> final_;
+  bool converged_ = false;
 };
 
-template <class Check>
-VerifiedStart VerifyStarts(const cloud::PointCloud& sd, const cloud::PointCloud& td,
-                           const solve::CoarseResult& c, const RegisterSettings& s,
-                           const Check& check) {
-  std::vector<Eigen::Matrix4d> starts = {Eigen::Matrix4d::Identity()};
-  for (const auto& k : c.candidates) starts.push_back(k.transform);
-  if (c.score < s.coarse_confident) {
-    const Eigen::Vector3d centre = cloud::Centroid(sd);
-    for (double yaw : {-30.0, -20.0, -10.0, 10.0, 20.0, 30.0}) {
-      starts.push_back(cloud::RigidAboutPivot(Eigen::Vector3d::UnitZ(), yaw * M_PI / 180, centre,
-                                              Eigen::Vector3d::Zero()));
-    }
-  }
-  solve::IcpSettings quick = s.icp;
-  quick.max_distance_m = {8.0, 4.0, 2.0, 1.0};
-  quick.max_points = 5000;
-  quick.patience = 3;  // a ranking, not the final pose: stop once it stops improving
-  quick.cancel = s.cancel;
-  const solve::IcpTarget prepared(td);
-  VerifiedStart best;
-  double best_share = -1;
-  for (std::size_t k = 0; k < starts.size(); ++k) {
-    check();
-    const Eigen::Matrix4d refined = solve::RefineIcp(sd, prepared, starts[k], quick).transform;
-    const double share = solve::ShareWithin(sd, prepared, refined, 0.5);
-    if (share > best_share + 1e-9) {
-      best_share = share;
-      best.transform = refined;
-      best.candidate = k;
-    }
-  }
-  return best;
-}
-
 }  // namespace
+
+Method ParseMethod(const std::string& name) { return Parse(MethodNames(), name, "method"); }
+const char* MethodName(Method m) { return NameOf(MethodNames(), m); }
+CoarseMode ParseCoarseMode(const std::string& name) { return Parse(CoarseNames(), name, "coarse"); }
+const char* CoarseModeName(CoarseMode m) { return NameOf(CoarseNames(), m); }
+solve::IcpMetric ParseIcpMetric(const std::string& name) {
+  return Parse(MetricNames(), name, "icp_metric");
+}
+const char* IcpMetricName(solve::IcpMetric m) { return NameOf(MetricNames(), m); }
+bool IsLearnedVariant(Method m) { return m == Method::kFmr || m == Method::kPointNetLk; }
+
+solve::IcpSettings VerifySettings::Quick(const solve::IcpSettings& icp) const {
+  solve::IcpSettings quick = icp;
+  quick.max_distance_m = gates_m;
+  quick.max_points = max_points;
+  quick.patience = patience;
+  return quick;
+}
 
 // The candidate agreeing with most tiles (RRE and RTE at each tile's centre within bounds)
 // wins; its supporters are averaged (chordal mean of rotations, translation fitted at their
@@ -93,14 +360,14 @@ Eigen::Matrix4d CombineTiles(std::vector<TileResult>& tiles,
     throw std::invalid_argument("CombineTiles needs one centre per tile (and at least one tile)");
   }
   const std::size_t n = tiles.size();
+  const auto agree = [&](std::size_t i, std::size_t j) {
+    return eval::RotationErrorDeg(tiles[i].transform, tiles[j].transform) < max_deg &&
+           eval::TranslationErrorM(tiles[i].transform, tiles[j].transform, centres[j]) < max_m;
+  };
   std::size_t best = 0, best_support = 0;
   for (std::size_t i = 0; i < n; ++i) {
     std::size_t support = 0;
-    for (std::size_t j = 0; j < n; ++j) {
-      support +=
-          eval::RotationErrorDeg(tiles[i].transform, tiles[j].transform) < max_deg &&
-          eval::TranslationErrorM(tiles[i].transform, tiles[j].transform, centres[j]) < max_m;
-    }
+    for (std::size_t j = 0; j < n; ++j) support += agree(i, j);
     if (support > best_support ||
         (support == best_support && tiles[i].mismatch_final < tiles[best].mismatch_final)) {
       best = i;
@@ -110,27 +377,18 @@ Eigen::Matrix4d CombineTiles(std::vector<TileResult>& tiles,
   Eigen::Matrix3d sum = Eigen::Matrix3d::Zero();
   std::vector<std::size_t> members;
   for (std::size_t j = 0; j < n; ++j) {
-    tiles[j].inlier =
-        eval::RotationErrorDeg(tiles[best].transform, tiles[j].transform) < max_deg &&
-        eval::TranslationErrorM(tiles[best].transform, tiles[j].transform, centres[j]) < max_m;
+    tiles[j].inlier = agree(best, j);
     if (!tiles[j].inlier) continue;
     members.push_back(j);
     sum += tiles[j].transform.topLeftCorner<3, 3>();
   }
-  const Eigen::JacobiSVD<Eigen::Matrix3d> svd(sum, Eigen::ComputeFullU | Eigen::ComputeFullV);
-  Eigen::Matrix3d r = svd.matrixU() * svd.matrixV().transpose();
-  if (r.determinant() < 0) {
-    Eigen::Matrix3d d = Eigen::Matrix3d::Identity();
-    d(2, 2) = -1;
-    r = svd.matrixU() * d * svd.matrixV().transpose();
-  }
+  const Eigen::Matrix3d r = cloud::NearestRotation(sum);
   // Each supporter says where its centre goes; the translation fits those with rotation r.
   Eigen::Vector3d t = Eigen::Vector3d::Zero();
   for (std::size_t j : members) {
     const Eigen::Vector3d& c = centres[j];
-    const Eigen::Vector3d moved =
-        tiles[j].transform.topLeftCorner<3, 3>() * c + tiles[j].transform.topRightCorner<3, 1>();
-    t += moved - r * c;
+    t += tiles[j].transform.topLeftCorner<3, 3>() * c + tiles[j].transform.topRightCorner<3, 1>() -
+         r * c;
   }
   t /= static_cast<double>(members.size());
   Eigen::Matrix4d out = Eigen::Matrix4d::Identity();
@@ -139,229 +397,17 @@ Eigen::Matrix4d CombineTiles(std::vector<TileResult>& tiles,
   return out;
 }
 
-RegisterResult Register(const cloud::PointCloud& source_in, const cloud::PointCloud& target_in,
-                        const model::Model& model, const RegisterSettings& s) {
-  const auto start = Clock::now();
-  RegisterResult r;
-  cloud::PointCloud source, target;
-  source.xyz = source_in.xyz;  // coordinates only: attributes are not needed to solve
-  source.crs = source_in.crs;
-  target.xyz = target_in.xyz;
-  target.crs = target_in.crs;
-  // fmr / pointnetlk are the learned chain run with a shared-MLP model (the caller passes it).
-  const bool variant = s.method == "fmr" || s.method == "pointnetlk";
-  const bool lprnet = s.method == "lprnet" || variant;
-  if (!lprnet && std::find(solve::BaselineNames().begin(), solve::BaselineNames().end(),
-                           s.method) == solve::BaselineNames().end()) {
-    throw std::invalid_argument("unknown method '" + s.method +
-                                "' (lprnet, fmr, pointnetlk, icp, icp-plane, gicp, ndt, "
-                                "fpfh-ransac, robust-icp)");
+RegisterResult Register(const cloud::PointCloud& source, const cloud::PointCloud& target,
+                        const RegisterSettings& s, const solve::LearnedSolver* learned) {
+  const bool learned_stage = IsLearnedVariant(s.method) || (s.learned && s.method == Method::kLprnet);
+  if (learned_stage && !learned) {
+    throw std::invalid_argument(std::string("method ") + MethodName(s.method) +
+                                (s.learned ? " with the learned stage" : "") +
+                                " needs a model (a learned solver)");
   }
-  const bool learned = (s.learned || variant) && lprnet;
-  r.method = s.method;
-  const auto check = [&s] {
-    if (s.cancel && s.cancel->load()) throw Cancelled();
-  };
-  auto t = Clock::now();
-  const preprocess::UnifyReport unify = preprocess::UnifyCrs(source, target, s.unify);
-  r.reprojected = unify.reprojected;
-  r.stage_ms.emplace_back("unify", MsSince(t));
-  r.rmse_initial = eval::NearestNeighbourRmse(source, target, 1.0).rmse;
-  check();
-  Eigen::Matrix4d coarse = Eigen::Matrix4d::Identity();
-  if (s.coarse != "off") {
-    if (s.coarse != "auto" && s.coarse != "height")
-      throw std::invalid_argument("coarse must be auto, height or off, not '" + s.coarse + "'");
-    t = Clock::now();
-    const cloud::PointCloud sd = preprocess::VoxelDownsample(source, 1.0);
-    const cloud::PointCloud td = preprocess::VoxelDownsample(target, 1.0);
-    solve::CoarseSettings cs = s.coarse_settings;
-    cs.cancel = s.cancel;
-    const solve::CoarseResult c = solve::CoarseAlign(sd, td, cs);
-    check();
-    r.coarse_score = c.score;
-    const bool verified = s.coarse == "auto" && s.coarse_verify;
-    if (s.coarse == "height") {
-      coarse = c.transform;
-      r.coarse_applied = true;
-    } else if (!verified) {
-      // The best peak, kept only when it clearly improves on the delivered pose.
-      cloud::PointCloud moved = sd;
-      cloud::TransformInPlace(moved, c.transform);
-      const double before = eval::NearestNeighbourRmse(sd, td, 1.0).inlier_fraction;
-      const double after = eval::NearestNeighbourRmse(moved, td, 1.0).inlier_fraction;
-      r.coarse_applied = after > before + 0.1;
-      if (r.coarse_applied) coarse = c.transform;
-    } else {
-      r.stage_ms.emplace_back("coarse", MsSince(t));
-      t = Clock::now();
-      const VerifiedStart v = VerifyStarts(sd, td, c, s, check);
-      coarse = v.transform;
-      r.coarse_applied = v.candidate > 0;
-    }
-    cloud::TransformInPlace(source, coarse);
-    r.transform_coarse = ToUnits(coarse, unify.target_units);
-    r.stage_ms.emplace_back(verified ? "verify" : "coarse", MsSince(t));
-  }
-  check();
-  if (s.crop_to_overlap) {
-    t = Clock::now();
-    preprocess::CropToOverlap(source, target, s.overlap);
-    r.stage_ms.emplace_back("crop", MsSince(t));
-  }
-  const std::size_t min_points = static_cast<std::size_t>(model.config().input_points);
-  check();
-  // The refinement may keep the ground the learned solve does without (a flag): shared
-  // terrain pins the height and tilt of surface-model sources.
-  cloud::PointCloud source_all, target_all;
-  if (s.refine_with_ground && s.remove_ground) {
-    source_all = source;
-    target_all = target;
-  }
-  if (s.remove_ground) {
-    t = Clock::now();
-    cloud::PointCloud source_ng = source, target_ng = target;
-    const std::size_t gs = RemoveGround(source_ng, s.csf);
-    check();
-    const std::size_t gt = RemoveGround(target_ng, s.csf);
-    // Mostly-ground areas (fields, car parks) leave too little to solve on: keep the ground
-    // there rather than fail, and say so.
-    const std::size_t enough = 4 * model.Grouping().groups;
-    if (source_ng.size() >= enough && target_ng.size() >= enough) {
-      source = std::move(source_ng);
-      target = std::move(target_ng);
-      r.ground_source = gs;
-      r.ground_target = gt;
-    } else {
-      r.ground_kept = true;
-    }
-    r.stage_ms.emplace_back("ground", MsSince(t));
-  }
-  if (source.size() < model.Grouping().groups || target.size() < model.Grouping().groups) {
-    throw std::invalid_argument(
-        "too few points left to register after cropping and ground removal (" +
-        std::to_string(source.size()) + " source, " + std::to_string(target.size()) + " target)");
-  }
-  // Tiles over the target's footprint; each solved on its own.
-  t = Clock::now();
-  preprocess::TileSettings ts;
-  ts.size = s.tile_size_m;
-  const auto rects = preprocess::MakeTileGrid(target.ComputeBounds(), ts);
-  const auto target_members = preprocess::AssignToTiles(target, rects);
-  const auto source_members = preprocess::AssignToTiles(source, rects);
-  std::vector<Eigen::Vector3d> centres;
-  auto solve_tile = [&](const cloud::PointCloud& src, const cloud::PointCloud& dst,
-                        const preprocess::TileRect& rect) {
-    check();
-    const solve::IclkResult tile =
-        solve::RegisterIclk(model, src, dst, Eigen::Matrix4d::Identity(), s.iclk);
-    TileResult tr;
-    tr.rect = rect;
-    tr.source_points = src.size();
-    tr.target_points = dst.size();
-    tr.transform = tile.transform;
-    tr.iterations = tile.iterations;
-    tr.converged = tile.converged;
-    tr.mismatch_initial = tile.mismatch_initial;
-    tr.mismatch_final = tile.mismatch_final;
-    r.iterations += tile.iterations;
-    r.tiles.push_back(tr);
-    centres.push_back(cloud::Centroid(dst));
-  };
-  for (std::size_t k = 0; learned && k < rects.size(); ++k) {
-    if (target_members[k].size() < min_points || source_members[k].size() < min_points) continue;
-    solve_tile(preprocess::Subset(source, source_members[k]),
-               preprocess::Subset(target, target_members[k]), rects[k]);
-  }
-  if (learned && r.tiles.empty()) {
-    // Too small to tile: one solve over everything.
-    const cloud::Bounds b = target.ComputeBounds();
-    preprocess::TileRect whole;
-    whole.xmin = b.min.x();
-    whole.ymin = b.min.y();
-    whole.xmax = b.max.x();
-    whole.ymax = b.max.y();
-    solve_tile(source, target, whole);
-  }
-  Eigen::Matrix4d metric = learned ? CombineTiles(r.tiles, centres, s.consensus_deg, s.consensus_m)
-                                   : Eigen::Matrix4d::Identity();
-  r.converged = std::all_of(r.tiles.begin(), r.tiles.end(),
-                            [](const TileResult& x) { return !x.inlier || x.converged; });
-  if (learned) r.stage_ms.emplace_back("solve", MsSince(t));
-  cloud::PointCloud moved = source;
-  cloud::TransformInPlace(moved, metric);
-  r.rmse_unrefined = eval::NearestNeighbourRmse(moved, target, 1.0).rmse;
-  // A consensus that fits the clouds worse than leaving them alone is not used: without a
-  // majority of agreeing tiles, or with a higher capped NN-RMSE, the start stays the identity.
-  const std::size_t inliers = static_cast<std::size_t>(
-      std::count_if(r.tiles.begin(), r.tiles.end(), [](const TileResult& x) { return x.inlier; }));
-  const double rmse_start = eval::NearestNeighbourRmse(source, target, 1.0).rmse;
-  r.learned_accepted = learned && 2 * inliers > r.tiles.size() && r.rmse_unrefined <= rmse_start;
-  r.transform_learned = ToUnits(metric * coarse, unify.target_units);
-  if (!r.learned_accepted) metric = Eigen::Matrix4d::Identity();
-  r.transform_unrefined = ToUnits(metric * coarse, unify.target_units);
-  check();
-  const bool all = s.refine_with_ground && s.remove_ground && !r.ground_kept;
-  if (!lprnet) {
-    // A comparison method in place of the learned solve (on the same preprocessed clouds).
-    t = Clock::now();
-    const solve::BaselineResult b =
-        solve::RunBaseline(s.method, all ? source_all : source, all ? target_all : target,
-                           Eigen::Matrix4d::Identity(), s.baseline);
-    metric = b.transform;
-    r.iterations += b.iterations;
-    r.converged = b.converged;
-    moved = source;
-    cloud::TransformInPlace(moved, metric);
-    r.stage_ms.emplace_back(s.method, MsSince(t));
-  }
-  // Only the global baseline is refined further; the others are refinements themselves.
-  if (s.refine && (lprnet || s.method == "fpfh-ransac")) {
-    t = Clock::now();
-    solve::IcpSettings icp_settings = s.icp;
-    icp_settings.cancel = s.cancel;
-    solve::IcpResult icp = solve::RefineIcp(source, target, metric, icp_settings);
-    // The whole target is searched by the fine gates and every height-shift round: prepared once.
-    std::unique_ptr<solve::IcpTarget> whole;
-    if (all || s.height_shift)
-      whole = std::make_unique<solve::IcpTarget>(all ? target_all : target);
-    if (all) {
-      // Then the fine gates again with the ground: structure found the pose, shared terrain
-      // pins its height and tilt (ICP on ground from the start slides along flat terrain).
-      solve::IcpSettings fine = icp_settings;
-      fine.max_distance_m = {1.0, 0.5, 0.3};
-      const int before = icp.iterations;
-      icp = solve::RefineIcp(source_all, *whole, icp.transform, fine);
-      icp.iterations += before;
-    }
-    for (int round = 0; s.height_shift && round < s.height_shift_rounds; ++round) {
-      // ICP on flat, sparsely built tiles can stop 0.5 m off with the rotation right; the
-      // height rasters of the whole clouds say where the shift belongs, ICP then settles it.
-      const cloud::PointCloud& hs = all ? source_all : source;
-      const cloud::PointCloud& ht = all ? target_all : target;
-      const Eigen::Vector2d d = solve::HeightShift(hs, ht, icp.transform, 0.25, s.height_reach_m);
-      if (d.squaredNorm() == 0) break;
-      Eigen::Matrix4d moved_start = icp.transform;
-      moved_start(0, 3) += d.x();
-      moved_start(1, 3) += d.y();
-      solve::IcpSettings fine = icp_settings;
-      fine.max_distance_m = {0.5, 0.3};
-      const int before = icp.iterations;
-      icp = solve::RefineIcp(hs, *whole, moved_start, fine);
-      icp.iterations += before;
-      r.height_shift_m += d.norm();
-    }
-    check();
-    metric = icp.transform;
-    r.iterations += icp.iterations;
-    moved = source;
-    cloud::TransformInPlace(moved, metric);
-    r.stage_ms.emplace_back("refine", MsSince(t));
-  }
-  r.rmse = eval::NearestNeighbourRmse(moved, target, 1.0).rmse;
-  r.transform = ToUnits(metric * coarse, unify.target_units);
-  r.ms = MsSince(start);
-  return r;
+  // A classical chain ignores a solver it was handed: its results never depend on a model.
+  Chain chain(s, learned_stage ? learned : nullptr);
+  return chain.Run(source, target);
 }
 
 cloud::PointCloud Fuse(const cloud::PointCloud& source, const cloud::PointCloud& target,

@@ -33,54 +33,78 @@ json TileJson(const TileResult& t) {
 // JSON has no NaN: undefined values (no common DSM cell) become null.
 json Number(double v) { return std::isfinite(v) ? json(v) : json(nullptr); }
 
-json PairMetrics(cloud::PointCloud source, cloud::PointCloud target, const MetricsSettings& o,
-                 eval::DsmGrid* diff) {
+PoseMetrics MeasurePose(cloud::PointCloud source, cloud::PointCloud target,
+                        const MetricsSettings& o, eval::DsmGrid* diff) {
   preprocess::UnifyCrs(source, target, o.unify);
-  const eval::NnStats all = eval::NearestNeighbourRmse(source, target);
+  PoseMetrics m;
+  m.nn_rmse = eval::NearestNeighbourRmse(source, target).rmse;
   const eval::NnStats capped = eval::NearestNeighbourRmse(source, target, o.cap);
-  std::size_t cells = 0;
-  const double dsm = eval::DsmDifference(source, target, o.cell, diff, &cells);
-  return {{"nn_rmse", all.rmse},      {"nn_rmse_capped", capped.rmse},
-          {"cap_m", o.cap},           {"inlier_fraction", capped.inlier_fraction},
-          {"dsm_diff", Number(dsm)},  {"dsm_cell_m", o.cell},
-          {"dsm_common_cells", cells}};
+  m.nn_rmse_capped = capped.rmse;
+  m.cap_m = o.cap;
+  m.inlier_fraction = capped.inlier_fraction;
+  m.dsm_diff = eval::DsmDifference(source, target, o.cell, diff, &m.dsm_common_cells);
+  m.dsm_cell_m = o.cell;
+  return m;
+}
+
+json PoseJson(const PoseMetrics& m) {
+  return {{"nn_rmse", m.nn_rmse},          {"nn_rmse_capped", m.nn_rmse_capped},
+          {"cap_m", m.cap_m},              {"inlier_fraction", m.inlier_fraction},
+          {"dsm_diff", Number(m.dsm_diff)}, {"dsm_cell_m", m.dsm_cell_m},
+          {"dsm_common_cells", m.dsm_common_cells}};
 }
 
 }  // namespace
 
-json ComputeMetrics(const cloud::PointCloud& source, const cloud::PointCloud& target,
-                    const MetricsSettings& o) {
-  json j;
+PairMetrics ComputeMetrics(const cloud::PointCloud& source, const cloud::PointCloud& target,
+                           const MetricsSettings& o) {
+  PairMetrics out;
   std::vector<eval::DsmGrid> panels(1);
-  j["before"] = PairMetrics(source, target, o, &panels[0]);
+  out.before = MeasurePose(source, target, o, &panels[0]);
   if (o.transform) {
     cloud::PointCloud moved = source;
     cloud::TransformInPlace(moved, *o.transform);
     moved.crs = target.crs;  // the transform maps into the target's coordinates
     panels.emplace_back();
-    j["after"] = PairMetrics(moved, target, o, &panels[1]);
-    j["transform"] = MatrixJson(*o.transform);
+    out.after = MeasurePose(moved, target, o, &panels[1]);
+    out.transform = o.transform;
   }
   if (o.gt) {
     const Eigen::Matrix4d est = o.transform.value_or(Eigen::Matrix4d::Identity());
     const Eigen::Vector3d pivot = cloud::Centroid(source);
     const double unit = target.crs.linear_unit_m > 0 ? target.crs.linear_unit_m : 1.0;
-    const double rre = eval::RotationErrorDeg(est, *o.gt);
-    const double rte = eval::TranslationErrorM(est, *o.gt, pivot) * unit;
-    j["gt"] = {{"rre_deg", rre},
-               {"rte_m", rte},
-               {"rmse_t", eval::RmseT({est}, {*o.gt}, {pivot})},
-               {"strict", eval::Success(rre, rte, true)},
-               {"loose", eval::Success(rre, rte, false)}};
+    TruthErrors e;
+    e.rre_deg = eval::RotationErrorDeg(est, *o.gt);
+    e.rte_m = eval::TranslationErrorM(est, *o.gt, pivot) * unit;
+    e.rmse_t = eval::RmseT({est}, {*o.gt}, {pivot});
+    e.strict = eval::Success(e.rre_deg, e.rte_m, true);
+    e.loose = eval::Success(e.rre_deg, e.rte_m, false);
+    out.gt = e;
   }
   if (!o.dsm_png.empty()) {
     eval::WriteDsmDifferencePng(o.dsm_png, panels);
-    j["dsm_png"] = o.dsm_png;
+    out.dsm_png = o.dsm_png;
   }
+  return out;
+}
+
+json MetricsJson(const PairMetrics& m) {
+  json j;
+  j["before"] = PoseJson(m.before);
+  if (m.after) j["after"] = PoseJson(*m.after);
+  if (m.transform) j["transform"] = MatrixJson(*m.transform);
+  if (m.gt) {
+    j["gt"] = {{"rre_deg", m.gt->rre_deg},
+               {"rte_m", m.gt->rte_m},
+               {"rmse_t", m.gt->rmse_t},
+               {"strict", m.gt->strict},
+               {"loose", m.gt->loose}};
+  }
+  if (!m.dsm_png.empty()) j["dsm_png"] = m.dsm_png;
   return j;
 }
 
-json RegisterJson(const pipeline::RegisterResult& r) {
+json RegisterJson(const RegisterResult& r) {
   json tiles = json::array();
   for (const auto& t : r.tiles) tiles.push_back(TileJson(t));
   json stages = json::object();
@@ -88,17 +112,19 @@ json RegisterJson(const pipeline::RegisterResult& r) {
   return {{"transform", MatrixJson(r.transform)},
           {"transform_unrefined", MatrixJson(r.transform_unrefined)},
           {"transform_learned", MatrixJson(r.transform_learned)},
+          {"transform_coarse", MatrixJson(r.transform_coarse)},
           {"converged", r.converged},
           {"iterations", r.iterations},
           {"rmse", r.rmse},
           {"rmse_initial", r.rmse_initial},
           {"rmse_unrefined", r.rmse_unrefined},
+          {"inliers", r.inliers},
+          {"inliers_initial", r.inliers_initial},
           {"reprojected", r.reprojected},
-          {"method", r.method},
+          {"method", MethodName(r.method)},
           {"coarse_applied", r.coarse_applied},
           {"coarse_score", r.coarse_score},
-          {"height_shift_m", r.height_shift_m},
-          {"transform_coarse", MatrixJson(r.transform_coarse)},
+          {"coarse_share", r.coarse_share},
           {"learned_accepted", r.learned_accepted},
           {"ground_source", r.ground_source},
           {"ground_target", r.ground_target},
@@ -106,6 +132,42 @@ json RegisterJson(const pipeline::RegisterResult& r) {
           {"tiles", tiles},
           {"stage_ms", stages},
           {"ms", r.ms}};
+}
+
+json BenchJson(const BenchResult& r) {
+  json rows = json::array(), runs = json::array(), cross = json::array();
+  for (const auto& m : r.methods) {
+    rows.push_back({{"method", m.method},
+                    {"pairs", m.pairs},
+                    {"strict", m.strict},
+                    {"loose", m.loose},
+                    {"median_rre_deg", m.median_rre_deg},
+                    {"median_rte_m", m.median_rte_m},
+                    {"rmse_t", m.rmse_t},
+                    {"median_ms", m.median_ms}});
+  }
+  for (const auto& x : r.runs) {
+    json run = {{"pair", x.pair},       {"seed", x.seed},   {"method", x.method},
+                {"rre_deg", x.rre_deg}, {"rte_m", x.rte_m}, {"ms", x.ms}};
+    if (!x.error.empty()) run["error"] = x.error;
+    runs.push_back(run);
+  }
+  for (const auto& c : r.cross) {
+    json regions = json::array();
+    for (const auto& g : c.regions) {
+      regions.push_back(
+          {{"region", g.region}, {"nn_rmse", Number(g.nn_rmse)}, {"dsm_diff", Number(g.dsm_diff)}});
+    }
+    json row = {{"method", c.method},       {"within_1m", c.within_1m},
+                {"nn_rmse", c.nn_rmse},     {"dsm_diff", Number(c.dsm_diff)},
+                {"ms", c.ms},               {"regions", regions}};
+    if (!c.error.empty()) row["error"] = c.error;
+    cross.push_back(row);
+  }
+  json out = {{"protocol", r.protocol}, {"pairs", r.pairs}, {"seed", r.seed},
+              {"methods", rows},        {"runs", runs}};
+  if (r.protocol == "cross") out["cross"] = cross;
+  return out;
 }
 
 }  // namespace lprnet::pipeline

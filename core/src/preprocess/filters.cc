@@ -1,34 +1,19 @@
-// The PCL-backed filters live here so PCL headers stay out of everything else.
 #include "lprnet/preprocess/filters.h"
 
-#include <pcl/filters/statistical_outlier_removal.h>
-#include <pcl/filters/voxel_grid.h>
-#include <pcl/point_cloud.h>
-#include <pcl/point_types.h>
-
 #include <algorithm>
+#include <array>
+#include <climits>
+#include <cstdint>
 #include <cmath>
 #include <stdexcept>
 #include <unordered_map>
 #include <unordered_set>
 
+#include "../common/centred_kdtree.h"
 #include "lprnet/cloud/transform.h"
 
 namespace lprnet::preprocess {
 namespace {
-
-// PCL works in float32: centre on the cloud's centroid first so millimetres survive.
-pcl::PointCloud<pcl::PointXYZ>::Ptr ToPcl(const cloud::PointCloud& c,
-                                          const Eigen::Vector3d& origin) {
-  auto out = pcl::make_shared<pcl::PointCloud<pcl::PointXYZ>>();
-  out->resize(c.size());
-  for (std::size_t i = 0; i < c.size(); ++i) {
-    const Eigen::Vector3d d = c.xyz[i] - origin;
-    (*out)[i] = pcl::PointXYZ(static_cast<float>(d.x()), static_cast<float>(d.y()),
-                              static_cast<float>(d.z()));
-  }
-  return out;
-}
 
 int64_t CellKey(double x, double y, double x0, double y0, double cell) {
   const auto i = static_cast<int64_t>(std::floor((x - x0) / cell));
@@ -38,35 +23,75 @@ int64_t CellKey(double x, double y, double x0, double y0, double cell) {
 
 }  // namespace
 
+// The grid and the arithmetic follow PCL's VoxelGrid (float32 cells of the centred cloud, one
+// centroid per occupied cell, cells in z-, then y-, then x-major order), so results match the
+// filter this replaced (tests/core/preprocess_test.cc compares them); 64-bit cell indices do
+// not overflow where PCL's int ones give up.
 cloud::PointCloud VoxelDownsample(const cloud::PointCloud& c, double leaf) {
-  if (!(leaf > 0)) throw std::invalid_argument("voxel leaf size must be positive");
+  if (!(leaf > 0) || !std::isfinite(leaf))
+    throw std::invalid_argument("voxel leaf size must be positive");
   cloud::PointCloud out;
   out.crs = c.crs;
   if (c.empty()) return out;
   const Eigen::Vector3d origin = cloud::Centroid(c);
-  pcl::VoxelGrid<pcl::PointXYZ> grid;
-  grid.setInputCloud(ToPcl(c, origin));
-  grid.setLeafSize(static_cast<float>(leaf), static_cast<float>(leaf), static_cast<float>(leaf));
-  pcl::PointCloud<pcl::PointXYZ> filtered;
-  grid.filter(filtered);
-  out.xyz.reserve(filtered.size());
-  for (const auto& p : filtered) out.xyz.push_back(origin + Eigen::Vector3d(p.x, p.y, p.z));
+  const float inverse = 1.0f / static_cast<float>(leaf);
+  std::vector<Eigen::Vector3f> p(c.size());
+  std::vector<std::array<int64_t, 3>> cell(c.size());
+  std::array<int64_t, 3> lo{INT64_MAX, INT64_MAX, INT64_MAX}, hi{INT64_MIN, INT64_MIN, INT64_MIN};
+  for (std::size_t i = 0; i < c.size(); ++i) {
+    p[i] = (c.xyz[i] - origin).cast<float>();
+    for (int k = 0; k < 3; ++k) {
+      cell[i][k] = static_cast<int64_t>(std::floor(p[i][k] * inverse));
+      lo[k] = std::min(lo[k], cell[i][k]);
+      hi[k] = std::max(hi[k], cell[i][k]);
+    }
+  }
+  const auto nx = static_cast<uint64_t>(hi[0] - lo[0] + 1);
+  const auto ny = static_cast<uint64_t>(hi[1] - lo[1] + 1);
+  std::vector<std::pair<uint64_t, uint32_t>> order(c.size());
+  for (std::size_t i = 0; i < c.size(); ++i) {
+    const auto x = static_cast<uint64_t>(cell[i][0] - lo[0]);
+    const auto y = static_cast<uint64_t>(cell[i][1] - lo[1]);
+    const auto z = static_cast<uint64_t>(cell[i][2] - lo[2]);
+    order[i] = {x + nx * (y + ny * z), static_cast<uint32_t>(i)};
+  }
+  std::sort(order.begin(), order.end());
+  for (std::size_t a = 0; a < order.size();) {
+    std::size_t b = a;
+    Eigen::Vector3f sum = Eigen::Vector3f::Zero();
+    for (; b < order.size() && order[b].first == order[a].first; ++b) sum += p[order[b].second];
+    out.xyz.push_back(origin + (sum / static_cast<float>(b - a)).cast<double>());
+    a = b;
+  }
   return out;
 }
 
+// As PCL's StatisticalOutlierRemoval: a point's score is the mean distance to its mean_k nearest
+// neighbours; points scoring above mean + stddev_mul * stddev of all scores are outliers.
 std::vector<bool> StatisticalInlierMask(const cloud::PointCloud& c, int mean_k, double stddev_mul) {
-  std::vector<bool> keep(c.size(), false);
-  if (c.size() <= static_cast<std::size_t>(mean_k)) {
-    std::fill(keep.begin(), keep.end(), true);
-    return keep;
+  std::vector<bool> keep(c.size(), true);
+  if (mean_k < 1) throw std::invalid_argument("mean_k must be positive");
+  if (c.size() <= static_cast<std::size_t>(mean_k)) return keep;
+  const detail::CentredKdTree tree(c);
+  std::vector<float> score(c.size());
+  std::vector<uint32_t> index;
+  std::vector<float> squared;
+  double sum = 0, sum_sq = 0;
+  for (std::size_t i = 0; i < c.size(); ++i) {
+    const std::size_t n =
+        tree.KNearestCentred(c.xyz[i] - tree.origin(), static_cast<std::size_t>(mean_k) + 1,
+                             &index, &squared);
+    float d = 0;
+    for (std::size_t k = 1; k < n; ++k) d += std::sqrt(squared[k]);  // the first is the point
+    score[i] = d / static_cast<float>(mean_k);
+    sum += score[i];
+    sum_sq += static_cast<double>(score[i]) * score[i];
   }
-  pcl::StatisticalOutlierRemoval<pcl::PointXYZ> sor;
-  sor.setInputCloud(ToPcl(c, cloud::Centroid(c)));
-  sor.setMeanK(mean_k);
-  sor.setStddevMulThresh(stddev_mul);
-  pcl::Indices inliers;
-  sor.filter(inliers);
-  for (auto i : inliers) keep[static_cast<std::size_t>(i)] = true;
+  const double n = static_cast<double>(c.size());
+  const double mean = sum / n;
+  const double stddev = std::sqrt(std::max(0.0, (sum_sq - sum * sum / n) / (n - 1)));
+  const double threshold = mean + stddev_mul * stddev;
+  for (std::size_t i = 0; i < c.size(); ++i) keep[i] = score[i] <= threshold;
   return keep;
 }
 

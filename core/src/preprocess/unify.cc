@@ -60,4 +60,9 @@ UnifyReport UnifyCrs(cloud::PointCloud& source, cloud::PointCloud& target,
   return report;
 }
 
+Eigen::Matrix4d TransformFromMetres(const Eigen::Matrix4d& t, const UnitScale& u) {
+  const Eigen::Vector4d s(u.horizontal, u.horizontal, u.vertical, 1.0);
+  return s.cwiseInverse().asDiagonal() * t * s.asDiagonal();
+}
+
 }  // namespace lprnet::preprocess

@@ -10,6 +10,7 @@
 #include <unordered_map>
 
 #include "lprnet/cloud/transform.h"
+#include "lprnet/io/atomic_file.h"
 #include "sim_util.h"
 
 namespace lprnet::sim {
@@ -73,18 +74,10 @@ SimulatedPair SimulateHetero(const cloud::PointCloud& tile, uint64_t seed,
 }
 
 void WriteTransform(const std::string& path, const Eigen::Matrix4d& t) {
-  const std::string temp = path + ".tmp";
-  {
-    std::ofstream out(temp);
-    out.precision(17);
-    for (int r = 0; r < 4; ++r) {
-      out << t(r, 0) << ' ' << t(r, 1) << ' ' << t(r, 2) << ' ' << t(r, 3) << '\n';
-    }
-    if (!out) throw std::runtime_error("cannot write '" + path + "'");
-  }
-  if (std::rename(temp.c_str(), path.c_str()) != 0) {
-    throw std::runtime_error("cannot move '" + temp + "' to '" + path + "'");
-  }
+  std::ostringstream out;
+  out.precision(17);
+  for (int r = 0; r < 4; ++r) out << t(r, 0) << ' ' << t(r, 1) << ' ' << t(r, 2) << ' ' << t(r, 3) << '\n';
+  io::WriteFileAtomically(path, out.str());
 }
 
 Eigen::Matrix4d ReadTransform(const std::string& path) {

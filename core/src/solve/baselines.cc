@@ -1,3 +1,4 @@
+// The PCL baselines and Fast and Robust ICP; part of the lprnet-pcl module (common/modules.h).
 #include "lprnet/solve/baselines.h"
 
 #include <pcl/features/fpfh.h>
@@ -14,6 +15,8 @@
 #include <cmath>
 #include <stdexcept>
 
+#include "../common/pcl_cloud.h"
+#include "../modules/pcl_impl.h"
 #include "lprnet/cloud/transform.h"
 
 namespace lprnet::solve {
@@ -24,13 +27,7 @@ using CloudN = pcl::PointCloud<pcl::PointNormal>;
 
 // float32 PCL clouds about a common origin (the target's centroid), voxel-downsampled.
 Cloud::Ptr ToPcl(const cloud::PointCloud& c, const Eigen::Vector3d& origin, double voxel) {
-  auto raw = pcl::make_shared<Cloud>();
-  raw->reserve(c.size());
-  for (const auto& p : c.xyz) {
-    const Eigen::Vector3d d = p - origin;
-    raw->push_back(pcl::PointXYZ(static_cast<float>(d.x()), static_cast<float>(d.y()),
-                                 static_cast<float>(d.z())));
-  }
+  const Cloud::Ptr raw = detail::ToPcl(c, origin);
   if (voxel <= 0) return raw;
   auto out = pcl::make_shared<Cloud>();
   pcl::VoxelGrid<pcl::PointXYZ> grid;
@@ -115,15 +112,7 @@ BaselineResult RobustIcp(const Cloud::Ptr& src, const Cloud::Ptr& dst, const Eig
   auto unflat = [](const Eigen::VectorXd& v) {
     Eigen::Matrix4d t = Eigen::Matrix4d::Identity();
     for (int i = 0; i < 12; ++i) t(i / 4, i % 4) = v[i];
-    Eigen::JacobiSVD<Eigen::Matrix3d> svd(t.topLeftCorner<3, 3>(),
-                                          Eigen::ComputeFullU | Eigen::ComputeFullV);
-    Eigen::Matrix3d R = svd.matrixU() * svd.matrixV().transpose();
-    if (R.determinant() < 0) {
-      Eigen::Matrix3d u = svd.matrixU();
-      u.col(2) *= -1;
-      R = u * svd.matrixV().transpose();
-    }
-    t.topLeftCorner<3, 3>() = R;
+    t.topLeftCorner<3, 3>() = cloud::NearestRotation(t.topLeftCorner<3, 3>());
     return t;
   };
   auto welsch_energy = [&](double nu_now) {
@@ -147,13 +136,7 @@ BaselineResult RobustIcp(const Cloud::Ptr& src, const Cloud::Ptr& dst, const Eig
     mq /= wsum;
     Eigen::Matrix3d h = Eigen::Matrix3d::Zero();
     for (std::size_t i = 0; i < p.size(); ++i) h += w[i] * (p[i] - mp) * (q[i] - mq).transpose();
-    Eigen::JacobiSVD<Eigen::Matrix3d> svd(h, Eigen::ComputeFullU | Eigen::ComputeFullV);
-    Eigen::Matrix3d R = svd.matrixV() * svd.matrixU().transpose();
-    if (R.determinant() < 0) {
-      Eigen::Matrix3d v = svd.matrixV();
-      v.col(2) *= -1;
-      R = v * svd.matrixU().transpose();
-    }
+    const Eigen::Matrix3d R = cloud::NearestRotation(h.transpose());  // maximises tr(R h)
     Eigen::Matrix4d g = Eigen::Matrix4d::Identity();
     g.topLeftCorner<3, 3>() = R;
     g.topRightCorner<3, 1>() = mq - R * mp;
@@ -208,17 +191,19 @@ BaselineResult RobustIcp(const Cloud::Ptr& src, const Cloud::Ptr& dst, const Eig
 
 }  // namespace
 
-const std::vector<std::string>& BaselineNames() {
-  static const std::vector<std::string> names = {"icp", "icp-plane",   "gicp",
-                                                 "ndt", "fpfh-ransac", "robust-icp"};
-  return names;
-}
+namespace {
 
-BaselineResult RunBaseline(const std::string& method, const cloud::PointCloud& source,
+// PCL keeps the count of iterations it ran in a protected member; this reads it.
+template <class Registration>
+struct Counted : Registration {
+  int Iterations() const { return this->nr_iterations_; }
+};
+
+}  // namespace
+
+BaselineResult RunBaselineFile(Baseline method, const cloud::PointCloud& source,
                            const cloud::PointCloud& target, const Eigen::Matrix4d& initial,
                            const BaselineSettings& s) {
-  if (std::find(BaselineNames().begin(), BaselineNames().end(), method) == BaselineNames().end())
-    throw std::invalid_argument("unknown method '" + method + "'");
   // Work about the target's centroid: initial' = Tr(-o) initial Tr(o).
   const Eigen::Vector3d o = cloud::Centroid(target);
   Eigen::Matrix4d shift = Eigen::Matrix4d::Identity(), back = Eigen::Matrix4d::Identity();
@@ -227,7 +212,7 @@ BaselineResult RunBaseline(const std::string& method, const cloud::PointCloud& s
   const Eigen::Matrix4d init = shift * initial * back;
   const Cloud::Ptr src = ToPcl(source, o, s.voxel_m), dst = ToPcl(target, o, s.voxel_m);
   if (src->size() < 10 || dst->size() < 10)
-    throw std::invalid_argument("too few points for " + method);
+    throw std::invalid_argument(std::string("too few points for ") + BaselineName(method));
   BaselineResult out;
   Eigen::Matrix4f guess = init.cast<float>();
   // One PCL registration from `guess` on the given clouds (NDT ignores the distance gate).
@@ -240,24 +225,24 @@ BaselineResult RunBaseline(const std::string& method, const cloud::PointCloud& s
     reg.align(aligned, guess);
     out.transform = reg.getFinalTransformation().template cast<double>();
     out.converged = reg.hasConverged();
-    out.iterations = s.iterations;
+    out.iterations = reg.Iterations();
   };
-  if (method == "icp") {
-    pcl::IterativeClosestPoint<pcl::PointXYZ, pcl::PointXYZ> icp;
+  if (method == Baseline::kIcp) {
+    Counted<pcl::IterativeClosestPoint<pcl::PointXYZ, pcl::PointXYZ>> icp;
     run(icp, src, dst);
-  } else if (method == "icp-plane") {
-    pcl::IterativeClosestPointWithNormals<pcl::PointNormal, pcl::PointNormal> icp;
+  } else if (method == Baseline::kIcpPlane) {
+    Counted<pcl::IterativeClosestPointWithNormals<pcl::PointNormal, pcl::PointNormal>> icp;
     run(icp, WithNormals(src, s.normal_radius_m), WithNormals(dst, s.normal_radius_m));
-  } else if (method == "gicp") {
-    pcl::GeneralizedIterativeClosestPoint<pcl::PointXYZ, pcl::PointXYZ> gicp;
+  } else if (method == Baseline::kGicp) {
+    Counted<pcl::GeneralizedIterativeClosestPoint<pcl::PointXYZ, pcl::PointXYZ>> gicp;
     run(gicp, src, dst);
-  } else if (method == "ndt") {
-    pcl::NormalDistributionsTransform<pcl::PointXYZ, pcl::PointXYZ> ndt;
+  } else if (method == Baseline::kNdt) {
+    Counted<pcl::NormalDistributionsTransform<pcl::PointXYZ, pcl::PointXYZ>> ndt;
     ndt.setResolution(static_cast<float>(s.ndt_resolution_m));
     ndt.setStepSize(0.5);
     ndt.setTransformationEpsilon(1e-4);
     run(ndt, src, dst);
-  } else if (method == "fpfh-ransac") {
+  } else if (method == Baseline::kFpfhRansac) {
     // Global: FPFH correspondences, prerejective RANSAC; the initial pose is not used. Its
     // cost is iterations x points (no early exit in PCL), so it runs on a coarser grid.
     const double v = std::max(s.voxel_m, s.ransac_voxel_m);
@@ -289,19 +274,26 @@ BaselineResult RunBaseline(const std::string& method, const cloud::PointCloud& s
     sac.align(aligned);
     out.converged = sac.hasConverged();
     out.transform = out.converged ? sac.getFinalTransformation().cast<double>() : init;
-    out.iterations = s.ransac_iterations;
+    out.iterations = s.ransac_iterations;  // PCL's prerejective loop has no early exit
   } else {
     out = RobustIcp(src, dst, init, s);
   }
   // PCL estimates in float32: make the rotation exactly orthonormal again.
-  Eigen::JacobiSVD<Eigen::Matrix3d> svd(out.transform.topLeftCorner<3, 3>(),
-                                        Eigen::ComputeFullU | Eigen::ComputeFullV);
-  Eigen::Matrix3d u = svd.matrixU();
-  if ((u * svd.matrixV().transpose()).determinant() < 0) u.col(2) *= -1;
-  out.transform.topLeftCorner<3, 3>() = u * svd.matrixV().transpose();
+  out.transform.topLeftCorner<3, 3>() = cloud::NearestRotation(out.transform.topLeftCorner<3, 3>());
   out.transform.row(3) << 0, 0, 0, 1;
   out.transform = back * out.transform * shift;
   return out;
 }
 
 }  // namespace lprnet::solve
+
+namespace lprnet::detail {
+
+solve::BaselineResult RunBaselineWithPcl(solve::Baseline method, const cloud::PointCloud& source,
+                                         const cloud::PointCloud& target,
+                                         const Eigen::Matrix4d& initial,
+                                         const solve::BaselineSettings& settings) {
+  return solve::RunBaselineFile(method, source, target, initial, settings);
+}
+
+}  // namespace lprnet::detail

@@ -141,4 +141,26 @@ IclkResult RegisterIclk(const model::Model& model, const cloud::PointCloud& sour
   return r;
 }
 
+namespace {
+
+class ModelSolver final : public LearnedSolver {
+ public:
+  explicit ModelSolver(model::Model m) : model_(std::move(m)) {}
+  std::size_t MinTilePoints() const override { return model_.Grouping().input_points; }
+  std::size_t MinPoints() const override { return model_.Grouping().groups; }
+  IclkResult Solve(const cloud::PointCloud& source, const cloud::PointCloud& target,
+                   const Eigen::Matrix4d& initial, const IclkSettings& settings) const override {
+    return RegisterIclk(model_, source, target, initial, settings);
+  }
+
+ private:
+  model::Model model_;
+};
+
+}  // namespace
+
+std::shared_ptr<const LearnedSolver> MakeLearnedSolver(const model::Model& model) {
+  return std::make_shared<ModelSolver>(model);
+}
+
 }  // namespace lprnet::solve

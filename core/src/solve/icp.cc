@@ -147,6 +147,7 @@ IcpResult RefineIcp(const cloud::PointCloud& source, const IcpTarget& prepared,
   for (double gate : s.max_distance_m) {
     double best_rms = std::numeric_limits<double>::infinity();
     int stalled = 0;
+    r.converged = false;
     for (int it = 0; it < s.iterations_per_stage; ++it) {
       if (s.cancel && s.cancel->load()) break;
       // Pairs keyed by what is minimised: the distance to the matched point or to its plane.
@@ -158,7 +159,7 @@ IcpResult RefineIcp(const cloud::PointCloud& source, const IcpTarget& prepared,
         if (!tree.NearestCentred(q, &index, &squared)) continue;
         double d = std::sqrt(static_cast<double>(squared));
         if (d > gate) continue;
-        if (s.point_to_plane) {
+        if (s.metric == IcpMetric::kPlane) {
           const Eigen::Vector3d& n = normals.At(index);
           if (n.squaredNorm() == 0) continue;
           d = std::fabs(n.dot(q - tree.Centred(index)));
@@ -182,7 +183,7 @@ IcpResult RefineIcp(const cloud::PointCloud& source, const IcpTarget& prepared,
       }
       Eigen::Matrix3d new_rot = rot;
       Eigen::Vector3d new_trans = trans;
-      if (s.point_to_plane) {
+      if (s.metric == IcpMetric::kPlane) {
         plane_src.resize(keep);
         plane_n.resize(keep);
         for (std::size_t k = 0; k < keep; ++k) {
@@ -207,13 +208,17 @@ IcpResult RefineIcp(const cloud::PointCloud& source, const IcpTarget& prepared,
       ++r.iterations;
       r.rmse_m = std::sqrt(sum_sq / keep);
       r.pairs = keep;
-      if (moved < s.min_update_m) break;
+      if (moved < s.min_update_m) {
+        r.converged = true;
+        break;
+      }
       // Noisy data can leave the pose wandering in a flat basin: stop once the trimmed
       // residual has not improved for a few iterations.
       if (r.rmse_m < best_rms * (1 - s.min_gain)) {
         best_rms = r.rmse_m;
         stalled = 0;
       } else if (s.patience > 0 && ++stalled >= s.patience) {
+        r.converged = true;
         break;
       }
     }

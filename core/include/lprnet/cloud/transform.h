@@ -17,4 +17,8 @@ Eigen::Vector3d Centroid(const PointCloud& cloud);
 Eigen::Matrix4d RigidAboutPivot(const Eigen::Vector3d& axis, double angle_rad,
                                 const Eigen::Vector3d& pivot, const Eigen::Vector3d& translation);
 
+/// The rotation nearest to m in the Frobenius norm (SVD, reflection removed): re-orthonormalises
+/// float32 estimates and averages of rotations.
+Eigen::Matrix3d NearestRotation(const Eigen::Matrix3d& m);
+
 }  // namespace lprnet::cloud

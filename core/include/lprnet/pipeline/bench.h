@@ -6,13 +6,12 @@
 #include <atomic>
 #include <cstdint>
 #include <functional>
+#include <memory>
 #include <string>
 #include <vector>
 
-#include <nlohmann/json.hpp>
-
-#include "lprnet/model/model.h"
 #include "lprnet/pipeline/register.h"
+#include "lprnet/solve/learned.h"
 
 namespace lprnet::pipeline {
 
@@ -20,18 +19,63 @@ namespace lprnet::pipeline {
 struct BenchOptions {
   std::string protocol = "paper";  ///< paper | hetero | cross | scene (generated scenes)
   std::vector<std::string> methods = {"default", "paper", "icp"};
-  int pairs = 20;        ///< paper / hetero pairs (cross has one)
+  int pairs = 20;        ///< paper / hetero / scene pairs (cross has one)
   uint64_t seed = 1000;  ///< First pair's seed.
-  std::string data_dir = "tests/data";
-  std::string models_root;                    ///< Holds fmr/1 and pointnetlk/1 (for those methods).
-  double scene_size_m = 100;                  ///< Edge of the generated scenes (protocol scene).
+  std::string data_dir = "tests/data";  ///< Holds lidar/ and cross_source/ (not for scene).
+  double scene_size_m = 100;            ///< Edge of the generated scenes (protocol scene).
+  /// The learned solver of a learned method (kLprnet: the default model; kFmr, kPointNetLk:
+  /// the shared-MLP models of that name); asked once per method that needs one.
+  std::function<std::shared_ptr<const solve::LearnedSolver>(Method)> solver;
   const std::atomic<bool>* cancel = nullptr;  ///< Passed to every registration.
   std::function<void(int done, int total)> progress;
 };
 
-/// Methods `RunBench` knows: "default" (the default chain), "paper" (the paper's: learned
-/// solve + ICP), "lprnet-alone" (the learned solve without ICP), "fmr" / "pointnetlk" (the
-/// paper's chain with the shared-MLP models of that name) and the baselines.
+/// One registration of the benchmark.
+struct BenchRun {
+  int pair = 0;
+  uint64_t seed = 0;
+  std::string method;
+  double rre_deg = 0, rte_m = 0, ms = 0;
+  std::string error;  ///< Non-empty: it failed and counts as the identity.
+};
+
+/// A method's summary over the pairs.
+struct BenchRow {
+  std::string method;
+  int pairs = 0;
+  double strict = 0;  ///< Share within 1 deg / 0.1 m.
+  double loose = 0;   ///< Share within 5 deg / 0.3 m.
+  double median_rre_deg = 0, median_rte_m = 0, rmse_t = 0;
+  double median_ms = 0;  ///< Median wall time of one registration.
+};
+
+/// The cross-source pair, per method (the shape of the paper's Tables III / IV); NaN where a
+/// region holds no points.
+struct CrossRow {
+  struct Region {
+    std::string region;  ///< SW, SE, NW, NE quadrant of the LiDAR's box.
+    double nn_rmse = 0, dsm_diff = 0;
+  };
+  std::string method;
+  double within_1m = 0, nn_rmse = 0, dsm_diff = 0, ms = 0;
+  std::vector<Region> regions;
+  std::string error;
+};
+
+/// The outcome: `methods` and `runs` for the simulated protocols, `cross` for the real pair.
+struct BenchResult {
+  std::string protocol;
+  int pairs = 0;
+  uint64_t seed = 0;
+  std::vector<BenchRow> methods;
+  std::vector<CrossRow> cross;
+  std::vector<BenchRun> runs;
+};
+
+/// Methods `RunBench` knows: "default" (the default chain), "default+learned" (the learned stage
+/// added to it), "paper" (the paper's chain: learned solve + ICP), "lprnet-alone" (the learned
+/// solve without ICP), "our-icp" (the chain's ICP alone, from the delivered pose), "fmr" /
+/// "pointnetlk" (the paper's chain with the shared-MLP models of that name) and the baselines.
 const std::vector<std::string>& BenchMethods();
 /// Register settings of a named method; throws std::invalid_argument for an unknown one.
 RegisterSettings MethodSettings(const std::string& method);
@@ -40,13 +84,11 @@ RegisterSettings MethodSettings(const std::string& method);
 /// the tiles the simulated pairs are made from.
 cloud::PointCloud BenchTile(const cloud::PointCloud& cloud, uint64_t seed, std::size_t min_points);
 
-/// Runs the benchmark. JSON: {protocol, pairs, seed, methods: [{method, pairs, strict, loose,
-/// median_rre_deg, median_rte_m, rmse_t, median_ms}] | cross: [{method, within_1m, nn_rmse,
-/// dsm_diff, ms, regions: [{region, nn_rmse, dsm_diff}]}], runs: [...]}.
-nlohmann::json RunBench(const BenchOptions& options, const model::Model& model);
+/// Runs the benchmark; a failed registration is a run with its error, never a skip.
+BenchResult RunBench(const BenchOptions& options);
 /// The tables of a result in Markdown.
-std::string BenchMarkdown(const nlohmann::json& result);
+std::string BenchMarkdown(const BenchResult& result);
 /// A bar chart of strict success (or, for cross, the share within 1 m) per method.
-void WriteBenchChart(const nlohmann::json& result, const std::string& png_path);
+void WriteBenchChart(const BenchResult& result, const std::string& png_path);
 
 }  // namespace lprnet::pipeline

@@ -1,69 +1,94 @@
-// register(source, target): the whole chain of the paper, tile-wise — CRS unification, crop to
-// the overlap, CSF ground removal, per-tile feature-metric IC-LK, robust combination of the
-// tiles, optional ICP refinement — and the fused output.
+// register(source, target): the chain, stage by stage — unify CRS and units, coarse search
+// (+ verification), crop to the overlap, CSF ground removal, the learned tile solve (optional),
+// ICP refinement (then its fine gates with the ground) — and the fused output. Torch-free: the
+// learned stage is a solve::LearnedSolver the caller passes.
 #pragma once
 
 #include <atomic>
 #include <stdexcept>
 #include <string>
+#include <utility>
 #include <vector>
 
 #include <Eigen/Core>
 
 #include "lprnet/cloud/point_cloud.h"
-#include "lprnet/model/model.h"
 #include "lprnet/preprocess/csf.h"
 #include "lprnet/preprocess/filters.h"
 #include "lprnet/preprocess/unify.h"
 #include "lprnet/solve/baselines.h"
 #include "lprnet/solve/coarse.h"
-#include "lprnet/solve/iclk.h"
 #include "lprnet/solve/icp.h"
+#include "lprnet/solve/learned.h"
 
 namespace lprnet::pipeline {
 
+/// What solves the pair after preprocessing. kLprnet is the chain (coarse, optional learned
+/// stage, ICP); kFmr / kPointNetLk are the paper's learned chain run with a shared-MLP model;
+/// the rest are the classical baselines of solve/baselines.h on the same preprocessed clouds.
+enum class Method { kLprnet, kFmr, kPointNetLk, kIcp, kIcpPlane, kGicp, kNdt, kFpfhRansac,
+                    kRobustIcp };
+/// The coarse stage: kAuto searches and verifies the start, kOff keeps the delivered pose.
+enum class CoarseMode { kAuto, kOff };
+
+/// Names on the command line and the wire ("lprnet", "icp-plane", "auto", "plane" ...); the
+/// parsers throw std::invalid_argument listing the accepted names.
+Method ParseMethod(const std::string& name);
+const char* MethodName(Method method);
+CoarseMode ParseCoarseMode(const std::string& name);
+const char* CoarseModeName(CoarseMode mode);
+solve::IcpMetric ParseIcpMetric(const std::string& name);
+const char* IcpMetricName(solve::IcpMetric metric);
+/// The method runs the learned solve (and so needs a LearnedSolver).
+bool IsLearnedVariant(Method method);
+
+/// How the coarse stage picks its start: the delivered pose, each correlation peak and, when the
+/// correlation is weak, extra yaws about the delivered pose, each refined by a quick ICP; the
+/// refined pose that puts most of the source within `within_m` wins (the delivered pose on ties).
+struct VerifySettings {
+  double voxel_m = 1.0;  ///< Both clouds are voxelled to this for the search and verification.
+  std::vector<double> gates_m = {8.0, 4.0, 2.0, 1.0};  ///< The quick ICP's gates.
+  std::size_t max_points = 5000;
+  int patience = 3;  ///< A ranking, not the final pose: stop once it stops improving.
+  double within_m = 0.5;
+  /// Below this correlation score (flat or wooded tiles correlate weakly) the extra yaws are tried.
+  double confident = 0.5;
+  std::vector<double> extra_yaws_deg = {-30, -20, -10, 10, 20, 30};
+  /// The quick ICP: the chain's ICP settings with this stage's gates, points and patience.
+  solve::IcpSettings Quick(const solve::IcpSettings& icp) const;
+};
+
 /// Every stage's switches, with the defaults the CLI uses.
 struct RegisterSettings {
+  Method method = Method::kLprnet;
+  /// The paper's learned tile solve before ICP (kLprnet). Off by default: on the benchmark
+  /// pairs it adds nothing to coarse + ICP (docs/BENCHMARKS.md).
+  bool learned = false;
   preprocess::UnifySettings unify;
-  /// Coarse stage for large offsets (before cropping): "auto" searches and then picks the start
-  /// as `coarse_verify` says; "height" always keeps the best correlation peak; "off" skips it.
-  std::string coarse = "auto";
-  /// "lprnet" (tiles, learned solve, guard, ICP) or a baseline of solve/baselines.h, which then
-  /// replaces the learned solve and ICP (fpfh-ransac is followed by ICP).
-  std::string method = "lprnet";
-  solve::BaselineSettings baseline;
+  CoarseMode coarse = CoarseMode::kAuto;
   solve::CoarseSettings coarse_settings;
+  VerifySettings verify;
   bool crop_to_overlap = true;
   preprocess::OverlapSettings overlap{5.0, 2};
   bool remove_ground = true;  ///< As in the paper: ground is removed before solving.
   preprocess::CsfSettings csf;
-  double tile_size_m = 60.0;
-  /// The paper's learned tile solve (IC-LK on the network's feature) before ICP. Off by
-  /// default: on 120 simulated pairs from real LiDAR it adds nothing to coarse + ICP
-  /// (docs/BENCHMARKS.md); the embedded model serves it when asked.
-  bool learned = false;
+  /// Ground removal is skipped (and reported) when it would leave fewer points than this on a
+  /// side: mostly-ground areas (fields, car parks) are solved on their ground instead.
+  std::size_t min_points_without_ground = 128;
+  /// Fewer points than this on a side after cropping and ground removal is an error.
+  std::size_t min_points = 32;
+  double tile_size_m = 60.0;  ///< Tiles of the learned solve.
   solve::IclkSettings iclk;
   double consensus_deg = 2.0;  ///< Tiles agreeing within these bounds support each other.
   double consensus_m = 1.0;
   bool refine = true;
-  /// After ICP on the non-ground points, repeat its fine gates with the ground: heterogeneous
-  /// pairs 33 % -> 72 % strict (docs/BENCHMARKS.md).
+  /// After ICP on the non-ground points, repeat its fine gates with the ground: shared terrain
+  /// pins the height and tilt of surface-model sources.
   bool refine_with_ground = true;
-  /// After ICP, a horizontal shift from 0.25 m height rasters, then the fine ICP gates again.
-  /// It rescued point-to-point ICP stuck a scan line off; with point-to-plane ICP it costs
-  /// (hetero 93 % / 100 % -> 92 % / 95 %, docs/BENCHMARKS.md), so it is off by default.
-  bool height_shift = false;
-  double height_reach_m = 2.5;  ///< Shifts searched: +-this.
-  int height_shift_rounds = 3;  ///< Shift + ICP repeated while a shift is found.
-  /// "auto": the delivered pose and the coarse candidates are each refined by a quick ICP and
-  /// the one that explains most of the source wins; false: the best correlation peak, kept
-  /// when it raises the share within 1 m by 0.1.
-  bool coarse_verify = true;
-  /// Below this correlation score the coarse stage also tries yaws of +-10..30 deg about the
-  /// delivered pose (flat or wooded tiles correlate weakly).
-  double coarse_confident = 0.5;
+  std::vector<double> ground_gates_m = {1.0, 0.5, 0.3};
   solve::IcpSettings icp;
-  /// Checked between stages and tiles; when it becomes true, Register throws Cancelled.
+  solve::BaselineSettings baseline;
+  /// Checked between and inside stages; when it becomes true, Register throws Cancelled.
   const std::atomic<bool>* cancel = nullptr;
 };
 
@@ -72,7 +97,7 @@ struct Cancelled : std::runtime_error {
   Cancelled() : std::runtime_error("registration cancelled") {}
 };
 
-/// One tile's solve.
+/// One tile's learned solve.
 struct TileResult {
   preprocess::TileRect rect;
   std::size_t source_points = 0, target_points = 0;
@@ -83,34 +108,40 @@ struct TileResult {
   bool inlier = false;  ///< Part of the consensus.
 };
 
-/// Outcome of a registration.
+/// Outcome of a registration. Transforms map source to target in the files' coordinates (the
+/// source's after reprojection into the target's CRS when they differed; see `reprojected`).
 struct RegisterResult {
-  /// Source -> target in the files' coordinates (the source's after reprojection into the
-  /// target's CRS when they differed; see `reprojected`).
   Eigen::Matrix4d transform = Eigen::Matrix4d::Identity();
   Eigen::Matrix4d transform_unrefined = Eigen::Matrix4d::Identity();  ///< Where ICP started.
   Eigen::Matrix4d transform_learned = Eigen::Matrix4d::Identity();  ///< Tile consensus, unguarded.
+  Eigen::Matrix4d transform_coarse = Eigen::Matrix4d::Identity();  ///< The verified start.
+  /// The stage that delivered the transform stopped because it settled: the final ICP run (or
+  /// the baseline's own test; without refinement, the consensus tiles' IC-LK).
   bool converged = false;
-  int iterations = 0;  ///< IC-LK iterations summed over tiles, plus ICP's.
-  double rmse = 0;     ///< NN-RMSE (capped at 1 m) of the registered source, metres.
+  /// Iterations run: IC-LK summed over tiles, the baseline's, and every ICP run of the chain
+  /// after the coarse stage (the verification's quick ICPs are not counted).
+  int iterations = 0;
+  /// NN-RMSE (1 m cap, metres) of the points the chain solved on (after cropping and ground
+  /// removal) against the target's: at the delivered pose, where ICP started, and registered.
   double rmse_initial = 0;
-  double rmse_unrefined = 0;  ///< Of the tile consensus (transform_learned).
+  double rmse_unrefined = 0;
+  double rmse = 0;
+  /// Share of those source points within 1 m of the target: delivered and registered.
+  double inliers_initial = 0;
+  double inliers = 0;
   bool reprojected = false;
-  std::string method = "lprnet";  ///< What solved it.
-  /// A coarse candidate (not the delivered pose) won the verification and moved the source.
-  bool coarse_applied = false;
-  /// The coarse stage's transform: the verified start after its quick ICP.
-  Eigen::Matrix4d transform_coarse = Eigen::Matrix4d::Identity();
-  double coarse_score = 0;    ///< Its correlation (0..1).
-  double height_shift_m = 0;  ///< Shift the height-raster step moved ICP's result by.
+  Method method = Method::kLprnet;
+  bool coarse_applied = false;  ///< A coarse candidate (not the delivered pose) won.
+  double coarse_score = 0;      ///< Correlation of the best peak (0..1).
+  double coarse_share = 0;      ///< Share of the source within verify.within_m of the winner.
   /// The learned consensus was used (a majority of tiles agreed and it lowered the NN-RMSE of
-  /// the solved points); otherwise refinement starts from the identity.
+  /// the solved points); otherwise refinement starts from the coarse stage's pose.
   bool learned_accepted = false;
   std::size_t ground_source = 0, ground_target = 0;
   bool ground_kept = false;  ///< Ground removal would have left too few points; it was skipped.
   std::vector<TileResult> tiles;
   double ms = 0;
-  std::vector<std::pair<std::string, double>> stage_ms;
+  std::vector<std::pair<std::string, double>> stage_ms;  ///< In the order the stages ran.
 };
 
 /// Robust consensus of per-tile transforms (centres: where each tile's points are); marks the
@@ -119,9 +150,12 @@ Eigen::Matrix4d CombineTiles(std::vector<TileResult>& tiles,
                              const std::vector<Eigen::Vector3d>& centres, double max_deg,
                              double max_m);
 
-/// Runs the chain. The clouds are taken in their own CRS and units.
+/// Runs the chain on clouds in their own CRS and units. `learned` is needed (and used) only by
+/// the learned stage (settings.learned, kFmr, kPointNetLk); throws std::invalid_argument on bad
+/// settings, too few points or a learned stage without a solver.
 RegisterResult Register(const cloud::PointCloud& source, const cloud::PointCloud& target,
-                        const model::Model& model, const RegisterSettings& settings = {});
+                        const RegisterSettings& settings = {},
+                        const solve::LearnedSolver* learned = nullptr);
 
 /// The fused cloud: the registered source and the target (their ground included), in the
 /// target's CRS, with the attributes both carry.

@@ -1,5 +1,5 @@
-// JSON reports shared by the CLI and the service: the `register --json` object and the metrics
-// of a pair (NN-RMSE, DSM difference and, with a ground truth, RRE / RTE / RMSE-T).
+// The metrics of a pair (NN-RMSE, DSM difference and, with a ground truth, RRE / RTE / RMSE-T),
+// and the one place where results become JSON (the CLI's and the service's report_json).
 #pragma once
 
 #include <optional>
@@ -9,6 +9,7 @@
 #include <nlohmann/json.hpp>
 
 #include "lprnet/cloud/point_cloud.h"
+#include "lprnet/pipeline/bench.h"
 #include "lprnet/pipeline/register.h"
 #include "lprnet/preprocess/unify.h"
 
@@ -24,13 +25,44 @@ struct MetricsSettings {
   preprocess::UnifySettings unify;
 };
 
-/// "before" (and "after" with a transform) blocks of NN-RMSE / DSM difference, and a "gt" block
-/// with RRE, RTE, RMSE-T and success when a ground truth is given.
-nlohmann::json ComputeMetrics(const cloud::PointCloud& source, const cloud::PointCloud& target,
-                              const MetricsSettings& settings);
+/// NN-RMSE and DSM difference of one pose of the pair.
+struct PoseMetrics {
+  double nn_rmse = 0;         ///< Over every source point, metres.
+  double nn_rmse_capped = 0;  ///< Over the source points within `cap` of the target.
+  double cap_m = 0;
+  double inlier_fraction = 0;  ///< Share of the source within the cap.
+  double dsm_diff = 0;         ///< Mean absolute max-z difference; NaN without a common cell.
+  double dsm_cell_m = 0;
+  std::size_t dsm_common_cells = 0;
+};
+
+/// Errors against a ground truth (about the source centroid).
+struct TruthErrors {
+  double rre_deg = 0, rte_m = 0, rmse_t = 0;
+  bool strict = false, loose = false;
+};
+
+/// What ComputeMetrics measured.
+struct PairMetrics {
+  PoseMetrics before;
+  std::optional<PoseMetrics> after;  ///< With a transform.
+  std::optional<Eigen::Matrix4d> transform;
+  std::optional<TruthErrors> gt;  ///< With a ground truth.
+  std::string dsm_png;            ///< The heat map written, if asked.
+};
+
+/// Scores the pair as delivered and (with a transform) registered, and against a ground truth.
+PairMetrics ComputeMetrics(const cloud::PointCloud& source, const cloud::PointCloud& target,
+                           const MetricsSettings& settings);
+
+/// The `lprnet metrics --json` object: "before" (and "after") blocks, "gt" with a ground truth.
+nlohmann::json MetricsJson(const PairMetrics& metrics);
 
 /// The JSON of a registration (the `lprnet register --json` contract).
 nlohmann::json RegisterJson(const RegisterResult& result);
+
+/// The JSON of a benchmark (the `lprnet bench` bench.json contract).
+nlohmann::json BenchJson(const BenchResult& result);
 
 /// A 4x4 matrix as a nested row-major JSON array.
 nlohmann::json MatrixJson(const Eigen::Matrix4d& m);

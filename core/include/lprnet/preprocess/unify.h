@@ -3,6 +3,8 @@
 
 #include <string>
 
+#include <Eigen/Core>
+
 #include "lprnet/cloud/point_cloud.h"
 
 namespace lprnet::preprocess {
@@ -39,5 +41,8 @@ UnitScale ToMetres(cloud::PointCloud& cloud);
 
 /// Inverse of ToMetres: back to the given units (e.g. a report's target_units).
 void FromMetres(cloud::PointCloud& cloud, const UnitScale& units);
+
+/// A transform found in metres expressed in the given units: S^-1 T S.
+Eigen::Matrix4d TransformFromMetres(const Eigen::Matrix4d& transform, const UnitScale& units);
 
 }  // namespace lprnet::preprocess

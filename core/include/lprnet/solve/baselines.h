@@ -27,16 +27,18 @@ struct BaselineSettings {
 /// Outcome of a baseline.
 struct BaselineResult {
   Eigen::Matrix4d transform = Eigen::Matrix4d::Identity();  ///< Source -> target.
-  int iterations = 0;
+  int iterations = 0;  ///< Run, as the method counted them (RANSAC: all of its draws).
   bool converged = false;
 };
 
-/// The names `method` accepts: icp, icp-plane, gicp, ndt, fpfh-ransac, robust-icp.
-const std::vector<std::string>& BaselineNames();
+/// The classical methods.
+enum class Baseline { kIcp, kIcpPlane, kGicp, kNdt, kFpfhRansac, kRobustIcp };
+/// Its name on the command line and the wire: icp, icp-plane, gicp, ndt, fpfh-ransac, robust-icp.
+const char* BaselineName(Baseline method);
 
 /// Runs one baseline from `initial`; clouds in metres at any magnitude (centred inside).
-/// Throws std::invalid_argument for an unknown method.
-BaselineResult RunBaseline(const std::string& method, const cloud::PointCloud& source,
+/// Throws std::invalid_argument when too few points are left after voxelling.
+BaselineResult RunBaseline(Baseline method, const cloud::PointCloud& source,
                            const cloud::PointCloud& target, const Eigen::Matrix4d& initial,
                            const BaselineSettings& settings = {});
 

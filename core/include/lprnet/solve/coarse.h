@@ -48,14 +48,3 @@ CoarseResult CoarseAlign(const cloud::PointCloud& source, const cloud::PointClou
                          const CoarseSettings& settings = {});
 
 }  // namespace lprnet::solve
-
-namespace lprnet::solve {
-
-/// Horizontal shift (metres) that best matches the clouds' max-z rasters (cell_m) within
-/// +-reach_m of `transform`, by the truncated mean height difference over shared cells; zero
-/// when no shift beats the start by `min_gain` (relative).
-Eigen::Vector2d HeightShift(const cloud::PointCloud& source, const cloud::PointCloud& target,
-                            const Eigen::Matrix4d& transform, double cell_m = 0.25,
-                            double reach_m = 1.5, double min_gain = 0.05);
-
-}  // namespace lprnet::solve

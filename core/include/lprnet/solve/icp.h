@@ -14,6 +14,9 @@
 
 namespace lprnet::solve {
 
+/// What ICP minimises: distances to the target's local planes or to its points.
+enum class IcpMetric { kPlane, kPoint };
+
 /// Refinement settings (metres).
 struct IcpSettings {
   std::vector<double> max_distance_m = {8.0, 4.0, 2.0, 1.0, 0.5, 0.3};  ///< Gates, coarse to fine.
@@ -23,9 +26,9 @@ struct IcpSettings {
   int patience = 0;                ///< or (when > 0) when the trimmed residual has not fallen
   double min_gain = 0.01;          ///< by this share for `patience` iterations.
   std::size_t max_points = 20000;  ///< Source points used (evenly strided).
-  /// Minimise distances to the target's local planes (IcpTarget's normals) instead of to its
-  /// points, trimming by that distance: no false minima a scan-line spacing away.
-  bool point_to_plane = true;
+  /// Planes (IcpTarget's normals), trimming by the plane distance: no false minima a scan-line
+  /// spacing away.
+  IcpMetric metric = IcpMetric::kPlane;
   /// When it becomes true ICP stops after the current iteration (the caller abandons it).
   const std::atomic<bool>* cancel = nullptr;
 };
@@ -34,6 +37,9 @@ struct IcpSettings {
 struct IcpResult {
   Eigen::Matrix4d transform = Eigen::Matrix4d::Identity();  ///< Source -> target.
   int iterations = 0;
+  /// The last gate stopped because the pose settled (update below min_update_m, or no gain for
+  /// `patience` iterations), not on its iteration cap, too few pairs or cancellation.
+  bool converged = false;
   double rmse_m = 0;  ///< Of the kept pairs at the last stage.
   std::size_t pairs = 0;
 };

@@ -1,0 +1,51 @@
+// The learned feature-metric solve (the paper's network + IC-LK, Eqs. 6-11) behind a narrow,
+// torch-free interface: the classical chain and its callers never link or load libtorch, and
+// a caller that wants the learned stage hands Register a solver built from a model.
+#pragma once
+
+#include <cstdint>
+#include <memory>
+#include <vector>
+
+#include <Eigen/Core>
+
+#include "lprnet/cloud/point_cloud.h"
+
+namespace lprnet::solve {
+
+/// IC-LK settings; steps and sizes are in the network frame (metres / scale_m) unless named _m.
+struct IclkSettings {
+  int max_iterations = 30;
+  double min_update = 1e-4;     ///< Stop when the accepted twist is shorter than this.
+  double jacobian_step = 0.02;  ///< Finite-difference twist (rad, network units), Eq. 10.
+  double damping = 1e-2;        ///< Levenberg-Marquardt: lambda = damping * trace(J^T J) / 6.
+  double max_step = 0.5;        ///< Twists are clamped to this length.
+  int backtrack = 4;            ///< Halvings tried when a step does not lower the mismatch.
+  int subsamples = 1;           ///< > 1: features averaged over this many random subsamples.
+  uint64_t seed = 1;            ///< Of the subsamples.
+};
+
+/// Outcome; transform maps source coordinates onto target coordinates (the clouds' own frame).
+struct IclkResult {
+  Eigen::Matrix4d transform = Eigen::Matrix4d::Identity();
+  int iterations = 0;
+  bool converged = false;       ///< Stopped on a small update or when no step helped.
+  double mismatch_initial = 0;  ///< ||F(source) - F(target)|| / ||F(target)|| at the start.
+  double mismatch_final = 0;
+  std::vector<double> mismatch;  ///< After every accepted step (never increasing).
+};
+
+/// A learned solver with its weights resident; thread-safe for concurrent Solve calls.
+class LearnedSolver {
+ public:
+  virtual ~LearnedSolver() = default;
+  /// Fewest points a tile must hold for the network to see a full block (its input size).
+  virtual std::size_t MinTilePoints() const = 0;
+  /// Fewest points a cloud must hold to be grouped at all (the network's patch count).
+  virtual std::size_t MinPoints() const = 0;
+  /// IC-LK from `initial` (source -> target); throws std::invalid_argument on too few points.
+  virtual IclkResult Solve(const cloud::PointCloud& source, const cloud::PointCloud& target,
+                           const Eigen::Matrix4d& initial, const IclkSettings& settings) const = 0;
+};
+
+}  // namespace lprnet::solve

@@ -1,0 +1,88 @@
+// The chain's trimmed ICP: the metric, convergence and precision at UTM magnitudes.
+#include <gtest/gtest.h>
+
+#include <Eigen/Geometry>
+#include <Eigen/LU>
+#include <algorithm>
+#include <random>
+
+#include "lprnet/cloud/transform.h"
+#include "lprnet/eval/metrics.h"
+#include "lprnet/solve/icp.h"
+#include "test_util.h"
+
+namespace lprnet::solve {
+namespace {
+
+// A regular scan lattice (0.42 m along x, 0.25 m along y, like one ALS strip) over gable-roofed
+// houses at UTM magnitude; the source is the same lattice, thinned and jittered, moved by one
+// scan-line spacing plus a small turn.
+lprnet::testing::KnownPair MakeLatticePair() {
+  const auto height = [](double x, double y) {
+    double z = 0.02 * x;  // a gentle slope
+    for (int h = 0; h < 9; ++h) {
+      const double cx = 8 + 12 * (h % 3), cy = 8 + 12 * (h / 3);
+      const double ux = std::fabs(x - cx), uy = std::fabs(y - cy);
+      if (ux < 4 && uy < 3) z = std::max(z, 0.02 * x + 6 - 0.8 * (h % 2 ? ux : uy));
+    }
+    return z;
+  };
+  const Eigen::Vector3d origin(500000, 5800000, 40);
+  lprnet::testing::KnownPair p;
+  std::mt19937 rng(3);
+  std::uniform_real_distribution<double> keep(0, 1);
+  std::normal_distribution<double> jitter(0, 0.02);
+  for (double y = 0; y < 40; y += 0.25) {
+    for (double x = 0; x < 40; x += 0.42) {
+      const Eigen::Vector3d q = origin + Eigen::Vector3d(x, y, height(x, y));
+      p.target.xyz.push_back(q);
+      if (keep(rng) < 0.6)
+        p.source.xyz.push_back(q + Eigen::Vector3d(jitter(rng), jitter(rng), jitter(rng)));
+    }
+  }
+  const Eigen::Matrix4d motion =
+      cloud::RigidAboutPivot(Eigen::Vector3d::UnitZ(), 0.3 * 3.14159265358979 / 180,
+                             cloud::Centroid(p.source), Eigen::Vector3d(0, 0.25, 0.05));
+  cloud::TransformInPlace(p.source, motion);
+  p.truth = motion.inverse();
+  return p;
+}
+
+TEST(Icp, PointToPlaneHasNoFalseMinimumOneScanLineAway) {
+  const lprnet::testing::KnownPair p = MakeLatticePair();
+  IcpSettings s;
+  s.max_distance_m = {1.0, 0.5, 0.3};
+  s.metric = IcpMetric::kPlane;
+  const Eigen::Vector3d pivot = cloud::Centroid(p.source);
+  const IcpResult plane = RefineIcp(p.source, p.target, Eigen::Matrix4d::Identity(), s);
+  EXPECT_LT(eval::RotationErrorDeg(plane.transform, p.truth), 0.05);
+  EXPECT_LT(eval::TranslationErrorM(plane.transform, p.truth, pivot), 0.03);
+  // Point-to-point matches each point to its lattice neighbour and stays a line away.
+  s.metric = IcpMetric::kPoint;
+  const IcpResult point = RefineIcp(p.source, p.target, Eigen::Matrix4d::Identity(), s);
+  EXPECT_GT(eval::TranslationErrorM(point.transform, p.truth, pivot), 0.1);
+}
+
+TEST(Icp, PointToPlaneRecoversAKnownMotionAtUtmCoordinates) {
+  const lprnet::testing::KnownPair m = lprnet::testing::MovedScene(3.0, Eigen::Vector3d(1.2, -0.8, 0.3));
+  IcpSettings settings;
+  settings.metric = IcpMetric::kPlane;
+  const IcpResult r = RefineIcp(m.source, m.target, Eigen::Matrix4d::Identity(), settings);
+  EXPECT_LT(eval::RotationErrorDeg(r.transform, m.truth), 0.05);
+  EXPECT_LT(eval::TranslationErrorM(r.transform, m.truth, cloud::Centroid(m.source)), 0.02);
+}
+
+TEST(Icp, ConvergedMeansThePoseSettledNotTheIterationCap) {
+  const lprnet::testing::KnownPair m = lprnet::testing::MovedScene(3.0, Eigen::Vector3d(1.2, -0.8, 0.3));
+  IcpSettings s;
+  const IcpResult settled = RefineIcp(m.source, m.target, Eigen::Matrix4d::Identity(), s);
+  EXPECT_TRUE(settled.converged);
+  EXPECT_GT(settled.iterations, 0);
+  s.iterations_per_stage = 1;  // every gate ends on its cap before the pose settles
+  const IcpResult capped = RefineIcp(m.source, m.target, Eigen::Matrix4d::Identity(), s);
+  EXPECT_FALSE(capped.converged);
+  EXPECT_EQ(capped.iterations, static_cast<int>(s.max_distance_m.size()));
+}
+
+}  // namespace
+}  // namespace lprnet::solve

@@ -1,0 +1,164 @@
+// The registration chain without a model: its stages, its result fields, the fused output.
+#include <gtest/gtest.h>
+
+#include <Eigen/LU>
+
+#include "lprnet/cloud/transform.h"
+#include "lprnet/eval/metrics.h"
+#include "lprnet/io/formats.h"
+#include "lprnet/pipeline/bench.h"
+#include "lprnet/pipeline/register.h"
+#include "lprnet/preprocess/filters.h"
+#include "lprnet/preprocess/unify.h"
+#include "lprnet/sim/pairs.h"
+#include "lprnet/sim/scene.h"
+#include "test_util.h"
+
+namespace lprnet::pipeline {
+namespace {
+
+TEST(Pipeline, ConsensusRejectsAWrongTile) {
+  const Eigen::Vector3d pivot(600000, 5e6, 100);
+  const Eigen::Matrix4d truth = cloud::RigidAboutPivot(Eigen::Vector3d::UnitZ(), 0.05, pivot,
+                                                       Eigen::Vector3d(0.4, -0.3, 0.1));
+  std::vector<TileResult> tiles(5);
+  std::vector<Eigen::Vector3d> centres;
+  for (int i = 0; i < 5; ++i) {
+    centres.push_back(pivot + Eigen::Vector3d(60.0 * (i % 3), 60.0 * (i / 3), 0));
+    // Small, different errors on the good tiles.
+    tiles[i].transform = cloud::RigidAboutPivot(Eigen::Vector3d(0, 0, 1), 0.001 * (i - 2),
+                                                centres[i], Eigen::Vector3d(0.01 * i, 0, 0)) *
+                         truth;
+  }
+  tiles[3].transform =
+      cloud::RigidAboutPivot(Eigen::Vector3d(1, 0, 0), 0.3, centres[3], Eigen::Vector3d(3, 0, 0)) *
+      truth;
+  const Eigen::Matrix4d combined = CombineTiles(tiles, centres, 2.0, 1.0);
+  EXPECT_FALSE(tiles[3].inlier);
+  EXPECT_TRUE(tiles[0].inlier && tiles[1].inlier && tiles[2].inlier && tiles[4].inlier);
+  EXPECT_LT(eval::RotationErrorDeg(combined, truth), 0.1);
+  EXPECT_LT(eval::TranslationErrorM(combined, truth, pivot), 0.05);
+}
+
+sim::Scene Scene(uint64_t seed) {
+  sim::SceneSettings s;
+  s.seed = seed;
+  s.size_m = 80;
+  s.origin_x = 600000;
+  s.origin_y = 5000000;
+  s.epsg = 32632;
+  return sim::MakeScene(s);
+}
+
+// An exact copy moved by a known transform, through the default chain (unify, coarse, crop, CSF,
+// ICP, ICP with ground) at UTM-sized coordinates: nothing may be lost to precision, and the
+// result fields are measured on one set of points.
+TEST(Pipeline, RecoversAKnownMotionThroughTheDefaultChain) {
+  const sim::Scene scene = Scene(3);
+  const cloud::PointCloud& target = scene.lidar;
+  cloud::PointCloud source = target;
+  const Eigen::Matrix4d motion =
+      cloud::RigidAboutPivot(Eigen::Vector3d(0.1, -0.1, 1), 0.04, cloud::Centroid(target),
+                             Eigen::Vector3d(0.5, 0.3, -0.2));
+  cloud::TransformInPlace(source, motion);
+  const RegisterResult r = Register(source, target);
+  const Eigen::Matrix4d truth = motion.inverse();
+  EXPECT_LT(eval::RotationErrorDeg(r.transform, truth), 0.01);
+  EXPECT_LT(eval::TranslationErrorM(r.transform, truth, cloud::Centroid(source)), 0.005);
+  EXPECT_TRUE(r.converged);
+  EXPECT_GT(r.iterations, 0);
+  EXPECT_TRUE(r.tiles.empty());  // no learned stage
+  EXPECT_GT(r.ground_source, 0u);
+  // An exact copy: registered, every solved point sits on its twin.
+  EXPECT_LT(r.rmse, 0.01);
+  EXPECT_GT(r.inliers, 0.99);
+  EXPECT_GT(r.rmse_initial, 5 * r.rmse);
+  const std::vector<std::string> order = {"unify", "coarse", "verify", "crop", "ground", "refine"};
+  ASSERT_EQ(r.stage_ms.size(), order.size());
+  for (std::size_t k = 0; k < order.size(); ++k) EXPECT_EQ(r.stage_ms[k].first, order[k]);
+
+  // The fused cloud: every point of both inputs, attributes kept, in the target's CRS.
+  const cloud::PointCloud fused = Fuse(source, target, r.transform);
+  EXPECT_EQ(fused.size(), source.size() + target.size());
+  EXPECT_EQ(fused.classification.size(), fused.size());
+  EXPECT_EQ(fused.crs.epsg, 32632);
+  const Eigen::Vector3d back = fused.xyz[target.size()];
+  EXPECT_LT((back - target.xyz[0]).norm(), 0.01);
+}
+
+// rmse_initial is measured on the points the chain solves on, at the delivered pose: without
+// refinement the pose stays the delivered one, and so must the figure.
+TEST(Pipeline, BeforeAndAfterFiguresShareTheirPoints) {
+  const sim::Scene scene = Scene(4);
+  RegisterSettings s;
+  s.coarse = CoarseMode::kOff;
+  s.refine = false;
+  const RegisterResult r = Register(scene.photo, scene.lidar, s);
+  EXPECT_DOUBLE_EQ(r.rmse, r.rmse_initial);
+  EXPECT_DOUBLE_EQ(r.inliers, r.inliers_initial);
+  EXPECT_FALSE(r.converged);  // nothing ran that could settle
+  EXPECT_EQ(r.iterations, 0);
+  EXPECT_TRUE(r.transform.isIdentity());
+}
+
+TEST(Pipeline, MostlyGroundAreasKeepTheirGround) {
+  sim::SceneSettings s;
+  s.size_m = 60;
+  s.buildings = 0;
+  s.trees = 0;
+  const sim::Scene scene = sim::MakeScene(s);  // bare terrain: CSF would leave nothing
+  const RegisterResult r = Register(scene.photo, scene.lidar);
+  EXPECT_TRUE(r.ground_kept);
+  EXPECT_EQ(r.ground_source, 0u);
+}
+
+TEST(Pipeline, TooLittleDataIsAClearError) {
+  cloud::PointCloud a, b;
+  a.xyz = b.xyz = {{0, 0, 0}, {1, 0, 0}, {0, 1, 0}};
+  RegisterSettings s;
+  s.remove_ground = false;
+  EXPECT_THROW(Register(a, b, s), std::invalid_argument);
+}
+
+// The learned stage without a solver is refused; a classical chain never needs one.
+TEST(Pipeline, OnlyTheLearnedStageNeedsAModel) {
+  const sim::Scene scene = Scene(5);
+  RegisterSettings s;
+  s.learned = true;
+  EXPECT_THROW(Register(scene.photo, scene.lidar, s), std::invalid_argument);
+  s.learned = false;
+  s.method = Method::kFmr;
+  EXPECT_THROW(Register(scene.photo, scene.lidar, s), std::invalid_argument);
+  for (const char* name : {"lprnet", "icp-plane", "robust-icp"})
+    EXPECT_EQ(MethodName(ParseMethod(name)), std::string(name));
+  EXPECT_THROW(ParseMethod("magic"), std::invalid_argument);
+  EXPECT_THROW(ParseCoarseMode("height"), std::invalid_argument);
+  EXPECT_EQ(ParseIcpMetric("point"), solve::IcpMetric::kPoint);
+}
+
+// Heterogeneous pair 2 of the benchmark (a tile of the single-strip Haus29 LiDAR, scan lattice
+// 0.42 x 0.25 m): point-to-point ICP settles one scan line (0.25 m) off, point-to-plane does not.
+// Both start from the same pose: the coarse stage's best peak, applied beforehand.
+TEST(Pipeline, PointToPlaneIcpAvoidsTheScanLatticeOnRealData) {
+  cloud::PointCloud lidar =
+      io::ReadCloud(lprnet::testing::DataFile("lidar/Haus29_ID04_FWF_V13_amp.las"));
+  preprocess::ToMetres(lidar);
+  lidar.crs = cloud::Crs{};
+  sim::SimulatedPair p = sim::SimulateHetero(BenchTile(lidar, 102, 3000), 1002);
+  const solve::CoarseResult peak = solve::CoarseAlign(preprocess::VoxelDownsample(p.source, 1.0),
+                                                      preprocess::VoxelDownsample(p.target, 1.0));
+  cloud::TransformInPlace(p.source, peak.transform);
+  const Eigen::Matrix4d gt = p.gt * peak.transform.inverse();
+  const Eigen::Vector3d pivot = cloud::Centroid(p.source);
+  RegisterSettings s;
+  s.coarse = CoarseMode::kOff;
+  const RegisterResult plane = Register(p.source, p.target, s);
+  EXPECT_LT(eval::RotationErrorDeg(plane.transform, gt), 1.0);
+  EXPECT_LT(eval::TranslationErrorM(plane.transform, gt, pivot), 0.1);
+  s.icp.metric = solve::IcpMetric::kPoint;
+  const RegisterResult point = Register(p.source, p.target, s);
+  EXPECT_GT(eval::TranslationErrorM(point.transform, gt, pivot), 0.2);
+}
+
+}  // namespace
+}  // namespace lprnet::pipeline

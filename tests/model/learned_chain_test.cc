@@ -1,0 +1,74 @@
+// The chain with its learned stage: tiles, per-tile IC-LK with a network, consensus, ICP.
+#include <gtest/gtest.h>
+
+#include <Eigen/LU>
+
+#include "lprnet/cloud/transform.h"
+#include "lprnet/eval/metrics.h"
+#include "lprnet/model/model.h"
+#include "lprnet/pipeline/register.h"
+#include "lprnet/sim/scene.h"
+#include "lprnet/solve/iclk.h"
+#include "test_util.h"
+
+namespace lprnet::pipeline {
+namespace {
+
+sim::Scene Scene(uint64_t seed) {
+  sim::SceneSettings s;
+  s.seed = seed;
+  s.size_m = 80;
+  s.origin_x = 600000;
+  s.origin_y = 5000000;
+  s.epsg = 32632;
+  return sim::MakeScene(s);
+}
+
+// An exact copy moved by a known transform, through the whole chain (unify, coarse, crop, CSF,
+// tiles, IC-LK, consensus, ICP) at UTM-sized coordinates: nothing may be lost to precision.
+TEST(LearnedChain, RecoversAKnownMotionThroughTheWholeChain) {
+  const sim::Scene scene = Scene(3);
+  const cloud::PointCloud& target = scene.lidar;
+  cloud::PointCloud source = target;
+  const Eigen::Matrix4d motion =
+      cloud::RigidAboutPivot(Eigen::Vector3d(0.1, -0.1, 1), 0.04, cloud::Centroid(target),
+                             Eigen::Vector3d(0.5, 0.3, -0.2));
+  cloud::TransformInPlace(source, motion);
+  const model::Model m = model::Model::Create(model::ModelConfig::Preset("small"), 4);
+  RegisterSettings learned;
+  learned.learned = true;  // the paper's chain, learned solve included
+  const RegisterResult r = Register(source, target, learned, solve::MakeLearnedSolver(m).get());
+  EXPECT_TRUE(r.learned_accepted);
+  EXPECT_FALSE(r.tiles.empty());
+  const Eigen::Matrix4d truth = motion.inverse();
+  EXPECT_LT(eval::RotationErrorDeg(r.transform, truth), 0.01);
+  EXPECT_LT(eval::TranslationErrorM(r.transform, truth, cloud::Centroid(source)), 0.005);
+  EXPECT_LT(r.rmse, r.rmse_initial);
+  EXPECT_GT(r.ground_source, 0u);
+
+  // The fused cloud: every point of both inputs, attributes kept, in the target's CRS.
+  const cloud::PointCloud fused = Fuse(source, target, r.transform);
+  EXPECT_EQ(fused.size(), source.size() + target.size());
+  EXPECT_EQ(fused.classification.size(), fused.size());
+  EXPECT_EQ(fused.crs.epsg, 32632);
+  const Eigen::Vector3d back = fused.xyz[target.size()];
+  EXPECT_LT((back - target.xyz[0]).norm(), 0.01);
+}
+
+TEST(LearnedChain, MostlyGroundTilesKeepTheirGround) {
+  sim::SceneSettings s;
+  s.size_m = 60;
+  s.buildings = 0;
+  s.trees = 0;
+  const sim::Scene scene = sim::MakeScene(s);  // bare terrain: CSF would leave nothing
+  const model::Model m = model::Model::Create(model::ModelConfig::Preset("small"), 4);
+  RegisterSettings learned;
+  learned.learned = true;
+  const RegisterResult r = Register(scene.photo, scene.lidar, learned, solve::MakeLearnedSolver(m).get());
+  EXPECT_TRUE(r.ground_kept);
+  EXPECT_EQ(r.ground_source, 0u);
+  EXPECT_FALSE(r.tiles.empty());
+}
+
+}  // namespace
+}  // namespace lprnet::pipeline
