@@ -174,15 +174,21 @@ int main(int argc, char** argv) {
       std::cout << j.dump() << "\n";
       return;
     }
-    std::printf("transform (source -> target), model %s, request %s:\n",
-                out.response.model().c_str(), out.response.request_id().c_str());
+    const std::string model_used = out.response.model().empty()
+                                       ? std::string("no model (classical chain)")
+                                       : "model " + out.response.model();
+    std::printf("transform (source -> target), %s, request %s:\n", model_used.c_str(),
+                out.response.request_id().c_str());
     for (const auto& row : j["transform"]) {
       std::printf("  %12.8f %12.8f %12.8f %16.4f\n", row[0].get<double>(), row[1].get<double>(),
                   row[2].get<double>(), row[3].get<double>());
     }
-    std::printf("NN-RMSE (1 m cap) %.3f m -> %.3f m; %d tiles, %s, %.0f ms on the server\n",
-                out.response.rmse_initial(), out.response.rmse(), out.response.tiles_size(),
-                out.response.converged() ? "converged" : "not converged", out.response.ms());
+    const auto& r = out.response;
+    std::printf(
+        "NN-RMSE (1 m cap) of the solved points %.3f m -> %.3f m (%.0f %% -> %.0f %% within 1 m); "
+        "%s, %d iterations, %.0f ms on the server\n",
+        r.rmse_initial(), r.rmse(), 100 * r.inliers_initial(), 100 * r.inliers(),
+        r.converged() ? "converged" : "not converged", r.iterations(), r.ms());
   });
 
   auto* ev = app.add_subcommand("evaluate",

@@ -15,6 +15,8 @@ RUN apt-get update \
  && useradd --system --uid 10001 lprnet
 COPY --from=build /src/build/server/lprnet-server /src/build/client/lprnet-client \
                   /src/build/core/cli/lprnet /usr/local/bin/
+# The modules the binaries load on first use (PCD / baselines, GeoTIFF, the CLI's network).
+COPY --from=build /src/build/modules/ /usr/local/lib/lprnet/
 COPY models/default /usr/local/share/lprnet/models/default
 COPY models/fmr /usr/local/share/lprnet/models/fmr
 COPY models/pointnetlk /usr/local/share/lprnet/models/pointnetlk

@@ -10,7 +10,9 @@ add_executable(lprnet_core_tests
   core/formats_test.cc
   core/real_data_test.cc
   core/cli_test.cc
-  core/preprocess_test.cc
+  core/csf_test.cc
+  core/unify_test.cc
+  core/filters_test.cc
   core/sim_test.cc
   core/metrics_test.cc
   core/patch_test.cc
@@ -27,6 +29,13 @@ target_compile_definitions(lprnet_core_tests PRIVATE
   LPRNET_CLI="$<TARGET_FILE:lprnet>")
 add_dependencies(lprnet_core_tests lprnet lprnet_torch lprnet_modules_built)
 lprnet_set_warnings(lprnet_core_tests)
+# The filters written here against PCL's (an oracle binary of its own).
+add_executable(lprnet_pcl_oracle_tests core/pcl_oracle_test.cc)
+target_link_libraries(lprnet_pcl_oracle_tests PRIVATE lprnet::core GTest::gtest_main ${PCL_LIBRARIES})
+target_include_directories(lprnet_pcl_oracle_tests PRIVATE ${PCL_INCLUDE_DIRS})
+target_compile_definitions(lprnet_pcl_oracle_tests PRIVATE ${PCL_DEFINITIONS})
+lprnet_set_warnings(lprnet_pcl_oracle_tests)
+add_test(NAME lprnet_pcl_oracle_tests COMMAND lprnet_pcl_oracle_tests)
 # Regenerates tests/fuzz/corpus with lprnet's own writer.
 add_executable(lprnet_fuzz_seeds fuzz/make_seeds.cc)
 target_link_libraries(lprnet_fuzz_seeds PRIVATE lprnet::io)

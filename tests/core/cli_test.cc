@@ -15,9 +15,11 @@ struct CliRun {
   std::string out, err;
 };
 
-CliRun RunCli(const std::string& args, const lprnet::testing::TempDir& dir) {
+// Runs `lprnet ARGS` with optional environment assignments before it.
+CliRun RunCli(const std::string& args, const lprnet::testing::TempDir& dir,
+              const std::string& env = "") {
   const std::string err_file = dir.File("stderr.txt");
-  const std::string cmd = std::string(LPRNET_CLI) + " " + args + " 2>" + err_file;
+  const std::string cmd = env + " " + std::string(LPRNET_CLI) + " " + args + " 2>" + err_file;
   CliRun r{};
   FILE* p = popen(cmd.c_str(), "r");
   std::array<char, 4096> buf;
@@ -191,6 +193,33 @@ TEST(Cli, TrainEmbedProbeContract) {
 }  // namespace
 
 namespace {
+
+// Commands that need no network start without the model runtime, and the default chain loads
+// neither torch nor PCL nor GDAL (the loader's own log says what it maps); the learned chain does
+// load torch, and a broken model path is its error, not the classical chain's.
+TEST(Cli, ClassicalCommandsLoadNoTorchPclOrGdal) {
+  lprnet::testing::TempDir dir;
+  const std::string scene = dir.File("scene");
+  ASSERT_EQ(RunCli("scene --seed 4 --size 70 " + scene, dir).code, 0);
+  const std::string pair = "--source " + scene + "/photo.las --target " + scene + "/lidar.las";
+  const auto loaded = [](const CliRun& r, const char* lib) {
+    return r.err.find(lib) != std::string::npos;
+  };
+  for (const std::string& args : {"info --json " + scene + "/lidar.las", "register --json " + pair}) {
+    const CliRun r = RunCli(args, dir, "LD_DEBUG=files");
+    ASSERT_EQ(r.code, 0) << args;
+    for (const char* lib : {"libtorch", "libpcl_", "libgdal", "lprnet-torch"})
+      EXPECT_FALSE(loaded(r, lib)) << args << " loaded " << lib;
+  }
+  const CliRun learned = RunCli("register --json --learned " + pair, dir, "LD_DEBUG=files");
+  ASSERT_EQ(learned.code, 0);
+  EXPECT_TRUE(loaded(learned, "libtorch"));
+  const std::string broken = "LPRNET_DEFAULT_MODEL=" + dir.File("nowhere");
+  EXPECT_EQ(RunCli("register --json " + pair, dir, broken).code, 0);
+  const CliRun refused = RunCli("register --learned " + pair, dir, broken);
+  EXPECT_NE(refused.code, 0);
+  EXPECT_NE(refused.err.find("nowhere"), std::string::npos) << refused.err;
+}
 
 TEST(Cli, RegisterContractWithTheEmbeddedModel) {
   lprnet::testing::TempDir dir;

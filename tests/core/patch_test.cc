@@ -49,7 +49,7 @@ TEST_P(Equivariance, PatchesMoveWithTheBlock) {
 INSTANTIATE_TEST_SUITE_P(BothGroupings, Equivariance,
                          ::testing::Values(Grouping::kKnn, Grouping::kMsFps));
 
-TEST(Fps, SpreadsAndStartsAtTheGivenIndex) {
+TEST(Patch, FpsSpreadsAndStartsAtTheGivenIndex) {
   const Points block = RandomBlock(1000, 4);
   const auto idx = FarthestPointSample(block, 50, 7);
   ASSERT_EQ(idx.size(), 50u);
@@ -61,7 +61,7 @@ TEST(Fps, SpreadsAndStartsAtTheGivenIndex) {
   EXPECT_FLOAT_EQ((block[idx[1]] - block[7]).norm(), far);
 }
 
-TEST(MsFps, PatchExtentFollowsScaleNotRawDensity) {
+TEST(Patch, MsFpsPatchExtentFollowsScaleNotRawDensity) {
   // A block dense on one half: KNN patches shrink where points crowd, msFPS patches do not.
   std::mt19937_64 rng(5);
   std::uniform_real_distribution<float> u(0.0f, 1.0f);
@@ -91,7 +91,7 @@ TEST(MsFps, PatchExtentFollowsScaleNotRawDensity) {
   EXPECT_LT(extents(Grouping::kMsFps), 1.5);  // uniform spacing from FPS
 }
 
-TEST(Mask, RatioAndContiguousBlocks) {
+TEST(Patch, MaskRatioAndContiguousBlocks) {
   const Points block = RandomBlock(3000, 6);
   GroupSettings gs;
   gs.groups = 40;

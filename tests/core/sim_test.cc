@@ -92,7 +92,7 @@ TEST(Simulation, HeteroIsPhotogrammetryLike) {
   EXPECT_NEAR(sigma.z(), 0.15, 0.02);
 }
 
-TEST(Scene, LidarAndPhotoOfTheSameWorld) {
+TEST(Simulation, SceneHasLidarAndPhotoOfTheSameWorld) {
   SceneSettings s;
   s.seed = 4;
   const Scene a = MakeScene(s), b = MakeScene(s);
@@ -120,7 +120,7 @@ TEST(Scene, LidarAndPhotoOfTheSameWorld) {
   EXPECT_LT(eval::DsmDifference(aligned, a.lidar, 1.0), 0.6);
 }
 
-TEST(Transforms, FileRoundTripAndValidation) {
+TEST(Simulation, TransformFileRoundTripAndValidation) {
   testing::TempDir dir;
   const Eigen::Matrix4d m =
       cloud::RigidAboutPivot(Eigen::Vector3d(1, 2, 3), 0.3, Eigen::Vector3d(600000, 5e6, 100),
