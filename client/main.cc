@@ -58,7 +58,8 @@ void WriteAtomically(const std::string& path, const std::string& text) {
 template <class E, class ParseFn>
 E WireEnum(const std::string& prefix, const std::string& name, const char* flag, ParseFn parse) {
   std::string wire = prefix;
-  for (char c : name) wire += c == '-' ? '_' : static_cast<char>(std::toupper(static_cast<unsigned char>(c)));
+  for (char c : name)
+    wire += c == '-' ? '_' : static_cast<char>(std::toupper(static_cast<unsigned char>(c)));
   E value{};
   if (name.empty() || !parse(wire, &value) || wire.find("UNSPECIFIED") != std::string::npos)
     throw CLI::ValidationError(std::string(flag) + ": unknown value '" + name + "'");
@@ -149,8 +150,8 @@ int main(int argc, char** argv) {
       ro.settings.set_coarse(WireEnum<lprnet::v1::CoarseMode>("COARSE_", coarse, "--coarse",
                                                               lprnet::v1::CoarseMode_Parse));
     if (!method.empty())
-      ro.settings.set_method(WireEnum<lprnet::v1::Method>("METHOD_", method, "--method",
-                                                          lprnet::v1::Method_Parse));
+      ro.settings.set_method(
+          WireEnum<lprnet::v1::Method>("METHOD_", method, "--method", lprnet::v1::Method_Parse));
     if (!icp_metric.empty())
       ro.settings.set_icp_metric(WireEnum<lprnet::v1::IcpMetric>(
           "ICP_METRIC_", icp_metric, "--icp-metric", lprnet::v1::IcpMetric_Parse));

@@ -27,10 +27,14 @@ Core FromEnum(Proto value, const std::vector<std::pair<Proto, Core>>& table, Cor
 const std::vector<std::pair<v1::Method, pipeline::Method>>& Methods() {
   using pipeline::Method;
   static const std::vector<std::pair<v1::Method, Method>> table = {
-      {v1::METHOD_LPRNET, Method::kLprnet},          {v1::METHOD_FMR, Method::kFmr},
-      {v1::METHOD_POINTNETLK, Method::kPointNetLk},  {v1::METHOD_ICP, Method::kIcp},
-      {v1::METHOD_ICP_PLANE, Method::kIcpPlane},     {v1::METHOD_GICP, Method::kGicp},
-      {v1::METHOD_NDT, Method::kNdt},                {v1::METHOD_FPFH_RANSAC, Method::kFpfhRansac},
+      {v1::METHOD_LPRNET, Method::kLprnet},
+      {v1::METHOD_FMR, Method::kFmr},
+      {v1::METHOD_POINTNETLK, Method::kPointNetLk},
+      {v1::METHOD_ICP, Method::kIcp},
+      {v1::METHOD_ICP_PLANE, Method::kIcpPlane},
+      {v1::METHOD_GICP, Method::kGicp},
+      {v1::METHOD_NDT, Method::kNdt},
+      {v1::METHOD_FPFH_RANSAC, Method::kFpfhRansac},
       {v1::METHOD_ROBUST_ICP, Method::kRobustIcp}};
   return table;
 }
@@ -42,11 +46,12 @@ pipeline::RegisterSettings ToCore(const v1::RegisterSettings& p) {
   if (p.has_refine()) s.refine = p.refine();
   if (p.has_learned()) s.learned = p.learned();
   if (p.has_refine_with_ground()) s.refine_with_ground = p.refine_with_ground();
-  s.method = FromEnum(p.method(), Methods(), pipeline::Method::kLprnet, v1::METHOD_UNSPECIFIED,
-                      "method");
+  s.method =
+      FromEnum(p.method(), Methods(), pipeline::Method::kLprnet, v1::METHOD_UNSPECIFIED, "method");
   s.coarse = FromEnum<v1::CoarseMode, pipeline::CoarseMode>(
       p.coarse(),
-      {{v1::COARSE_AUTO, pipeline::CoarseMode::kAuto}, {v1::COARSE_OFF, pipeline::CoarseMode::kOff}},
+      {{v1::COARSE_AUTO, pipeline::CoarseMode::kAuto},
+       {v1::COARSE_OFF, pipeline::CoarseMode::kOff}},
       pipeline::CoarseMode::kAuto, v1::COARSE_MODE_UNSPECIFIED, "coarse mode");
   s.icp.metric = FromEnum<v1::IcpMetric, solve::IcpMetric>(
       p.icp_metric(),

@@ -122,7 +122,8 @@ grpc::Status DoRegister(Shared& shared, grpc::ServerContext* context, Stream* st
     if (c->size() < settings->min_points) {
       return Invalid(std::string("the ") + (c == &pair->source ? "source" : "target") +
                      " cloud has " + std::to_string(c->size()) +
-                     " points; registration needs at least " + std::to_string(settings->min_points));
+                     " points; registration needs at least " +
+                     std::to_string(settings->min_points));
     }
   }
   try {
@@ -239,7 +240,8 @@ grpc::Status RegistrationService::Evaluate(grpc::ServerContext* context,
       held.push_back(model);
       return model->solver;
     };
-    grpc::Status s = WithCancellation(context, cancel, [&] { ToProto(pipeline::RunBench(bo), response); });
+    grpc::Status s =
+        WithCancellation(context, cancel, [&] { ToProto(pipeline::RunBench(bo), response); });
     if (!s.ok()) return log.Done(s);
     log.Note("benchmark_pairs=" + std::to_string(b.pairs()));
     return log.Done(grpc::Status::OK);

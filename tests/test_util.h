@@ -12,10 +12,10 @@
 #include <gtest/gtest.h>
 #include <Eigen/Core>
 
+#include <Eigen/LU>
 #include "lprnet/cloud/point_cloud.h"
 #include "lprnet/cloud/transform.h"
 #include "lprnet/sim/scene.h"
-#include <Eigen/LU>
 
 namespace lprnet::testing {
 
@@ -24,6 +24,17 @@ struct KnownPair {
   cloud::PointCloud source, target;
   Eigen::Matrix4d truth = Eigen::Matrix4d::Identity();  ///< Maps source onto target.
 };
+
+/// A generated 80 m scene (LiDAR + photogrammetry) at UTM 32N coordinates.
+inline sim::Scene UtmScene(uint64_t seed) {
+  sim::SceneSettings s;
+  s.seed = seed;
+  s.size_m = 80;
+  s.origin_x = 600000;
+  s.origin_y = 5000000;
+  s.epsg = 32632;
+  return sim::MakeScene(s);
+}
 
 /// A 40 m generated scene at UTM magnitude and a copy of it moved about a tilted axis.
 inline KnownPair MovedScene(double degrees, const Eigen::Vector3d& shift) {
@@ -42,7 +53,8 @@ inline KnownPair MovedScene(double degrees, const Eigen::Vector3d& shift) {
   return m;
 }
 
-/// The real-data folder (tests/data); LPRNET_DATA_DIR in the environment overrides the build default.
+/// The real-data folder (tests/data); LPRNET_DATA_DIR in the environment overrides the build
+/// default.
 inline std::filesystem::path DataDir() {
   const char* env = std::getenv("LPRNET_DATA_DIR");
   return std::filesystem::path(env && *env ? env : LPRNET_DATA_DIR);

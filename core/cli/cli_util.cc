@@ -1,5 +1,6 @@
 #include "cli_util.h"
 
+#include <cstdio>
 #include <cstdlib>
 #include <filesystem>
 
@@ -9,6 +10,18 @@
 namespace lprnet::cli {
 
 using nlohmann::json;
+
+int RunApp(CLI::App& app, int argc, char** argv) {
+  try {
+    app.parse(argc, argv);
+  } catch (const CLI::ParseError& e) {
+    return app.exit(e);
+  } catch (const std::exception& e) {
+    std::fprintf(stderr, "lprnet: error: %s\n", e.what());
+    return 1;
+  }
+  return 0;
+}
 
 void WriteScene(const sim::Scene& scene, const std::string& dir) {
   namespace fs = std::filesystem;

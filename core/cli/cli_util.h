@@ -1,6 +1,7 @@
 // Shared pieces of the CLI commands (internal to the lprnet tool).
 #pragma once
 
+#include <CLI/CLI.hpp>
 #include <chrono>
 #include <optional>
 #include <string>
@@ -15,6 +16,9 @@
 #include "lprnet/sim/scene.h"
 
 namespace lprnet::cli {
+
+/// Parses and runs the app; errors end as one line `lprnet: error: <reason>` and exit code 1.
+int RunApp(CLI::App& app, int argc, char** argv);
 
 /// Wall time since construction.
 class Stopwatch {

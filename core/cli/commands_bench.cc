@@ -11,9 +11,9 @@
 #include "cli_util.h"
 #include "commands.h"
 #include "lprnet/io/atomic_file.h"
+#include "lprnet/pipeline/bench.h"
 #include "lprnet/pipeline/report.h"
 #include "torch_plugin.h"
-#include "lprnet/pipeline/bench.h"
 
 namespace lprnet::cli {
 namespace {

@@ -113,7 +113,8 @@ void AddSimulate(CLI::App& app) {
     const std::string ext = OutputExtension(*in);
     io::WriteCloud((fs::path(*dir) / ("source" + ext)).string(), pair.source);
     io::WriteCloud((fs::path(*dir) / ("target" + ext)).string(), pair.target);
-    sim::WriteTransform((fs::path(*dir) / "gt.txt").string(), preprocess::TransformFromMetres(pair.gt, units));
+    sim::WriteTransform((fs::path(*dir) / "gt.txt").string(),
+                        preprocess::TransformFromMetres(pair.gt, units));
     std::fprintf(stderr,
                  "%s pair: %zu source / %zu target points, %.1f%% removed, %.2f deg, %.2f m\n",
                  protocol->c_str(), pair.source.size(), pair.target.size(), 100 * pair.occlusion,

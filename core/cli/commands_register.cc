@@ -91,8 +91,8 @@ void AddRegisterCommand(CLI::App& app) {
     s->refine_with_ground = !*no_ground_refine;
     // Only a learned chain loads weights (and the model runtime); fmr / pointnetlk run with
     // their shipped shared-MLP models unless --model names one.
-    const bool learned =
-        pipeline::IsLearnedVariant(s->method) || (s->learned && s->method == pipeline::Method::kLprnet);
+    const bool learned = pipeline::IsLearnedVariant(s->method) ||
+                         (s->learned && s->method == pipeline::Method::kLprnet);
     const std::shared_ptr<const solve::LearnedSolver> solver =
         learned ? LoadLearnedSolver(ModelDirFor(s->method, *model_dir)) : nullptr;
     io::LasMetadata target_meta;

@@ -3,6 +3,7 @@
 #include <cstdio>
 #include <exception>
 
+#include "cli_util.h"
 #include "commands.h"
 #include "torch_plugin.h"
 
@@ -26,13 +27,5 @@ int main(int argc, char** argv) {
   app.add_subcommand("probe", "Feature mismatch of two views against pose offsets");
   lprnet::cli::AddRegisterCommand(app);
   lprnet::cli::AddBenchCommand(app);
-  try {
-    app.parse(argc, argv);
-  } catch (const CLI::ParseError& e) {
-    return app.exit(e);
-  } catch (const std::exception& e) {
-    std::fprintf(stderr, "lprnet: error: %s\n", e.what());
-    return 1;
-  }
-  return 0;
+  return lprnet::cli::RunApp(app, argc, argv);
 }

@@ -18,7 +18,8 @@ class Baselines : public ::testing::TestWithParam<Baseline> {};
 
 // Every comparison method recovers a small known motion of a generated scene at UTM magnitude.
 TEST_P(Baselines, RecoversASmallKnownMotionInTheIterationsItReports) {
-  const lprnet::testing::KnownPair m = lprnet::testing::MovedScene(1.5, Eigen::Vector3d(0.6, -0.4, 0.2));
+  const lprnet::testing::KnownPair m =
+      lprnet::testing::MovedScene(1.5, Eigen::Vector3d(0.6, -0.4, 0.2));
   const cloud::PointCloud& source = m.source;
   BaselineSettings settings;
   settings.iterations = 400;  // room to stop on their own convergence tests
@@ -27,7 +28,8 @@ TEST_P(Baselines, RecoversASmallKnownMotionInTheIterationsItReports) {
   const Eigen::Matrix4d& truth = m.truth;
   // FPFH + RANSAC is a global initialiser on a 1.5 m grid (ICP follows it in the pipeline).
   const bool global = GetParam() == Baseline::kFpfhRansac;
-  EXPECT_LT(eval::RotationErrorDeg(r.transform, truth), global ? 3.0 : 0.5) << BaselineName(GetParam());
+  EXPECT_LT(eval::RotationErrorDeg(r.transform, truth), global ? 3.0 : 0.5)
+      << BaselineName(GetParam());
   EXPECT_LT(eval::TranslationErrorM(r.transform, truth, cloud::Centroid(source)),
             global ? 1.5 : 0.25)
       << BaselineName(GetParam());

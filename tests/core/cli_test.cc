@@ -205,7 +205,8 @@ TEST(Cli, ClassicalCommandsLoadNoTorchPclOrGdal) {
   const auto loaded = [](const CliRun& r, const char* lib) {
     return r.err.find(lib) != std::string::npos;
   };
-  for (const std::string& args : {"info --json " + scene + "/lidar.las", "register --json " + pair}) {
+  for (const std::string& args :
+       {"info --json " + scene + "/lidar.las", "register --json " + pair}) {
     const CliRun r = RunCli(args, dir, "LD_DEBUG=files");
     ASSERT_EQ(r.code, 0) << args;
     for (const char* lib : {"libtorch", "libpcl_", "libgdal", "lprnet-torch"})

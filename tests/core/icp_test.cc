@@ -64,7 +64,8 @@ TEST(Icp, PointToPlaneHasNoFalseMinimumOneScanLineAway) {
 }
 
 TEST(Icp, PointToPlaneRecoversAKnownMotionAtUtmCoordinates) {
-  const lprnet::testing::KnownPair m = lprnet::testing::MovedScene(3.0, Eigen::Vector3d(1.2, -0.8, 0.3));
+  const lprnet::testing::KnownPair m =
+      lprnet::testing::MovedScene(3.0, Eigen::Vector3d(1.2, -0.8, 0.3));
   IcpSettings settings;
   settings.metric = IcpMetric::kPlane;
   const IcpResult r = RefineIcp(m.source, m.target, Eigen::Matrix4d::Identity(), settings);
@@ -73,7 +74,8 @@ TEST(Icp, PointToPlaneRecoversAKnownMotionAtUtmCoordinates) {
 }
 
 TEST(Icp, ConvergedMeansThePoseSettledNotTheIterationCap) {
-  const lprnet::testing::KnownPair m = lprnet::testing::MovedScene(3.0, Eigen::Vector3d(1.2, -0.8, 0.3));
+  const lprnet::testing::KnownPair m =
+      lprnet::testing::MovedScene(3.0, Eigen::Vector3d(1.2, -0.8, 0.3));
   IcpSettings s;
   const IcpResult settled = RefineIcp(m.source, m.target, Eigen::Matrix4d::Identity(), s);
   EXPECT_TRUE(settled.converged);

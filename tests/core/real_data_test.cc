@@ -4,8 +4,8 @@
 
 #include <cmath>
 #include <cstring>
-#include <map>
 #include <fstream>
+#include <map>
 #include <sstream>
 
 #include "lprnet/io/error.h"

@@ -40,21 +40,11 @@ TEST(Pipeline, ConsensusRejectsAWrongTile) {
   EXPECT_LT(eval::TranslationErrorM(combined, truth, pivot), 0.05);
 }
 
-sim::Scene Scene(uint64_t seed) {
-  sim::SceneSettings s;
-  s.seed = seed;
-  s.size_m = 80;
-  s.origin_x = 600000;
-  s.origin_y = 5000000;
-  s.epsg = 32632;
-  return sim::MakeScene(s);
-}
-
 // An exact copy moved by a known transform, through the default chain (unify, coarse, crop, CSF,
 // ICP, ICP with ground) at UTM-sized coordinates: nothing may be lost to precision, and the
 // result fields are measured on one set of points.
 TEST(Pipeline, RecoversAKnownMotionThroughTheDefaultChain) {
-  const sim::Scene scene = Scene(3);
+  const sim::Scene scene = lprnet::testing::UtmScene(3);
   const cloud::PointCloud& target = scene.lidar;
   cloud::PointCloud source = target;
   const Eigen::Matrix4d motion =
@@ -89,7 +79,7 @@ TEST(Pipeline, RecoversAKnownMotionThroughTheDefaultChain) {
 // rmse_initial is measured on the points the chain solves on, at the delivered pose: without
 // refinement the pose stays the delivered one, and so must the figure.
 TEST(Pipeline, BeforeAndAfterFiguresShareTheirPoints) {
-  const sim::Scene scene = Scene(4);
+  const sim::Scene scene = lprnet::testing::UtmScene(4);
   RegisterSettings s;
   s.coarse = CoarseMode::kOff;
   s.refine = false;
@@ -122,7 +112,7 @@ TEST(Pipeline, TooLittleDataIsAClearError) {
 
 // The learned stage without a solver is refused; a classical chain never needs one.
 TEST(Pipeline, OnlyTheLearnedStageNeedsAModel) {
-  const sim::Scene scene = Scene(5);
+  const sim::Scene scene = lprnet::testing::UtmScene(5);
   RegisterSettings s;
   s.learned = true;
   EXPECT_THROW(Register(scene.photo, scene.lidar, s), std::invalid_argument);

@@ -14,20 +14,10 @@
 namespace lprnet::pipeline {
 namespace {
 
-sim::Scene Scene(uint64_t seed) {
-  sim::SceneSettings s;
-  s.seed = seed;
-  s.size_m = 80;
-  s.origin_x = 600000;
-  s.origin_y = 5000000;
-  s.epsg = 32632;
-  return sim::MakeScene(s);
-}
-
 // An exact copy moved by a known transform, through the whole chain (unify, coarse, crop, CSF,
 // tiles, IC-LK, consensus, ICP) at UTM-sized coordinates: nothing may be lost to precision.
 TEST(LearnedChain, RecoversAKnownMotionThroughTheWholeChain) {
-  const sim::Scene scene = Scene(3);
+  const sim::Scene scene = lprnet::testing::UtmScene(3);
   const cloud::PointCloud& target = scene.lidar;
   cloud::PointCloud source = target;
   const Eigen::Matrix4d motion =
@@ -45,14 +35,8 @@ TEST(LearnedChain, RecoversAKnownMotionThroughTheWholeChain) {
   EXPECT_LT(eval::TranslationErrorM(r.transform, truth, cloud::Centroid(source)), 0.005);
   EXPECT_LT(r.rmse, r.rmse_initial);
   EXPECT_GT(r.ground_source, 0u);
-
-  // The fused cloud: every point of both inputs, attributes kept, in the target's CRS.
-  const cloud::PointCloud fused = Fuse(source, target, r.transform);
-  EXPECT_EQ(fused.size(), source.size() + target.size());
-  EXPECT_EQ(fused.classification.size(), fused.size());
-  EXPECT_EQ(fused.crs.epsg, 32632);
-  const Eigen::Vector3d back = fused.xyz[target.size()];
-  EXPECT_LT((back - target.xyz[0]).norm(), 0.01);
+  ASSERT_GT(r.stage_ms.size(), 5u);
+  EXPECT_EQ(r.stage_ms[5].first, "solve");  // after unify, coarse, verify, crop, ground
 }
 
 TEST(LearnedChain, MostlyGroundTilesKeepTheirGround) {
@@ -64,7 +48,8 @@ TEST(LearnedChain, MostlyGroundTilesKeepTheirGround) {
   const model::Model m = model::Model::Create(model::ModelConfig::Preset("small"), 4);
   RegisterSettings learned;
   learned.learned = true;
-  const RegisterResult r = Register(scene.photo, scene.lidar, learned, solve::MakeLearnedSolver(m).get());
+  const RegisterResult r =
+      Register(scene.photo, scene.lidar, learned, solve::MakeLearnedSolver(m).get());
   EXPECT_TRUE(r.ground_kept);
   EXPECT_EQ(r.ground_source, 0u);
   EXPECT_FALSE(r.tiles.empty());

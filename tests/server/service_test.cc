@@ -540,7 +540,8 @@ TEST(Service, EvaluateScoresATransformAndRunsASeededBenchmark) {
     ADD_FAILURE() << "an unknown benchmark method was accepted";
   } catch (const client::RpcError& e) {
     EXPECT_EQ(e.code, grpc::StatusCode::INVALID_ARGUMENT);
-    EXPECT_NE(std::string(e.what()).find("unknown bench method 'magic'"), std::string::npos) << e.what();
+    EXPECT_NE(std::string(e.what()).find("unknown bench method 'magic'"), std::string::npos)
+        << e.what();
   }
 }
 

@@ -10,9 +10,9 @@
 #include <fstream>
 #include <sstream>
 
+#include "../modules/pcl_impl.h"
 #include "lprnet/io/error.h"
 #include "lprnet/io/formats.h"
-#include "../modules/pcl_impl.h"
 
 namespace lprnet::io {
 namespace {

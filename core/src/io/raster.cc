@@ -5,10 +5,10 @@
 #include <cmath>
 #include <mutex>
 
+#include "../modules/gdal_impl.h"
 #include "lprnet/io/crs.h"
 #include "lprnet/io/error.h"
 #include "lprnet/io/formats.h"
-#include "../modules/gdal_impl.h"
 
 namespace lprnet::io {
 
@@ -56,8 +56,6 @@ cloud::PointCloud ReadGeoTiffFile(const std::string& path) {
 
 namespace lprnet::detail {
 
-cloud::PointCloud ReadGeoTiffWithGdal(const std::string& path) {
-  return io::ReadGeoTiffFile(path);
-}
+cloud::PointCloud ReadGeoTiffWithGdal(const std::string& path) { return io::ReadGeoTiffFile(path); }
 
 }  // namespace lprnet::detail

@@ -40,8 +40,9 @@ cloud::PointCloud BenchTile(const cloud::PointCloud& c, uint64_t seed, std::size
 
 const std::vector<std::string>& BenchMethods() {
   static const std::vector<std::string> names = {
-      "default", "default+learned", "paper", "lprnet-alone", "our-icp", "fmr", "pointnetlk",
-      "icp",     "icp-plane",       "gicp",  "ndt",          "fpfh-ransac", "robust-icp"};
+      "default", "default+learned", "paper",     "lprnet-alone", "our-icp",
+      "fmr",     "pointnetlk",      "icp",       "icp-plane",    "gicp",
+      "ndt",     "fpfh-ransac",     "robust-icp"};
   return names;
 }
 
@@ -80,7 +81,8 @@ std::vector<std::shared_ptr<const solve::LearnedSolver>> Solvers(const BenchOpti
       out.emplace_back();
       continue;
     }
-    if (!o.solver) throw std::invalid_argument("method " + m + " needs a model (BenchOptions::solver)");
+    if (!o.solver)
+      throw std::invalid_argument("method " + m + " needs a model (BenchOptions::solver)");
     out.push_back(o.solver(s.method));
   }
   return out;
@@ -264,7 +266,8 @@ std::string BenchMarkdown(const BenchResult& r) {
       "| method | pairs | strict | loose | median RRE (°) | median RTE (m) | RMSE-T | median ms "
       "|\n|---|---|---|---|---|---|---|---|\n";
   for (const auto& row : r.methods) {
-    std::snprintf(line, sizeof line, "| %s | %d | %.0f %% | %.0f %% | %.3f | %.3f | %.3f | %.0f |\n",
+    std::snprintf(line, sizeof line,
+                  "| %s | %d | %.0f %% | %.0f %% | %.3f | %.3f | %.3f | %.0f |\n",
                   row.method.c_str(), row.pairs, 100 * row.strict, 100 * row.loose,
                   row.median_rre_deg, row.median_rte_m, row.rmse_t, row.median_ms);
     md += line;

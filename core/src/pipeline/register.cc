@@ -21,12 +21,15 @@ template <class E>
 using Names = std::vector<std::pair<E, const char*>>;
 
 const Names<Method>& MethodNames() {
-  static const Names<Method> names = {
-      {Method::kLprnet, "lprnet"},         {Method::kFmr, "fmr"},
-      {Method::kPointNetLk, "pointnetlk"}, {Method::kIcp, "icp"},
-      {Method::kIcpPlane, "icp-plane"},    {Method::kGicp, "gicp"},
-      {Method::kNdt, "ndt"},               {Method::kFpfhRansac, "fpfh-ransac"},
-      {Method::kRobustIcp, "robust-icp"}};
+  static const Names<Method> names = {{Method::kLprnet, "lprnet"},
+                                      {Method::kFmr, "fmr"},
+                                      {Method::kPointNetLk, "pointnetlk"},
+                                      {Method::kIcp, "icp"},
+                                      {Method::kIcpPlane, "icp-plane"},
+                                      {Method::kGicp, "gicp"},
+                                      {Method::kNdt, "ndt"},
+                                      {Method::kFpfhRansac, "fpfh-ransac"},
+                                      {Method::kRobustIcp, "robust-icp"}};
   return names;
 }
 const Names<CoarseMode>& CoarseNames() {
@@ -63,13 +66,20 @@ double MsSince(Clock::time_point t) {
 
 std::optional<solve::Baseline> BaselineOf(Method m) {
   switch (m) {
-    case Method::kIcp: return solve::Baseline::kIcp;
-    case Method::kIcpPlane: return solve::Baseline::kIcpPlane;
-    case Method::kGicp: return solve::Baseline::kGicp;
-    case Method::kNdt: return solve::Baseline::kNdt;
-    case Method::kFpfhRansac: return solve::Baseline::kFpfhRansac;
-    case Method::kRobustIcp: return solve::Baseline::kRobustIcp;
-    default: return std::nullopt;
+    case Method::kIcp:
+      return solve::Baseline::kIcp;
+    case Method::kIcpPlane:
+      return solve::Baseline::kIcpPlane;
+    case Method::kGicp:
+      return solve::Baseline::kGicp;
+    case Method::kNdt:
+      return solve::Baseline::kNdt;
+    case Method::kFpfhRansac:
+      return solve::Baseline::kFpfhRansac;
+    case Method::kRobustIcp:
+      return solve::Baseline::kRobustIcp;
+    default:
+      return std::nullopt;
   }
 }
 
@@ -94,7 +104,8 @@ class Chain {
     r_.method = s_.method;
     Timed("unify", [&] { Unify(source, target); });
     if (s_.coarse == CoarseMode::kAuto) Coarse();
-    if (s_.crop_to_overlap) Timed("crop", [&] { preprocess::CropToOverlap(source_, target_, s_.overlap); });
+    if (s_.crop_to_overlap)
+      Timed("crop", [&] { preprocess::CropToOverlap(source_, target_, s_.overlap); });
     if (s_.remove_ground) Timed("ground", [&] { Ground(); });
     CheckEnough();
     if (solver_ && (s_.learned || IsLearnedVariant(s_.method))) Timed("solve", [&] { Learned(); });
@@ -152,8 +163,8 @@ class Chain {
     if (c.score < s_.verify.confident) {
       const Eigen::Vector3d centre = cloud::Centroid(sd);
       for (double yaw : s_.verify.extra_yaws_deg) {
-        starts.push_back(cloud::RigidAboutPivot(Eigen::Vector3d::UnitZ(), yaw * M_PI / 180,
-                                                centre, Eigen::Vector3d::Zero()));
+        starts.push_back(cloud::RigidAboutPivot(Eigen::Vector3d::UnitZ(), yaw * M_PI / 180, centre,
+                                                Eigen::Vector3d::Zero()));
       }
     }
     solve::IcpSettings quick = s_.verify.Quick(s_.icp);
@@ -244,11 +255,13 @@ class Chain {
       whole.ymax = b.max.y();
       solve_tile(source_, target_, whole);
     }
-    const Eigen::Matrix4d consensus = CombineTiles(r_.tiles, centres, s_.consensus_deg, s_.consensus_m);
+    const Eigen::Matrix4d consensus =
+        CombineTiles(r_.tiles, centres, s_.consensus_deg, s_.consensus_m);
     learned_ = consensus;
     const auto inliers = static_cast<std::size_t>(std::count_if(
         r_.tiles.begin(), r_.tiles.end(), [](const TileResult& t) { return t.inlier; }));
-    const double rmse_consensus = Nn(consensus).rmse, rmse_coarse = Nn(Eigen::Matrix4d::Identity()).rmse;
+    const double rmse_consensus = Nn(consensus).rmse,
+                 rmse_coarse = Nn(Eigen::Matrix4d::Identity()).rmse;
     r_.learned_accepted = 2 * inliers > r_.tiles.size() && rmse_consensus <= rmse_coarse;
     if (r_.learned_accepted) start_ = consensus;
   }
@@ -399,7 +412,8 @@ Eigen::Matrix4d CombineTiles(std::vector<TileResult>& tiles,
 
 RegisterResult Register(const cloud::PointCloud& source, const cloud::PointCloud& target,
                         const RegisterSettings& s, const solve::LearnedSolver* learned) {
-  const bool learned_stage = IsLearnedVariant(s.method) || (s.learned && s.method == Method::kLprnet);
+  const bool learned_stage =
+      IsLearnedVariant(s.method) || (s.learned && s.method == Method::kLprnet);
   if (learned_stage && !learned) {
     throw std::invalid_argument(std::string("method ") + MethodName(s.method) +
                                 (s.learned ? " with the learned stage" : "") +

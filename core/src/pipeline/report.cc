@@ -48,9 +48,12 @@ PoseMetrics MeasurePose(cloud::PointCloud source, cloud::PointCloud target,
 }
 
 json PoseJson(const PoseMetrics& m) {
-  return {{"nn_rmse", m.nn_rmse},          {"nn_rmse_capped", m.nn_rmse_capped},
-          {"cap_m", m.cap_m},              {"inlier_fraction", m.inlier_fraction},
-          {"dsm_diff", Number(m.dsm_diff)}, {"dsm_cell_m", m.dsm_cell_m},
+  return {{"nn_rmse", m.nn_rmse},
+          {"nn_rmse_capped", m.nn_rmse_capped},
+          {"cap_m", m.cap_m},
+          {"inlier_fraction", m.inlier_fraction},
+          {"dsm_diff", Number(m.dsm_diff)},
+          {"dsm_cell_m", m.dsm_cell_m},
           {"dsm_common_cells", m.dsm_common_cells}};
 }
 
@@ -158,14 +161,17 @@ json BenchJson(const BenchResult& r) {
       regions.push_back(
           {{"region", g.region}, {"nn_rmse", Number(g.nn_rmse)}, {"dsm_diff", Number(g.dsm_diff)}});
     }
-    json row = {{"method", c.method},       {"within_1m", c.within_1m},
-                {"nn_rmse", c.nn_rmse},     {"dsm_diff", Number(c.dsm_diff)},
-                {"ms", c.ms},               {"regions", regions}};
+    json row = {{"method", c.method},   {"within_1m", c.within_1m},
+                {"nn_rmse", c.nn_rmse}, {"dsm_diff", Number(c.dsm_diff)},
+                {"ms", c.ms},           {"regions", regions}};
     if (!c.error.empty()) row["error"] = c.error;
     cross.push_back(row);
   }
-  json out = {{"protocol", r.protocol}, {"pairs", r.pairs}, {"seed", r.seed},
-              {"methods", rows},        {"runs", runs}};
+  json out = {{"protocol", r.protocol},
+              {"pairs", r.pairs},
+              {"seed", r.seed},
+              {"methods", rows},
+              {"runs", runs}};
   if (r.protocol == "cross") out["cross"] = cross;
   return out;
 }

@@ -3,8 +3,8 @@
 #include <algorithm>
 #include <array>
 #include <climits>
-#include <cstdint>
 #include <cmath>
+#include <cstdint>
 #include <stdexcept>
 #include <unordered_map>
 #include <unordered_set>
@@ -78,9 +78,8 @@ std::vector<bool> StatisticalInlierMask(const cloud::PointCloud& c, int mean_k, 
   std::vector<float> squared;
   double sum = 0, sum_sq = 0;
   for (std::size_t i = 0; i < c.size(); ++i) {
-    const std::size_t n =
-        tree.KNearestCentred(c.xyz[i] - tree.origin(), static_cast<std::size_t>(mean_k) + 1,
-                             &index, &squared);
+    const std::size_t n = tree.KNearestCentred(
+        c.xyz[i] - tree.origin(), static_cast<std::size_t>(mean_k) + 1, &index, &squared);
     float d = 0;
     for (std::size_t k = 1; k < n; ++k) d += std::sqrt(squared[k]);  // the first is the point
     score[i] = d / static_cast<float>(mean_k);

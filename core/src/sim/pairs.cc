@@ -76,7 +76,8 @@ SimulatedPair SimulateHetero(const cloud::PointCloud& tile, uint64_t seed,
 void WriteTransform(const std::string& path, const Eigen::Matrix4d& t) {
   std::ostringstream out;
   out.precision(17);
-  for (int r = 0; r < 4; ++r) out << t(r, 0) << ' ' << t(r, 1) << ' ' << t(r, 2) << ' ' << t(r, 3) << '\n';
+  for (int r = 0; r < 4; ++r)
+    out << t(r, 0) << ' ' << t(r, 1) << ' ' << t(r, 2) << ' ' << t(r, 3) << '\n';
   io::WriteFileAtomically(path, out.str());
 }
 

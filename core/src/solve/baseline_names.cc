@@ -6,12 +6,18 @@ namespace lprnet::solve {
 
 const char* BaselineName(Baseline b) {
   switch (b) {
-    case Baseline::kIcp: return "icp";
-    case Baseline::kIcpPlane: return "icp-plane";
-    case Baseline::kGicp: return "gicp";
-    case Baseline::kNdt: return "ndt";
-    case Baseline::kFpfhRansac: return "fpfh-ransac";
-    case Baseline::kRobustIcp: return "robust-icp";
+    case Baseline::kIcp:
+      return "icp";
+    case Baseline::kIcpPlane:
+      return "icp-plane";
+    case Baseline::kGicp:
+      return "gicp";
+    case Baseline::kNdt:
+      return "ndt";
+    case Baseline::kFpfhRansac:
+      return "fpfh-ransac";
+    case Baseline::kRobustIcp:
+      return "robust-icp";
   }
   return "?";
 }

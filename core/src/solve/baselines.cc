@@ -202,8 +202,8 @@ struct Counted : Registration {
 }  // namespace
 
 BaselineResult RunBaselineFile(Baseline method, const cloud::PointCloud& source,
-                           const cloud::PointCloud& target, const Eigen::Matrix4d& initial,
-                           const BaselineSettings& s) {
+                               const cloud::PointCloud& target, const Eigen::Matrix4d& initial,
+                               const BaselineSettings& s) {
   // Work about the target's centroid: initial' = Tr(-o) initial Tr(o).
   const Eigen::Vector3d o = cloud::Centroid(target);
   Eigen::Matrix4d shift = Eigen::Matrix4d::Identity(), back = Eigen::Matrix4d::Identity();

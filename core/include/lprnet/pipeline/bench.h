@@ -19,8 +19,8 @@ namespace lprnet::pipeline {
 struct BenchOptions {
   std::string protocol = "paper";  ///< paper | hetero | cross | scene (generated scenes)
   std::vector<std::string> methods = {"default", "paper", "icp"};
-  int pairs = 20;        ///< paper / hetero / scene pairs (cross has one)
-  uint64_t seed = 1000;  ///< First pair's seed.
+  int pairs = 20;                       ///< paper / hetero / scene pairs (cross has one)
+  uint64_t seed = 1000;                 ///< First pair's seed.
   std::string data_dir = "tests/data";  ///< Holds lidar/ and cross_source/ (not for scene).
   double scene_size_m = 100;            ///< Edge of the generated scenes (protocol scene).
   /// The learned solver of a learned method (kLprnet: the default model; kFmr, kPointNetLk:

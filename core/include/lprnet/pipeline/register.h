@@ -26,8 +26,17 @@ namespace lprnet::pipeline {
 /// What solves the pair after preprocessing. kLprnet is the chain (coarse, optional learned
 /// stage, ICP); kFmr / kPointNetLk are the paper's learned chain run with a shared-MLP model;
 /// the rest are the classical baselines of solve/baselines.h on the same preprocessed clouds.
-enum class Method { kLprnet, kFmr, kPointNetLk, kIcp, kIcpPlane, kGicp, kNdt, kFpfhRansac,
-                    kRobustIcp };
+enum class Method {
+  kLprnet,
+  kFmr,
+  kPointNetLk,
+  kIcp,
+  kIcpPlane,
+  kGicp,
+  kNdt,
+  kFpfhRansac,
+  kRobustIcp
+};
 /// The coarse stage: kAuto searches and verifies the start, kOff keeps the delivered pose.
 enum class CoarseMode { kAuto, kOff };
 
@@ -114,7 +123,7 @@ struct RegisterResult {
   Eigen::Matrix4d transform = Eigen::Matrix4d::Identity();
   Eigen::Matrix4d transform_unrefined = Eigen::Matrix4d::Identity();  ///< Where ICP started.
   Eigen::Matrix4d transform_learned = Eigen::Matrix4d::Identity();  ///< Tile consensus, unguarded.
-  Eigen::Matrix4d transform_coarse = Eigen::Matrix4d::Identity();  ///< The verified start.
+  Eigen::Matrix4d transform_coarse = Eigen::Matrix4d::Identity();   ///< The verified start.
   /// The stage that delivered the transform stopped because it settled: the final ICP run (or
   /// the baseline's own test; without refinement, the consensus tiles' IC-LK).
   bool converged = false;
