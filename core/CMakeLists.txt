@@ -1,5 +1,5 @@
 # Each area of core is its own library; `lprnet::core` bundles them for the layers above.
-add_library(lprnet_cloud src/cloud/point_cloud.cc src/cloud/transform.cc)
+add_library(lprnet_cloud src/cloud/point_cloud.cc src/cloud/transform.cc src/cloud/raster.cc)
 add_library(lprnet::cloud ALIAS lprnet_cloud)
 target_include_directories(lprnet_cloud PUBLIC $<BUILD_INTERFACE:${CMAKE_CURRENT_SOURCE_DIR}/include>)
 target_link_libraries(lprnet_cloud PUBLIC Eigen3::Eigen)
@@ -37,7 +37,7 @@ lprnet_set_warnings(lprnet_preprocess)
 
 add_library(lprnet_eval src/eval/metrics.cc src/eval/dsm_png.cc)
 add_library(lprnet::eval ALIAS lprnet_eval)
-target_link_libraries(lprnet_eval PUBLIC lprnet_cloud PRIVATE PNG::PNG nanoflann::nanoflann)
+target_link_libraries(lprnet_eval PUBLIC lprnet_cloud PRIVATE lprnet_io PNG::PNG nanoflann::nanoflann)
 lprnet_set_warnings(lprnet_eval)
 
 # Patching, and cutting clouds into network blocks (torch-free: the bench tiles with it too).
@@ -59,9 +59,9 @@ lprnet_set_warnings(lprnet_solve)
 # solve::LearnedSolver.
 add_library(lprnet_pipeline src/pipeline/register.cc src/pipeline/report.cc src/pipeline/bench.cc)
 add_library(lprnet::pipeline ALIAS lprnet_pipeline)
-target_link_libraries(lprnet_pipeline PUBLIC lprnet_solve lprnet_preprocess lprnet_cloud
+target_link_libraries(lprnet_pipeline PUBLIC lprnet_solve lprnet_preprocess lprnet_io lprnet_cloud
                                              nlohmann_json::nlohmann_json
-                                      PRIVATE lprnet_eval lprnet_io lprnet_sim lprnet_patch)
+                                      PRIVATE lprnet_eval lprnet_sim lprnet_patch)
 lprnet_set_warnings(lprnet_pipeline)
 
 # Everything but the network: what the CLI, the classical tests and the benchmarks link.

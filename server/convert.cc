@@ -111,6 +111,7 @@ void ToProto(const pipeline::RegisterResult& r, v1::RegisterResponse* out) {
   out->set_coarse_applied(r.coarse_applied);
   out->set_coarse_score(r.coarse_score);
   out->set_coarse_share(r.coarse_share);
+  out->set_coarse_converged(r.coarse_converged);
   for (const auto& t : r.tiles) {
     v1::TileResult* p = out->add_tiles();
     for (double v : {t.rect.xmin, t.rect.ymin, t.rect.xmax, t.rect.ymax}) p->add_rect(v);

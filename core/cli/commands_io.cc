@@ -22,45 +22,6 @@ namespace {
 
 using nlohmann::json;
 
-json Vec(const Eigen::Vector3d& v) { return json::array({v.x(), v.y(), v.z()}); }
-
-json SummaryJson(const io::CloudSummary& s) {
-  json j;
-  j["format"] = io::FormatName(s.format);
-  j["points"] = s.points;
-  if (s.bounds.Empty()) {
-    j["bbox"] = nullptr;
-  } else {
-    j["bbox"] = {{"min", Vec(s.bounds.min)}, {"max", Vec(s.bounds.max)}};
-  }
-  j["crs"] = s.crs.Describe();
-  j["epsg"] = s.crs.epsg;
-  j["crs_wkt"] = s.crs.wkt;
-  j["linear_unit_m"] = s.crs.linear_unit_m;
-  j["vertical_unit_m"] = s.crs.vertical_unit_m;
-  j["attributes"] = s.attributes;
-  if (s.las) {
-    const io::LasHeader& h = s.las->header;
-    json vlrs = json::array();
-    for (const auto& v : s.las->vlrs) {
-      vlrs.push_back({{"user_id", v.user_id},
-                      {"record_id", v.record_id},
-                      {"bytes", v.data.size()},
-                      {"extended", v.extended}});
-    }
-    j["las"] = {
-        {"version", std::to_string(h.version_major) + "." + std::to_string(h.version_minor)},
-        {"point_format", h.point_format},
-        {"record_length", h.record_length},
-        {"scale", h.scale},
-        {"offset", h.offset},
-        {"header_min", h.min},
-        {"header_max", h.max},
-        {"software", h.software},
-        {"records", vlrs}};
-  }
-  return j;
-}
 
 void PrintSummary(const std::string& path, const io::CloudSummary& s) {
   std::printf("%s\n  format   %s\n  points   %llu\n", path.c_str(), io::FormatName(s.format),
@@ -105,7 +66,7 @@ void AddIoCommands(CLI::App& app) {
     cmd->callback([path, as_json] {
       const io::CloudSummary s = io::SummarizeCloud(*path);
       if (*as_json) {
-        std::cout << SummaryJson(s).dump() << "\n";
+        std::cout << pipeline::SummaryJson(s).dump() << "\n";
       } else {
         PrintSummary(*path, s);
       }
@@ -170,7 +131,7 @@ void AddIoCommands(CLI::App& app) {
       j["misalignment"] = {{"rotation_deg", eval::RotationErrorDeg(identity, scene.gt)},
                            {"translation_m", eval::TranslationErrorM(identity, scene.gt, pivot)}};
       j["register"] = RegisterJson(reg);
-      j["lidar"] = SummaryJson(io::SummarizeCloud((folder / "lidar.las").string()));
+      j["lidar"] = pipeline::SummaryJson(io::SummarizeCloud((folder / "lidar.las").string()));
       j["photo_points"] = scene.photo.size();
       j["ms"] = clock.Ms();
       j["folder"] = temporary ? "" : folder.string();

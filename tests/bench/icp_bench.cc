@@ -7,6 +7,7 @@
 #include <pcl/point_types.h>
 
 #include "lprnet/cloud/transform.h"
+#include "lprnet/pipeline/register.h"
 #include "lprnet/preprocess/filters.h"
 #include "lprnet/sim/scene.h"
 #include "lprnet/solve/icp.h"
@@ -77,11 +78,7 @@ void BM_Icp(benchmark::State& state) {
   const Tile& t = SharedTile();
   const solve::IcpTarget prepared(t.target);
   solve::IcpSettings s;
-  if (state.range(0) == 0) {
-    s.max_distance_m = {8.0, 4.0, 2.0, 1.0};
-    s.max_points = 5000;
-    s.patience = 3;
-  }
+  if (state.range(0) == 0) s = pipeline::VerifySettings{}.Quick(s);
   for (auto _ : state) {
     benchmark::DoNotOptimize(
         solve::RefineIcp(t.source, prepared, Eigen::Matrix4d::Identity(), s).iterations);

@@ -3,6 +3,7 @@
 
 #include <Eigen/LU>
 
+#include "lprnet/cloud/raster.h"
 #include "lprnet/cloud/transform.h"
 #include "lprnet/eval/metrics.h"
 #include "lprnet/io/formats.h"
@@ -70,6 +71,19 @@ TEST(Coarse, PipelineUsesItWhenNeededAndNotOtherwise) {
   const RegisterResult aligned = Register(p.target, p.target, s);
   EXPECT_FALSE(aligned.coarse_applied);
   EXPECT_LT(eval::RotationErrorDeg(aligned.transform, Eigen::Matrix4d::Identity()), 0.01);
+}
+
+// One far-away point must not size a raster that overflows: the search refuses the clouds.
+TEST(Coarse, AbsurdExtentIsRefusedNotOverflowed) {
+  lprnet::testing::KnownPair p = MakeFarPair();
+  for (double x : {1e4, 1e11, 1e13}) {
+    cloud::PointCloud source = p.source;
+    source.xyz[0].x() += x;
+    EXPECT_THROW(solve::CoarseAlign(source, p.target), std::invalid_argument) << x;
+  }
+  EXPECT_THROW(cloud::GridFrame(0, 0, 1e12, 1e12, 1.0), std::invalid_argument);
+  EXPECT_THROW(cloud::GridFrame(0, 0, NAN, 1, 1.0), std::invalid_argument);
+  EXPECT_EQ(cloud::GridFrame(0, 0, 9.5, 4.5, 1.0).width, 10);
 }
 
 // Heterogeneous pair 28 of the benchmark (a tile of the real cross-source LiDAR, 11 deg of

@@ -56,6 +56,7 @@ TEST(Pipeline, RecoversAKnownMotionThroughTheDefaultChain) {
   EXPECT_LT(eval::RotationErrorDeg(r.transform, truth), 0.01);
   EXPECT_LT(eval::TranslationErrorM(r.transform, truth, cloud::Centroid(source)), 0.005);
   EXPECT_TRUE(r.converged);
+  EXPECT_TRUE(r.coarse_converged);
   EXPECT_GT(r.iterations, 0);
   EXPECT_TRUE(r.tiles.empty());  // no learned stage
   EXPECT_GT(r.ground_source, 0u);

@@ -1,6 +1,5 @@
 // DSM difference heat maps through libpng.
 #include <png.h>
-#include <unistd.h>
 
 #include <algorithm>
 #include <cmath>
@@ -8,24 +7,31 @@
 #include <stdexcept>
 
 #include "lprnet/eval/metrics.h"
+#include "lprnet/io/atomic_file.h"
 
 namespace lprnet::eval {
+
+namespace {
+
+// libpng writes into memory; the file is then written whole or not at all.
+void Append(png_structp png, png_bytep data, png_size_t n) {
+  auto* out = static_cast<std::string*>(png_get_io_ptr(png));
+  out->append(reinterpret_cast<const char*>(data), n);
+}
+
+}  // namespace
 
 void WriteRgbPng(const std::string& path, int width, int height, const std::vector<uint8_t>& rgb) {
   if (width <= 0 || height <= 0 || rgb.size() != static_cast<std::size_t>(width) * height * 3)
     throw std::invalid_argument("WriteRgbPng: image size does not match its pixels");
-  const std::string temp = path + ".tmp-" + std::to_string(::getpid());
-  FILE* f = std::fopen(temp.c_str(), "wb");
-  if (!f) throw std::runtime_error("cannot create '" + path + "'");
+  std::string bytes;
   png_structp png = png_create_write_struct(PNG_LIBPNG_VER_STRING, nullptr, nullptr, nullptr);
   png_infop info = png ? png_create_info_struct(png) : nullptr;
   if (!png || !info || setjmp(png_jmpbuf(png))) {
     png_destroy_write_struct(&png, &info);
-    std::fclose(f);
-    std::remove(temp.c_str());
-    throw std::runtime_error("writing PNG '" + path + "' failed");
+    throw std::runtime_error("encoding PNG '" + path + "' failed");
   }
-  png_init_io(png, f);
+  png_set_write_fn(png, &bytes, &Append, nullptr);
   png_set_IHDR(png, info, width, height, 8, PNG_COLOR_TYPE_RGB, PNG_INTERLACE_NONE,
                PNG_COMPRESSION_TYPE_DEFAULT, PNG_FILTER_TYPE_DEFAULT);
   png_write_info(png, info);
@@ -33,11 +39,7 @@ void WriteRgbPng(const std::string& path, int width, int height, const std::vect
     png_write_row(png, &rgb[static_cast<std::size_t>(j) * width * 3]);
   png_write_end(png, nullptr);
   png_destroy_write_struct(&png, &info);
-  const bool ok = std::fclose(f) == 0;
-  if (!ok || std::rename(temp.c_str(), path.c_str()) != 0) {
-    std::remove(temp.c_str());
-    throw std::runtime_error("cannot write '" + path + "'");
-  }
+  io::WriteFileAtomically(path, bytes);
 }
 
 void WriteDsmDifferencePng(const std::string& path, const std::vector<DsmGrid>& panels,

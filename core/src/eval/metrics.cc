@@ -48,29 +48,18 @@ DsmGrid CommonFrame(const cloud::PointCloud& a, const cloud::PointCloud& b, doub
     box.Extend(bb.min);
     box.Extend(bb.max);
   }
-  DsmGrid g;
-  g.cell = cell;
-  if (box.Empty()) return g;
-  g.x0 = std::floor(box.min.x() / cell) * cell;
-  g.y0 = std::floor(box.min.y() / cell) * cell;
-  g.width = static_cast<int>(std::floor((box.max.x() - g.x0) / cell)) + 1;
-  g.height = static_cast<int>(std::floor((box.max.y() - g.y0) / cell)) + 1;
-  if (static_cast<double>(g.width) * g.height > 4e8) {
-    throw std::invalid_argument("DSM grid too large; use a bigger cell size");
+  if (box.Empty()) {
+    DsmGrid g;
+    g.cell = cell;
+    return g;
   }
-  return g;
+  return cloud::GridFrame(std::floor(box.min.x() / cell) * cell,
+                          std::floor(box.min.y() / cell) * cell, box.max.x(), box.max.y(), cell);
 }
 
 DsmGrid RasterizeMaxZ(const cloud::PointCloud& c, const DsmGrid& frame) {
   DsmGrid g = frame;
-  g.z.assign(static_cast<std::size_t>(g.width) * g.height, std::nan(""));
-  for (const auto& p : c.xyz) {
-    const int i = static_cast<int>(std::floor((p.x() - g.x0) / g.cell));
-    const int j = static_cast<int>(std::floor((p.y() - g.y0) / g.cell));
-    if (i < 0 || j < 0 || i >= g.width || j >= g.height) continue;
-    double& z = g.z[static_cast<std::size_t>(j) * g.width + i];
-    if (std::isnan(z) || p.z() > z) z = p.z();
-  }
+  cloud::RasterizeMaxZ(c.xyz, &g);
   return g;
 }
 

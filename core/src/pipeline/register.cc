@@ -173,12 +173,13 @@ class Chain {
     double best = -1;
     for (std::size_t k = 0; k < starts.size(); ++k) {
       Check();
-      const Eigen::Matrix4d refined = solve::RefineIcp(sd, prepared, starts[k], quick).transform;
-      const double share = solve::ShareWithin(sd, prepared, refined, s_.verify.within_m);
+      const solve::IcpResult refined = solve::RefineIcp(sd, prepared, starts[k], quick);
+      const double share = solve::ShareWithin(sd, prepared, refined.transform, s_.verify.within_m);
       if (share > best + 1e-9) {
         best = share;
-        coarse_ = refined;
+        coarse_ = refined.transform;
         r_.coarse_applied = k > 0;
+        r_.coarse_converged = refined.converged;
       }
     }
     r_.coarse_share = best;

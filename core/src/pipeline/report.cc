@@ -18,6 +18,50 @@ json MatrixJson(const Eigen::Matrix4d& m) {
 
 namespace {
 
+json Vec(const Eigen::Vector3d& v) { return json::array({v.x(), v.y(), v.z()}); }
+
+}  // namespace
+
+json SummaryJson(const io::CloudSummary& s) {
+  json j;
+  j["format"] = io::FormatName(s.format);
+  j["points"] = s.points;
+  if (s.bounds.Empty()) {
+    j["bbox"] = nullptr;
+  } else {
+    j["bbox"] = {{"min", Vec(s.bounds.min)}, {"max", Vec(s.bounds.max)}};
+  }
+  j["crs"] = s.crs.Describe();
+  j["epsg"] = s.crs.epsg;
+  j["crs_wkt"] = s.crs.wkt;
+  j["linear_unit_m"] = s.crs.linear_unit_m;
+  j["vertical_unit_m"] = s.crs.vertical_unit_m;
+  j["attributes"] = s.attributes;
+  if (s.las) {
+    const io::LasHeader& h = s.las->header;
+    json vlrs = json::array();
+    for (const auto& v : s.las->vlrs) {
+      vlrs.push_back({{"user_id", v.user_id},
+                      {"record_id", v.record_id},
+                      {"bytes", v.data.size()},
+                      {"extended", v.extended}});
+    }
+    j["las"] = {
+        {"version", std::to_string(h.version_major) + "." + std::to_string(h.version_minor)},
+        {"point_format", h.point_format},
+        {"record_length", h.record_length},
+        {"scale", h.scale},
+        {"offset", h.offset},
+        {"header_min", h.min},
+        {"header_max", h.max},
+        {"software", h.software},
+        {"records", vlrs}};
+  }
+  return j;
+}
+
+namespace {
+
 json TileJson(const TileResult& t) {
   return {{"rect", {t.rect.xmin, t.rect.ymin, t.rect.xmax, t.rect.ymax}},
           {"source_points", t.source_points},
@@ -128,6 +172,7 @@ json RegisterJson(const RegisterResult& r) {
           {"coarse_applied", r.coarse_applied},
           {"coarse_score", r.coarse_score},
           {"coarse_share", r.coarse_share},
+          {"coarse_converged", r.coarse_converged},
           {"learned_accepted", r.learned_accepted},
           {"ground_source", r.ground_source},
           {"ground_target", r.ground_target},

@@ -12,12 +12,16 @@
 #include <Eigen/Geometry>
 #include <unsupported/Eigen/FFT>
 
+#include "lprnet/cloud/raster.h"
 #include "lprnet/cloud/transform.h"
 
 namespace lprnet::solve {
 namespace {
 
 constexpr double kPi = 3.14159265358979323846;
+// The largest raster / FFT the search builds (4096 x 4096 cells: a 2 km block at 2 m cells);
+// beyond it the clouds are refused, never wrapped or overflowed.
+constexpr double kMaxCells = 16777216.0;
 
 // Dominant surface normal: PCA normals of 3 m voxels, oriented upwards, then the mean of those
 // within 30 deg of the estimate (mode seeking; walls and noise drop out).
@@ -61,33 +65,19 @@ Eigen::Vector3d DominantNormal(const std::vector<Eigen::Vector3d>& pts) {
   return up;
 }
 
-// A max-z raster with its origin, NaN where empty.
-struct Grid {
-  double x0 = 0, y0 = 0, cell = 1;
-  int w = 0, h = 0;
-  std::vector<double> z;
-};
+// A max-z raster whose origin is the points' lowest corner.
+using Grid = cloud::MaxZGrid;
 
 Grid Rasterize(const std::vector<Eigen::Vector3d>& pts, double cell) {
-  Grid g;
-  g.cell = cell;
-  double x1 = -std::numeric_limits<double>::infinity(), y1 = x1;
-  g.x0 = g.y0 = std::numeric_limits<double>::infinity();
+  double x0 = std::numeric_limits<double>::infinity(), y0 = x0, x1 = -x0, y1 = -x0;
   for (const auto& p : pts) {
-    g.x0 = std::min(g.x0, p.x());
-    g.y0 = std::min(g.y0, p.y());
+    x0 = std::min(x0, p.x());
+    y0 = std::min(y0, p.y());
     x1 = std::max(x1, p.x());
     y1 = std::max(y1, p.y());
   }
-  g.w = static_cast<int>((x1 - g.x0) / cell) + 1;
-  g.h = static_cast<int>((y1 - g.y0) / cell) + 1;
-  g.z.assign(static_cast<std::size_t>(g.w) * g.h, std::numeric_limits<double>::quiet_NaN());
-  for (const auto& p : pts) {
-    const int i = static_cast<int>((p.x() - g.x0) / cell),
-              j = static_cast<int>((p.y() - g.y0) / cell);
-    double& z = g.z[static_cast<std::size_t>(j) * g.w + i];
-    if (!(z >= p.z())) z = p.z();
-  }
+  Grid g = cloud::GridFrame(x0, y0, x1, y1, cell, kMaxCells);
+  cloud::RasterizeMaxZ(pts, &g);
   return g;
 }
 
@@ -97,23 +87,23 @@ std::vector<float> Feature(const Grid& g, int radius) {
   const std::size_t n = g.z.size();
   std::vector<double> tmp(n), lo(n);
   const double inf = std::numeric_limits<double>::infinity();
-  for (int j = 0; j < g.h; ++j) {
-    for (int i = 0; i < g.w; ++i) {
+  for (int j = 0; j < g.height; ++j) {
+    for (int i = 0; i < g.width; ++i) {
       double m = inf;
-      for (int k = std::max(0, i - radius); k <= std::min(g.w - 1, i + radius); ++k) {
-        const double z = g.z[static_cast<std::size_t>(j) * g.w + k];
+      for (int k = std::max(0, i - radius); k <= std::min(g.width - 1, i + radius); ++k) {
+        const double z = g.z[static_cast<std::size_t>(j) * g.width + k];
         if (z < m) m = z;
       }
-      tmp[static_cast<std::size_t>(j) * g.w + i] = m;
+      tmp[static_cast<std::size_t>(j) * g.width + i] = m;
     }
   }
-  for (int j = 0; j < g.h; ++j) {
-    for (int i = 0; i < g.w; ++i) {
+  for (int j = 0; j < g.height; ++j) {
+    for (int i = 0; i < g.width; ++i) {
       double m = inf;
-      for (int k = std::max(0, j - radius); k <= std::min(g.h - 1, j + radius); ++k) {
-        m = std::min(m, tmp[static_cast<std::size_t>(k) * g.w + i]);
+      for (int k = std::max(0, j - radius); k <= std::min(g.height - 1, j + radius); ++k) {
+        m = std::min(m, tmp[static_cast<std::size_t>(k) * g.width + i]);
       }
-      lo[static_cast<std::size_t>(j) * g.w + i] = m;
+      lo[static_cast<std::size_t>(j) * g.width + i] = m;
     }
   }
   std::vector<float> f(n, 0.0f);
@@ -208,9 +198,14 @@ CoarseResult CoarseAlign(const cloud::PointCloud& source, const cloud::PointClou
   // The source raster of every yaw fits in a square of its diagonal.
   double reach = 0;
   for (const auto& p : src) reach = std::max(reach, std::hypot(p.x(), p.y()));
-  const int side = static_cast<int>(2 * reach / s.cell_m) + 2;
-  const int W = NextPow2(gt.w + side), H = NextPow2(gt.h + side);
-  const Spectrum Ft = Fft2(ft, gt.w, gt.h, W, H, false);
+  const double side_cells = 2 * reach / s.cell_m + 2;
+  if (!((gt.width + side_cells) * (gt.height + side_cells) <= kMaxCells)) {
+    throw std::invalid_argument("the clouds span too large an area for the coarse search at " +
+                                std::to_string(s.cell_m) + " m cells");
+  }
+  const int side = static_cast<int>(side_cells);
+  const int W = NextPow2(gt.width + side), H = NextPow2(gt.height + side);
+  const Spectrum Ft = Fft2(ft, gt.width, gt.height, W, H, false);
 
   struct Candidate {
     double score = -1, yaw = 0;
@@ -228,7 +223,7 @@ CoarseResult CoarseAlign(const cloud::PointCloud& source, const cloud::PointClou
     const std::vector<float> fs = Feature(gs, radius);
     double norm_s = 0;
     for (float v : fs) norm_s += double(v) * v;
-    Spectrum prod = Fft2(fs, gs.w, gs.h, W, H, false);
+    Spectrum prod = Fft2(fs, gs.width, gs.height, W, H, false);
     for (std::size_t k = 0; k < prod.size(); ++k) prod[k] = Ft[k] * std::conj(prod[k]);
     const Spectrum corr = Fft2({}, 0, 0, W, H, true, &prod);
     // C(d) = sum_p ft(p + d) fs(p): source cell p lands on target cell p + d.
@@ -265,15 +260,15 @@ CoarseResult CoarseAlign(const cloud::PointCloud& source, const cloud::PointClou
       moved[i] = rz * src[i] + Eigen::Vector3d(c.shift.x(), c.shift.y(), 0);
     std::vector<double> dz;
     const Grid gm = Rasterize(moved, s.cell_m);
-    for (int j = 0; j < gm.h; ++j) {
-      for (int i = 0; i < gm.w; ++i) {
-        const double zs = gm.z[static_cast<std::size_t>(j) * gm.w + i];
+    for (int j = 0; j < gm.height; ++j) {
+      for (int i = 0; i < gm.width; ++i) {
+        const double zs = gm.z[static_cast<std::size_t>(j) * gm.width + i];
         const int ti =
             static_cast<int>(std::floor((gm.x0 + (i + 0.5) * s.cell_m - gt.x0) / s.cell_m));
         const int tj =
             static_cast<int>(std::floor((gm.y0 + (j + 0.5) * s.cell_m - gt.y0) / s.cell_m));
-        if (std::isnan(zs) || ti < 0 || tj < 0 || ti >= gt.w || tj >= gt.h) continue;
-        const double zt = gt.z[static_cast<std::size_t>(tj) * gt.w + ti];
+        if (std::isnan(zs) || ti < 0 || tj < 0 || ti >= gt.width || tj >= gt.height) continue;
+        const double zt = gt.z[static_cast<std::size_t>(tj) * gt.width + ti];
         if (!std::isnan(zt)) dz.push_back(zt - zs);
       }
     }

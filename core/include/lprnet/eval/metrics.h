@@ -10,6 +10,7 @@
 #include <Eigen/Core>
 
 #include "lprnet/cloud/point_cloud.h"
+#include "lprnet/cloud/raster.h"
 
 namespace lprnet::eval {
 
@@ -28,11 +29,7 @@ NnStats NearestNeighbourRmse(const cloud::PointCloud& source, const cloud::Point
                              double cap = std::numeric_limits<double>::infinity());
 
 /// A max-z raster: the highest point per cell (NaN where a cell is empty).
-struct DsmGrid {
-  double x0 = 0, y0 = 0, cell = 1;
-  int width = 0, height = 0;
-  std::vector<double> z;  ///< Row-major, row 0 at y0.
-};
+using DsmGrid = cloud::MaxZGrid;
 
 /// Max-z grid of a cloud over a given frame (x0, y0, cell, width, height from `frame`).
 DsmGrid RasterizeMaxZ(const cloud::PointCloud& cloud, const DsmGrid& frame);

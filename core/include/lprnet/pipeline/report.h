@@ -9,6 +9,7 @@
 #include <nlohmann/json.hpp>
 
 #include "lprnet/cloud/point_cloud.h"
+#include "lprnet/io/formats.h"
 #include "lprnet/pipeline/bench.h"
 #include "lprnet/pipeline/register.h"
 #include "lprnet/preprocess/unify.h"
@@ -63,6 +64,9 @@ nlohmann::json RegisterJson(const RegisterResult& result);
 
 /// The JSON of a benchmark (the `lprnet bench` bench.json contract).
 nlohmann::json BenchJson(const BenchResult& result);
+
+/// The `lprnet info --json` object of a file.
+nlohmann::json SummaryJson(const io::CloudSummary& summary);
 
 /// A 4x4 matrix as a nested row-major JSON array.
 nlohmann::json MatrixJson(const Eigen::Matrix4d& m);

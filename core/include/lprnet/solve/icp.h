@@ -1,7 +1,7 @@
 // Trimmed ICP, point-to-plane by default, used as the refinement after the coarse or learned
 // stage. Point-to-point locks onto the scan lattice when the source was sampled like the target
 // (one scan-line spacing off); distances to the target's local planes have no such minima
-// (docs/BENCHMARKS.md: hetero pairs 77 % -> 88 % strict with the change alone).
+// (docs/BENCHMARKS.md).
 #pragma once
 
 #include <atomic>
