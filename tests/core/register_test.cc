@@ -2,6 +2,7 @@
 #include <gtest/gtest.h>
 
 #include <Eigen/LU>
+#include <limits>
 
 #include "lprnet/cloud/transform.h"
 #include "lprnet/eval/metrics.h"
@@ -109,6 +110,29 @@ TEST(Pipeline, TooLittleDataIsAClearError) {
   RegisterSettings s;
   s.remove_ground = false;
   EXPECT_THROW(Register(a, b, s), std::invalid_argument);
+}
+
+// A point PCL would abort on (its NaN / Inf assertion) or a raster could not hold is refused
+// with the point named, before any stage runs.
+TEST(Pipeline, AbsurdCoordinatesAreRefusedNamingThePoint) {
+  const sim::Scene scene = lprnet::testing::UtmScene(6);
+  RegisterSettings s;
+  s.method = Method::kIcp;
+  s.coarse = CoarseMode::kOff;
+  s.remove_ground = false;
+  for (double x : {1e308, std::numeric_limits<double>::infinity(), 1e9}) {
+    cloud::PointCloud source = scene.photo;
+    source.xyz[7].x() = x;
+    try {
+      Register(source, scene.lidar, s);
+      ADD_FAILURE() << x << " was accepted";
+    } catch (const std::invalid_argument& e) {
+      EXPECT_NE(std::string(e.what()).find("source cloud's point 7"), std::string::npos) << e.what();
+    }
+  }
+  cloud::PointCloud wide = scene.lidar;
+  wide.xyz[0].y() += 3e5;  // within the magnitude limit, beyond one cloud's extent
+  EXPECT_THROW(Register(scene.photo, wide, s), std::invalid_argument);
 }
 
 // The learned stage without a solver is refused; a classical chain never needs one.

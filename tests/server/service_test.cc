@@ -200,6 +200,22 @@ TEST(Service, EveryBadInputGetsInvalidArgumentWithItsReason) {
     metric.mutable_header()->mutable_settings()->set_icp_metric(static_cast<v1::IcpMetric>(7));
     expect(Concat({{metric}, source, target}), "unknown icp_metric 7");
   }
+  // One absurd point used to crash the server (a raster side overflowing in the coarse search,
+  // PCL's NaN assertion): now refused, naming the point, whatever the chain.
+  for (double x : {1e4, 1e11, 1e13, 1e308}) {
+    cloud::PointCloud far = scene.photo;
+    far.xyz[3].x() += x;
+    auto h = HeaderMessage(far, scene.lidar);
+    if (x > 1e300) {
+      h.mutable_header()->mutable_settings()->set_method(v1::METHOD_ICP);
+      h.mutable_header()->mutable_settings()->set_coarse(v1::COARSE_OFF);
+      h.mutable_header()->mutable_settings()->set_remove_ground(false);
+    }
+    expect(Concat({{h}, ChunkMessages(far, v1::ROLE_SOURCE), target}),
+           x < 1e5    ? "too large an area for the coarse search"
+           : x < 1e300 ? "source cloud's point 3"
+                       : "NaN or infinite coordinate");  // float32 offsets on the wire
+  }
   expect(Concat({{header}, source}), "ended after 0 of the");  // target never sent
   expect(Concat({{header}, {header}}), "second header");
   {

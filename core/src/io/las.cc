@@ -289,7 +289,9 @@ void LasReader::Impl::Parse() {
     for (int i = 0; i < 15; ++i) hd.points_by_return[i] = Get<uint64_t>(h + 255 + 8 * i);
   }
   for (int i = 0; i < 3; ++i) {
-    if (!(hd.scale[i] > 0) || !std::isfinite(hd.scale[i]) || !std::isfinite(hd.offset[i])) {
+    // Every int32 record times the scale plus the offset must be a finite coordinate.
+    if (!(hd.scale[i] > 0) || !std::isfinite(hd.scale[i]) || !std::isfinite(hd.offset[i]) ||
+        !std::isfinite(2147483648.0 * hd.scale[i] + std::fabs(hd.offset[i]))) {
       Fail("invalid scale/offset in header (scale " + std::to_string(hd.scale[i]) + ")");
     }
   }

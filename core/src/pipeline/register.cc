@@ -136,6 +136,8 @@ class Chain {
     target_.xyz = target.xyz;
     target_.crs = target.crs;
     const preprocess::UnifyReport u = preprocess::UnifyCrs(source_, target_, s_.unify);
+    preprocess::CheckCoordinates(source_, "source", s_.limits);
+    preprocess::CheckCoordinates(target_, "target", s_.limits);
     r_.reprojected = u.reprojected;
     units_ = u.target_units;
   }

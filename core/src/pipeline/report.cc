@@ -80,6 +80,8 @@ json Number(double v) { return std::isfinite(v) ? json(v) : json(nullptr); }
 PoseMetrics MeasurePose(cloud::PointCloud source, cloud::PointCloud target,
                         const MetricsSettings& o, eval::DsmGrid* diff) {
   preprocess::UnifyCrs(source, target, o.unify);
+  preprocess::CheckCoordinates(source, "source");
+  preprocess::CheckCoordinates(target, "target");
   PoseMetrics m;
   m.nn_rmse = eval::NearestNeighbourRmse(source, target).rmse;
   const eval::NnStats capped = eval::NearestNeighbourRmse(source, target, o.cap);

@@ -1,5 +1,6 @@
 #include "lprnet/preprocess/unify.h"
 
+#include <sstream>
 #include <stdexcept>
 
 #include "lprnet/io/crs.h"
@@ -63,6 +64,32 @@ UnifyReport UnifyCrs(cloud::PointCloud& source, cloud::PointCloud& target,
 Eigen::Matrix4d TransformFromMetres(const Eigen::Matrix4d& t, const UnitScale& u) {
   const Eigen::Vector4d s(u.horizontal, u.horizontal, u.vertical, 1.0);
   return s.cwiseInverse().asDiagonal() * t * s.asDiagonal();
+}
+
+void CheckCoordinates(const cloud::PointCloud& c, const std::string& name,
+                      const CoordinateLimits& limits) {
+  cloud::Bounds box;
+  for (std::size_t i = 0; i < c.size(); ++i) {
+    const Eigen::Vector3d& p = c.xyz[i];
+    if (!p.allFinite() || p.cwiseAbs().maxCoeff() > limits.max_abs_m) {
+      std::ostringstream why;
+      why.precision(17);
+      why << "the " << name << " cloud's point " << i << " (" << p.x() << ", " << p.y() << ", "
+          << p.z() << ") is "
+          << (p.allFinite() ? "beyond the coordinate limit of +-" : "not finite (limit +-")
+          << limits.max_abs_m << " m" << (p.allFinite() ? "" : ")");
+      throw std::invalid_argument(why.str());
+    }
+    box.Extend(p);
+  }
+  if (box.Empty()) return;
+  const Eigen::Vector3d size = box.max - box.min;
+  if (size.maxCoeff() > limits.max_extent_m) {
+    std::ostringstream why;
+    why << "the " << name << " cloud spans " << size.x() << " x " << size.y() << " x " << size.z()
+        << " m; one cloud may span at most " << limits.max_extent_m << " m";
+    throw std::invalid_argument(why.str());
+  }
 }
 
 }  // namespace lprnet::preprocess

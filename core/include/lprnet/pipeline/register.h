@@ -74,6 +74,7 @@ struct RegisterSettings {
   /// pairs it adds nothing to coarse + ICP (docs/BENCHMARKS.md).
   bool learned = false;
   preprocess::UnifySettings unify;
+  preprocess::CoordinateLimits limits;  ///< Checked after unification.
   CoarseMode coarse = CoarseMode::kAuto;
   solve::CoarseSettings coarse_settings;
   VerifySettings verify;

@@ -42,6 +42,18 @@ UnitScale ToMetres(cloud::PointCloud& cloud);
 /// Inverse of ToMetres: back to the given units (e.g. a report's target_units).
 void FromMetres(cloud::PointCloud& cloud, const UnitScale& units);
 
+/// Bounds on coordinates after conversion to metres. No survey reaches them, and a raster or a
+/// float32 frame built from coordinates beyond them would not fit.
+struct CoordinateLimits {
+  double max_abs_m = 1e8;     ///< |x|, |y|, |z| (projected CRSs stay below 2e7 m).
+  double max_extent_m = 2e5;  ///< Widest side of one cloud's box (200 km).
+};
+
+/// Throws std::invalid_argument naming the cloud (`name`) and its first point that is not
+/// finite or lies beyond max_abs_m, or the extent when it exceeds max_extent_m.
+void CheckCoordinates(const cloud::PointCloud& cloud, const std::string& name,
+                      const CoordinateLimits& limits = {});
+
 /// A transform found in metres expressed in the given units: S^-1 T S.
 Eigen::Matrix4d TransformFromMetres(const Eigen::Matrix4d& transform, const UnitScale& units);
 
