@@ -1,5 +1,11 @@
 #include "service_common.h"
 
+#include <fcntl.h>
+#include <linux/openat2.h>
+#include <sys/stat.h>
+#include <sys/syscall.h>
+#include <unistd.h>
+
 #include <filesystem>
 
 #include "lprnet/io/formats.h"
@@ -78,6 +84,24 @@ grpc::Status Slot::Refusal() const {
               " registrations are already running (--max-concurrent); retry later"};
 }
 
+int OpenBeneath(const std::string& root, const std::string& relative) {
+  if (relative.empty()) return -1;
+  const int dir = ::open(root.c_str(), O_PATH | O_DIRECTORY | O_CLOEXEC);
+  if (dir < 0) return -1;
+  open_how how{};
+  how.flags = O_RDONLY | O_NONBLOCK | O_CLOEXEC;  // non-blocking: a FIFO must not hang us
+  how.resolve = RESOLVE_BENEATH | RESOLVE_NO_MAGICLINKS;
+  const int fd = static_cast<int>(::syscall(SYS_openat2, dir, relative.c_str(), &how, sizeof how));
+  ::close(dir);
+  if (fd < 0) return -1;
+  struct stat st {};
+  if (::fstat(fd, &st) != 0 || !S_ISREG(st.st_mode)) {
+    ::close(fd);
+    return -1;
+  }
+  return fd;
+}
+
 std::string CloudInput::Open(Shared& shared, const v1::CloudHeader& header, v1::Role role) {
   role_ = role;
   if (header.role() != v1::ROLE_UNSPECIFIED && header.role() != role) {
@@ -95,15 +119,25 @@ std::string CloudInput::Open(Shared& shared, const v1::CloudHeader& header, v1::
     if (shared.options.data_root.empty()) {
       return "this server has no --data-root: clouds must be streamed, not named by path";
     }
-    // Canonical paths resolve "..", symlinks and absolute names before the containment check.
-    const fs::path root = fs::weakly_canonical(shared.options.data_root);
-    const fs::path file = fs::weakly_canonical(root / header.server_path());
-    const auto rel = file.lexically_relative(root);
-    if (rel.empty() || *rel.begin() == "..") {
-      return "server_path '" + header.server_path() + "' is outside the server's data root";
+    const std::string& asked = header.server_path();
+    io::ReadOptions read;
+    read.format = io::FormatFromPath(asked);
+    // The kernel resolves the path beneath the root (no "..", absolute name or symlink can
+    // leave it); the file is then read through its descriptor, never by name again.
+    const int fd = OpenBeneath(shared.options.data_root, asked);
+    if (fd < 0) return "server_path '" + asked + "' is not a readable file below the data root";
+    const std::string by_fd = "/proc/self/fd/" + std::to_string(fd);
+    try {
+      file_cloud_ = io::ReadCloud(by_fd, read);
+    } catch (const std::exception& e) {
+      ::close(fd);
+      // Name the file as the client did, never by a server path.
+      std::string why = e.what();
+      for (std::size_t at; (at = why.find(by_fd)) != std::string::npos;)
+        why.replace(at, by_fd.size(), asked);
+      return why;
     }
-    if (!fs::is_regular_file(file)) return "server_path '" + header.server_path() + "' not found";
-    file_cloud_ = io::ReadCloud(file.string());
+    ::close(fd);
     if (file_cloud_.size() > shared.options.max_points) {
       return std::string(wire::RoleName(role)) + " cloud exceeds the server's limit of " +
              std::to_string(shared.options.max_points) + " points";

@@ -71,6 +71,10 @@ class Slot {
 };
 
 /// One cloud of a request, either streamed or read from a file under the data root.
+/// Opens `relative` read-only beneath `root` (openat2 with RESOLVE_BENEATH: no "..", absolute
+/// path or symlink leaves the root); -1 unless it is a regular file there.
+int OpenBeneath(const std::string& root, const std::string& relative);
+
 class CloudInput {
  public:
   /// Checks the header (role, CRS, server path); "" or the reason.

@@ -3,6 +3,7 @@
 // a hot swap under load.
 #include <grpcpp/grpcpp.h>
 #include <gtest/gtest.h>
+#include <sys/stat.h>
 
 #include <atomic>
 #include <filesystem>
@@ -246,14 +247,31 @@ TEST(Service, ServerFilesOnlyBelowTheDataRoot) {
     return RawRegister(Address(server), {h});
   };
   EXPECT_TRUE(named("lidar.las").ok()) << named("lidar.las").error_message();
-  for (const std::string& bad :
-       std::vector<std::string>{"../secret/lidar.las", "link/lidar.las",
-                                (dir.path() / "secret" / "lidar.las").string()}) {
+  // A text file outside the root, and a FIFO inside it (a blocking open would hang the call).
+  testing::WriteText((dir.path() / "secret" / "leak.csv").string(), "x,y,z\nSECRET-LINE\n");
+  ASSERT_EQ(::mkfifo((dir.path() / "data" / "pipe.las").c_str(), 0600), 0);
+  // "nonexistent/../link/..." once passed a lexical check and followed the link outside.
+  for (const std::string& bad : std::vector<std::string>{
+           "../secret/lidar.las", "link/lidar.las", "nonexistent/../link/lidar.las",
+           "link/leak.csv", "../secret/missing.las", "pipe.las",
+           (dir.path() / "secret" / "lidar.las").string()}) {
     const grpc::Status s = named(bad);
     EXPECT_EQ(s.error_code(), grpc::StatusCode::INVALID_ARGUMENT) << bad;
-    EXPECT_NE(s.error_message().find("outside the server's data root"), std::string::npos)
+    // One answer for every refusal, so nothing outside can be probed; no line of a file
+    // outside leaks, and no server path is printed.
+    EXPECT_NE(s.error_message().find("is not a readable file below the data root"),
+              std::string::npos)
+        << bad << ": " << s.error_message();
+    EXPECT_EQ(s.error_message().find("SECRET"), std::string::npos) << s.error_message();
+    EXPECT_EQ(s.error_message().find(dir.path().string() + "/data"), std::string::npos)
         << s.error_message();
   }
+  // A broken file below the root is reported under the name the client gave.
+  testing::WriteText((dir.path() / "data" / "broken.las").string(), "not a las file");
+  const grpc::Status broken = named("broken.las");
+  EXPECT_EQ(broken.error_code(), grpc::StatusCode::INVALID_ARGUMENT);
+  EXPECT_NE(broken.error_message().find("broken.las"), std::string::npos) << broken.error_message();
+  EXPECT_EQ(broken.error_message().find("/proc/"), std::string::npos) << broken.error_message();
 }
 
 TEST(Service, ConcurrencyLimitRefusesInsteadOfQueueingAndCancellationFreesTheSlot) {

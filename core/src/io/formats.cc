@@ -66,7 +66,7 @@ const char* FormatName(Format format) {
 
 cloud::PointCloud ReadCloud(const std::string& path, const ReadOptions& options,
                             LasMetadata* las_metadata) {
-  const Format format = FormatFromPath(path);
+  const Format format = options.format ? *options.format : FormatFromPath(path);
   if (options.crop) {
     const auto& r = *options.crop;
     if (!(r[0] <= r[2] && r[1] <= r[3])) {

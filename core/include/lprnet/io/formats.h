@@ -25,6 +25,8 @@ struct ReadOptions {
   std::size_t every = 1;                      ///< Keep every N-th point (1 = all).
   std::optional<std::array<double, 4>> crop;  ///< xmin, ymin, xmax, ymax in file coordinates.
   bool attributes = true;                     ///< false: coordinates only.
+  /// Read as this format whatever the name says (a file opened by descriptor, /proc/self/fd/N).
+  std::optional<Format> format;
 };
 
 /// Reads any supported file; las_metadata is filled for LAS input when non-null.
