@@ -137,7 +137,25 @@ TEST_F(Malformed, TruncatedPlyAndPcd) {
                      "ply\nformat binary_little_endian 1.0\nelement vertex 5\n"
                      "property double x\nproperty double y\nproperty double z\nend_header\n"
                      "0123456789");
+  EXPECT_MESSAGE(ErrorOf(ply), "need more bytes than the file holds");
+  // A list element passes the size check, then a long list runs past the end.
+  testing::WriteText(ply, std::string("ply\nformat binary_little_endian 1.0\nelement face 2\n"
+                                      "property list uchar int v\nelement vertex 1\n"
+                                      "property uchar x\nproperty uchar y\nproperty uchar z\n"
+                                      "end_header\n\x01") +
+                              std::string("\0\0\0\0", 4) + "\x05xyz");
   EXPECT_MESSAGE(ErrorOf(ply), "file ends in element 'vertex'");
+  // A tiny file announcing 2^62 items used to spin forever (no bytes read per item).
+  for (const char* junk : {"element junk 4611686018427387904\n",
+                           "element junk 4611686018427387904\nproperty uchar a\n"}) {
+    testing::WriteText(ply, std::string("ply\nformat binary_little_endian 1.0\n") + junk +
+                                "element vertex 1\nproperty uchar x\nproperty uchar y\n"
+                                "property uchar z\nend_header\nabc");
+    const std::string why = ErrorOf(ply);
+    EXPECT_TRUE(why.find("no properties") != std::string::npos ||
+                why.find("need more bytes") != std::string::npos)
+        << why;
+  }
   const std::string pcd = dir_.File("t.pcd");
   testing::WriteText(pcd, "garbage\n");
   EXPECT_MESSAGE(ErrorOf(pcd), "not a readable PCD file");

@@ -187,6 +187,19 @@ cloud::PointCloud ReadPly(const std::string& path) {
   const uint64_t remaining = static_cast<uint64_t>(in.tellg() - here);
   in.seekg(here);
   if (n > remaining) throw fail("vertex count " + std::to_string(n) + " exceeds the file size");
+  // Every element's items need bytes the file holds (ASCII: a line each; binary: each
+  // property's value or list length), or a tiny header could announce 2^62 empty items.
+  double needed = 0;
+  for (const auto& e : elements) {
+    std::size_t item = encoding == Encoding::kAscii ? 1 : 0;
+    for (const auto& p : e.properties)
+      if (encoding != Encoding::kAscii) item += SizeOf(p.is_list ? p.count_type : p.type);
+    if (item == 0 && e.count > 0)
+      throw fail("element '" + e.name + "' has items but no properties");
+    needed += static_cast<double>(e.count) * static_cast<double>(item);
+  }
+  if (needed > static_cast<double>(remaining))
+    throw fail("the elements the header announces need more bytes than the file holds");
   c.xyz.resize(n);
   if (has[int(Target::kIntensity)]) c.intensity.resize(n);
   if (has[int(Target::kRed)] || has[int(Target::kGreen)] || has[int(Target::kBlue)])
@@ -244,6 +257,8 @@ cloud::PointCloud ReadPly(const std::string& path) {
             throw fail("line for " + e.name + " " + std::to_string(i) + " has too few values");
           }
           if (p.is_list) {
+            if (!(v >= 0 && v <= static_cast<double>(line.size())))
+              throw fail("bad list length in " + e.name);
             for (long j = 0; j < static_cast<long>(v); ++j) {
               double ignored;
               if (!scan.Next(&ignored)) throw fail("short list in " + e.name);
@@ -291,7 +306,8 @@ cloud::PointCloud ReadPly(const std::string& path) {
           throw fail("file ends in element '" + e.name + "'");
         const double v = DecodeBinary(b, p.is_list ? p.count_type : p.type, swap);
         if (p.is_list) {
-          if (v < 0) throw fail("negative list length in " + e.name);
+          if (!(v >= 0 && v <= static_cast<double>(remaining)))
+            throw fail("bad list length in " + e.name);
           in.seekg(static_cast<std::streamoff>(v) * SizeOf(p.type), std::ios::cur);
         } else if (is_vertex) {
           store(i, targets[k], v, p.name);
