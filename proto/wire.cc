@@ -107,7 +107,12 @@ cloud::Crs CrsFromHeader(const v1::CloudHeader& h) {
   } catch (const std::exception& e) {
     throw std::invalid_argument(std::string(RoleName(h.role())) + " CRS: " + e.what());
   }
-  if (h.linear_unit_m() > 0) crs.linear_unit_m = h.linear_unit_m();
+  if (h.linear_unit_m() != 0) {
+    if (!(h.linear_unit_m() >= 1e-3 && h.linear_unit_m() <= 1e3))
+      throw std::invalid_argument(std::string(RoleName(h.role())) +
+                                  " linear_unit_m must be 0 or 0.001..1000 metres per unit");
+    crs.linear_unit_m = h.linear_unit_m();
+  }
   return crs;
 }
 

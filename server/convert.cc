@@ -59,8 +59,8 @@ pipeline::RegisterSettings ToCore(const v1::RegisterSettings& p) {
        {v1::ICP_METRIC_POINT, solve::IcpMetric::kPoint}},
       solve::IcpMetric::kPlane, v1::ICP_METRIC_UNSPECIFIED, "icp_metric");
   if (p.has_remove_ground()) s.remove_ground = p.remove_ground();
-  if (p.tile_size_m() < 0 || !std::isfinite(p.tile_size_m()))
-    throw std::invalid_argument("tile_size_m must be positive");
+  if (p.tile_size_m() != 0 && !(p.tile_size_m() >= 10 && p.tile_size_m() <= 1000))
+    throw std::invalid_argument("tile_size_m must be 0 (60 m) or 10..1000 m");
   if (p.tile_size_m() > 0) s.tile_size_m = p.tile_size_m();
   s.unify.force = p.force_crs();
   s.unify.source_crs = p.source_crs();

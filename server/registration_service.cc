@@ -229,6 +229,9 @@ grpc::Status RegistrationService::Evaluate(grpc::ServerContext* context,
     bo.methods = methods;
     bo.pairs = static_cast<int>(b.pairs());
     bo.seed = b.seed() > 0 ? b.seed() : 1;
+    if (b.methods_size() > 16) return log.Done(Invalid("at most 16 benchmark methods"));
+    if (b.scene_size_m() != 0 && !(b.scene_size_m() >= 20 && b.scene_size_m() <= 500))
+      return log.Done(Invalid("scene_size_m must be 0 (100 m) or 20..500 m"));
     if (b.scene_size_m() > 0) bo.scene_size_m = b.scene_size_m();
     bo.cancel = &cancel;
     std::vector<std::shared_ptr<const LoadedModel>> held;  // resident while the bench runs
@@ -254,7 +257,8 @@ grpc::Status RegistrationService::Evaluate(grpc::ServerContext* context,
   } catch (const std::invalid_argument& e) {
     return log.Done(Invalid(e.what()));
   }
-  if (h.dsm_cell_m() < 0) return log.Done(Invalid("dsm_cell_m must be positive"));
+  if (h.dsm_cell_m() != 0 && !(h.dsm_cell_m() >= 0.1 && h.dsm_cell_m() <= 100))
+    return log.Done(Invalid("dsm_cell_m must be 0 (1 m) or 0.1..100 m"));
   if (h.dsm_cell_m() > 0) ms.cell = h.dsm_cell_m();
   ms.unify.force = h.force_crs();
   Pair pair;

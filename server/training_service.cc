@@ -21,9 +21,13 @@ grpc::Status CheckHeader(Shared& shared, const v1::TrainHeader& h) {
       h.objective() != "mae+pose") {
     return Invalid("unknown objective '" + h.objective() + "' (mae, pose, mae+pose)");
   }
-  if (h.steps() < 0 || h.epochs() < 0 || h.batch() < 0 || h.learning_rate() < 0)
-    return Invalid("steps, epochs, batch and learning_rate must not be negative");
+  if (h.steps() < 0 || h.steps() > 1000000) return Invalid("steps must be 0..1000000");
+  if (h.epochs() < 0 || h.epochs() > 1000) return Invalid("epochs must be 0..1000");
+  if (h.batch() < 0 || h.batch() > 64) return Invalid("batch must be 0..64");
+  if (h.learning_rate() != 0 && !(h.learning_rate() > 0 && h.learning_rate() <= 1))
+    return Invalid("learning_rate must be 0 (default) or in (0, 1]");
   if (h.clouds_size() == 0) return Invalid("the header names no training clouds");
+  if (h.clouds_size() > 64) return Invalid("at most 64 training clouds per job");
   if (!h.base_model().empty()) {
     std::shared_ptr<const LoadedModel> base;
     if (grpc::Status s = ResolveModel(shared, h.base_model(), &base); !s.ok()) return s;

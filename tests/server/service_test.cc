@@ -201,6 +201,15 @@ TEST(Service, EveryBadInputGetsInvalidArgumentWithItsReason) {
     metric.mutable_header()->mutable_settings()->set_icp_metric(static_cast<v1::IcpMetric>(7));
     expect(Concat({{metric}, source, target}), "unknown icp_metric 7");
   }
+  {
+    auto tiles = header;
+    tiles.mutable_header()->mutable_settings()->set_tile_size_m(0.02);
+    expect(Concat({{tiles}, source, target}), "tile_size_m must be 0 (60 m) or 10..1000 m");
+    auto units = HeaderMessage(scene.photo, scene.lidar);
+    units.mutable_header()->mutable_source()->set_linear_unit_m(
+        std::numeric_limits<double>::infinity());
+    expect(Concat({{units}, source, target}), "linear_unit_m must be 0 or 0.001..1000");
+  }
   // One absurd point used to crash the server (a raster side overflowing in the coarse search,
   // PCL's NaN assertion): now refused, naming the point, whatever the chain.
   for (double x : {1e4, 1e11, 1e13, 1e308}) {
@@ -466,6 +475,19 @@ TEST(Service, JobsThatCannotRunFailWithTheirReasonAndBadUploadsLeaveNothing) {
   const v1::Job lost = c.GetJob("j000000000000001");
   EXPECT_EQ(lost.state(), v1::JOB_FAILED);
   EXPECT_NE(lost.message().find("lost its settings or data"), std::string::npos);
+  // A step of 2 000 000 blocks never ended and could not be cancelled: settings are bounded.
+  for (auto [field, value] : std::vector<std::pair<int, double>>{{0, 2000000}, {1, 1e7}, {2, 5}}) {
+    v1::TrainHeader h = SmallJob("bounded", 3);
+    if (field == 0) h.set_batch(static_cast<int>(value));
+    if (field == 1) h.set_steps(static_cast<long>(value));
+    if (field == 2) h.set_learning_rate(value);
+    try {
+      c.Train({SmallScene().lidar}, h);
+      ADD_FAILURE() << "field " << field << " = " << value << " was accepted";
+    } catch (const client::RpcError& e) {
+      EXPECT_EQ(e.code, grpc::StatusCode::INVALID_ARGUMENT) << e.what();
+    }
+  }
   // Too little data to train on: the job fails and says why; no model appears.
   cloud::PointCloud tiny;
   tiny.xyz.assign(SmallScene().lidar.xyz.begin(), SmallScene().lidar.xyz.begin() + 100);

@@ -53,8 +53,10 @@ DsmGrid CommonFrame(const cloud::PointCloud& a, const cloud::PointCloud& b, doub
     g.cell = cell;
     return g;
   }
+  // 25 M cells (200 MB a grid; the difference needs three): a 5 km block at 1 m.
   return cloud::GridFrame(std::floor(box.min.x() / cell) * cell,
-                          std::floor(box.min.y() / cell) * cell, box.max.x(), box.max.y(), cell);
+                          std::floor(box.min.y() / cell) * cell, box.max.x(), box.max.y(), cell,
+                          2.5e7);
 }
 
 DsmGrid RasterizeMaxZ(const cloud::PointCloud& c, const DsmGrid& frame) {
