@@ -6,6 +6,7 @@
 #include <sys/syscall.h>
 #include <unistd.h>
 
+#include <cstdio>
 #include <filesystem>
 
 #include "lprnet/io/formats.h"
@@ -25,6 +26,24 @@ RpcLog::RpcLog(Shared& shared, const char* rpc, const grpc::ServerContext& conte
   std::snprintf(buf, sizeof buf, "r%06llu",
                 static_cast<unsigned long long>(shared.next_request.fetch_add(1)));
   id_ = buf;
+}
+
+std::string EscapeForLog(const std::string& text) {
+  std::string out;
+  out.reserve(text.size());
+  for (const unsigned char c : text) {
+    if (c == '"' || c == '\\') {
+      out += '\\';
+      out += static_cast<char>(c);
+    } else if (c < 0x20 || c == 0x7f) {
+      char hex[8];
+      std::snprintf(hex, sizeof hex, "\\x%02x", c);
+      out += hex;
+    } else {
+      out += static_cast<char>(c);
+    }
+  }
+  return out;
 }
 
 grpc::Status RpcLog::Done(grpc::Status status) {
@@ -60,7 +79,7 @@ RpcLog::~RpcLog() {
                 notes_);
   } else {
     spdlog::log(level, "rpc={} id={} peer={} code={} ms={:.1f}{} error=\"{}\"", rpc_, id_, peer_,
-                name, s * 1000, notes_, status_.error_message());
+                name, s * 1000, notes_, EscapeForLog(status_.error_message()));
   }
 }
 

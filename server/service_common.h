@@ -75,6 +75,10 @@ class Slot {
 /// path or symlink leaves the root); -1 unless it is a regular file there.
 int OpenBeneath(const std::string& root, const std::string& relative);
 
+/// Text safe inside a quoted log field: quotes and backslashes escaped, control characters
+/// (a newline would forge a log line) as \xNN.
+std::string EscapeForLog(const std::string& text);
+
 class CloudInput {
  public:
   /// Checks the header (role, CRS, server path); "" or the reason.

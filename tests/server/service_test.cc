@@ -728,3 +728,18 @@ TEST(Service, LearnedVariantsUseTheShippedModelsOfTheirName) {
 
 }  // namespace
 }  // namespace lprnet::server
+
+#include "service_common.h"
+
+namespace lprnet::server {
+namespace {
+
+// An error text carrying a newline (a model spec "x\nrpc=Forged ...") cannot forge a log line.
+TEST(Service, ErrorTextsAreEscapedInTheLog) {
+  EXPECT_EQ(EscapeForLog("unknown model 'x\nrpc=Forged code=OK'"),
+            "unknown model 'x\\x0arpc=Forged code=OK'");
+  EXPECT_EQ(EscapeForLog("say \"hi\" \\ \t"), "say \\\"hi\\\" \\\\ \\x09");
+}
+
+}  // namespace
+}  // namespace lprnet::server
