@@ -45,6 +45,9 @@ int main(int argc, char** argv) {
   app.add_option("--max-points", o.max_points, "Largest cloud accepted")->capture_default_str();
   app.add_option("--max-concurrent", o.max_concurrent, "Registrations served at once")
       ->capture_default_str();
+  app.add_option("--idle-timeout", o.idle_timeout_s,
+                 "Cancel an upload stream silent for this many seconds (0: never)")
+      ->capture_default_str();
   app.add_option("--max-jobs", o.max_jobs, "Training jobs queued or running")
       ->capture_default_str();
   bool no_training = false;

@@ -19,7 +19,7 @@ struct Pair {
 template <typename Stream, typename Request>
 grpc::Status IngestPair(Shared& shared, grpc::ServerContext* context, Stream* stream,
                         const v1::CloudHeader& source_header, const v1::CloudHeader& target_header,
-                        Pair* pair) {
+                        Pair* pair, IdleWatch& watch) {
   CloudInput source, target;
   if (std::string why = source.Open(shared, source_header, v1::ROLE_SOURCE); !why.empty())
     return Invalid(why);
@@ -32,7 +32,9 @@ grpc::Status IngestPair(Shared& shared, grpc::ServerContext* context, Stream* st
            std::to_string(static_cast<int>(c.role())) + " (ROLE_SOURCE or ROLE_TARGET)";
     return nullptr;
   };
-  grpc::Status status = ReadChunks<Stream, Request>(shared, context, stream, route, &pair->points);
+  grpc::Status status =
+      ReadChunks<Stream, Request>(shared, context, stream, route, &pair->points, watch);
+  watch.Stop();
   if (!status.ok()) return status;
   if (std::string why = source.Finish(&pair->source); !why.empty()) return Invalid(why);
   if (std::string why = target.Finish(&pair->target); !why.empty()) return Invalid(why);
@@ -88,8 +90,14 @@ grpc::Status DoRegister(Shared& shared, grpc::ServerContext* context, Stream* st
                         pipeline::RegisterSettings* settings) {
   if (grpc::Status s = shared.auth.Check(*context, "register"); !s.ok()) return s;
   if (grpc::Status s = CheckReady(shared); !s.ok()) return s;
+  IdleWatch watch(context, shared.options.idle_timeout_s);
   Request first;
-  if (!stream->Read(&first)) return Invalid("the stream ended before a header");
+  if (!stream->Read(&first)) {
+    return watch.fired() ? grpc::Status(grpc::StatusCode::DEADLINE_EXCEEDED,
+                                        "no header within the server's idle timeout")
+                         : Invalid("the stream ended before a header");
+  }
+  watch.Touch();
   if (!first.has_header()) return Invalid("the first message must be the header, not a chunk");
   const v1::RegisterHeader& header = first.header();
   try {
@@ -111,7 +119,7 @@ grpc::Status DoRegister(Shared& shared, grpc::ServerContext* context, Stream* st
     if (!learned) model = nullptr;
   }
   if (grpc::Status s = IngestPair<Stream, Request>(shared, context, stream, header.source(),
-                                                   header.target(), pair);
+                                                   header.target(), pair, watch);
       !s.ok()) {
     return s;
   }
@@ -210,13 +218,20 @@ grpc::Status RegistrationService::Evaluate(grpc::ServerContext* context,
   Slot slot(shared_);
   if (!slot.ok()) return log.Done(slot.Refusal());
   response->set_request_id(log.id());
+  IdleWatch watch(context, shared_.options.idle_timeout_s);
   v1::EvaluateRequest first;
-  if (!reader->Read(&first)) return log.Done(Invalid("the stream ended before a header"));
+  if (!reader->Read(&first)) {
+    return log.Done(watch.fired() ? grpc::Status(grpc::StatusCode::DEADLINE_EXCEEDED,
+                                                 "no header within the server's idle timeout")
+                                  : Invalid("the stream ended before a header"));
+  }
+  watch.Touch();
   if (!first.has_header())
     return log.Done(Invalid("the first message must be the header, not a chunk"));
   const v1::EvaluateHeader& h = first.header();
 
   if (h.has_benchmark()) {
+    watch.Stop();  // no clouds follow
     const v1::BenchmarkRequest& b = h.benchmark();
     if (b.pairs() < 1 || b.pairs() > 64) return log.Done(Invalid("benchmark pairs must be 1..64"));
     std::vector<std::string> methods(b.methods().begin(), b.methods().end());
@@ -263,7 +278,7 @@ grpc::Status RegistrationService::Evaluate(grpc::ServerContext* context,
   ms.unify.force = h.force_crs();
   Pair pair;
   if (grpc::Status s = IngestPair<Reader, v1::EvaluateRequest>(shared_, context, reader, h.source(),
-                                                               h.target(), &pair);
+                                                               h.target(), &pair, watch);
       !s.ok()) {
     return log.Done(s);
   }

@@ -24,6 +24,9 @@ struct ServerOptions {
   std::size_t max_resident = 4;         ///< Model versions kept in memory.
   bool training = true;  ///< false: a serving replica (Train refused; the repository read-only).
   double reload_s = 10;  ///< How often <root>/DEFAULT is re-read (0: never).
+  /// An upload stream silent this long (no header, no chunk) is cancelled, freeing its slot and
+  /// thread (0: never).
+  double idle_timeout_s = 30;
 };
 
 class Server {

@@ -28,6 +28,38 @@ RpcLog::RpcLog(Shared& shared, const char* rpc, const grpc::ServerContext& conte
   id_ = buf;
 }
 
+IdleWatch::IdleWatch(grpc::ServerContext* context, double timeout_s) : context_(context) {
+  if (!(timeout_s > 0)) return;
+  const auto timeout = std::chrono::duration<double>(timeout_s);
+  thread_ = std::thread([this, timeout] {
+    std::unique_lock<std::mutex> lock(mutex_);
+    while (!stop_) {
+      if (wake_.wait_for(lock, timeout, [this] { return stop_ || touched_; })) {
+        touched_ = false;
+        continue;
+      }
+      fired_ = true;
+      context_->TryCancel();
+      return;
+    }
+  });
+}
+
+void IdleWatch::Touch() {
+  std::lock_guard<std::mutex> lock(mutex_);
+  touched_ = true;
+  wake_.notify_one();
+}
+
+void IdleWatch::Stop() {
+  {
+    std::lock_guard<std::mutex> lock(mutex_);
+    stop_ = true;
+    wake_.notify_one();
+  }
+  if (thread_.joinable()) thread_.join();
+}
+
 std::string EscapeForLog(const std::string& text) {
   std::string out;
   out.reserve(text.size());

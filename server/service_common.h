@@ -7,8 +7,12 @@
 
 #include <atomic>
 #include <chrono>
+#include <condition_variable>
+#include <functional>
 #include <memory>
+#include <mutex>
 #include <string>
+#include <thread>
 
 #include "auth.h"
 #include "jobs.h"
@@ -95,16 +99,41 @@ class CloudInput {
   cloud::PointCloud file_cloud_;
 };
 
+/// Cancels the call when its client sends nothing for timeout_s (0: never) until Stop(): an
+/// idle upload must not hold a slot and a thread for as long as it likes.
+class IdleWatch {
+ public:
+  IdleWatch(grpc::ServerContext* context, double timeout_s);
+  ~IdleWatch() { Stop(); }
+  IdleWatch(const IdleWatch&) = delete;
+  IdleWatch& operator=(const IdleWatch&) = delete;
+  /// A message arrived.
+  void Touch();
+  /// Ingestion is over (what follows is the server's own work).
+  void Stop();
+  /// It cancelled the call.
+  bool fired() const { return fired_; }
+
+ private:
+  grpc::ServerContext* context_;
+  std::mutex mutex_;
+  std::condition_variable wake_;
+  bool touched_ = false, stop_ = false;
+  std::atomic<bool> fired_{false};
+  std::thread thread_;
+};
+
 /// Reads chunks for the given clouds (indexed by role, or by PointChunk.cloud for training)
 /// until the client closes the stream. Returns OK or the status to end the call with.
 template <typename Stream, typename Request>
 grpc::Status ReadChunks(
     Shared& shared, grpc::ServerContext* context, Stream* stream,
     const std::function<CloudInput*(const v1::PointChunk&, std::string*)>& route,
-    uint64_t* points) {
+    uint64_t* points, IdleWatch& watch) {
   Request request;
   uint64_t next_log = 5'000'000;
   while (stream->Read(&request)) {
+    watch.Touch();
     if (request.has_header()) return Invalid("a second header arrived; send exactly one, first");
     if (!request.has_chunk()) return Invalid("a message with neither header nor chunk arrived");
     const v1::PointChunk& chunk = request.chunk();
@@ -124,6 +153,10 @@ grpc::Status ReadChunks(
       spdlog::info("upload: {} M points received", *points / 1'000'000);
       next_log += 5'000'000;
     }
+  }
+  if (watch.fired()) {
+    return {grpc::StatusCode::DEADLINE_EXCEEDED,
+            "the upload stalled: no message within the server's idle timeout"};
   }
   if (context->IsCancelled()) {
     return {grpc::StatusCode::CANCELLED, "the client cancelled or the deadline passed mid-upload"};

@@ -38,7 +38,7 @@ grpc::Status CheckHeader(Shared& shared, const v1::TrainHeader& h) {
 // Uploads the clouds into the reserved job folder as LAS files.
 grpc::Status Upload(Shared& shared, grpc::ServerContext* context,
                     grpc::ServerReader<v1::TrainRequest>* reader, const v1::TrainHeader& h,
-                    const std::string& folder, uint64_t* points) {
+                    const std::string& folder, uint64_t* points, IdleWatch& watch) {
   std::vector<CloudInput> inputs(h.clouds_size());
   for (int i = 0; i < h.clouds_size(); ++i) {
     if (std::string why = inputs[i].Open(shared, h.clouds(i), v1::ROLE_TRAINING); !why.empty())
@@ -58,7 +58,8 @@ grpc::Status Upload(Shared& shared, grpc::ServerContext* context,
     return &inputs[c.cloud()];
   };
   grpc::Status s = ReadChunks<grpc::ServerReader<v1::TrainRequest>, v1::TrainRequest>(
-      shared, context, reader, route, points);
+      shared, context, reader, route, points, watch);
+  watch.Stop();
   if (!s.ok()) return s;
   for (std::size_t i = 0; i < inputs.size(); ++i) {
     cloud::PointCloud c;
@@ -81,8 +82,14 @@ grpc::Status TrainingService::Train(grpc::ServerContext* context,
     return log.Done({grpc::StatusCode::FAILED_PRECONDITION,
                      "this server does not train (no --model-root, or --no-training)"});
   }
+  IdleWatch watch(context, shared_.options.idle_timeout_s);
   v1::TrainRequest first;
-  if (!reader->Read(&first)) return log.Done(Invalid("the stream ended before a header"));
+  if (!reader->Read(&first)) {
+    return log.Done(watch.fired() ? grpc::Status(grpc::StatusCode::DEADLINE_EXCEEDED,
+                                                 "no header within the server's idle timeout")
+                                  : Invalid("the stream ended before a header"));
+  }
+  watch.Touch();
   if (!first.has_header())
     return log.Done(Invalid("the first message must be the header, not a chunk"));
   const v1::TrainHeader& h = first.header();
@@ -96,7 +103,7 @@ grpc::Status TrainingService::Train(grpc::ServerContext* context,
   uint64_t points = 0;
   grpc::Status s;
   try {
-    s = Upload(shared_, context, reader, h, shared_.jobs->Folder(id), &points);
+    s = Upload(shared_, context, reader, h, shared_.jobs->Folder(id), &points, watch);
   } catch (const std::exception& e) {
     s = {grpc::StatusCode::INTERNAL, e.what()};
   }

@@ -283,6 +283,34 @@ TEST(Service, ServerFilesOnlyBelowTheDataRoot) {
   EXPECT_EQ(broken.error_message().find("/proc/"), std::string::npos) << broken.error_message();
 }
 
+// Streams that send a header and then nothing, or nothing at all, used to hold both slots (or a
+// thread each) for as long as they liked: the server's idle timeout cancels them.
+TEST(Service, IdleStreamsAreCancelledAndFreeTheirSlots) {
+  TempDir dir;
+  ServerOptions o = Options(dir);
+  o.max_concurrent = 1;
+  o.idle_timeout_s = 0.5;
+  Server server(o);
+  const std::string a = Address(server);
+  auto stub = v1::Registration::NewStub(grpc::CreateChannel(a, grpc::InsecureChannelCredentials()));
+  grpc::ClientContext holder;
+  v1::RegisterResponse ignored;
+  auto writer = stub->Register(&holder, &ignored);
+  ASSERT_TRUE(writer->Write(HeaderMessage(SmallScene().photo, SmallScene().lidar)));
+  auto training = v1::Training::NewStub(grpc::CreateChannel(a, grpc::InsecureChannelCredentials()));
+  grpc::ClientContext silent;
+  v1::Job job;
+  auto train = training->Train(&silent, &job);  // not even a header
+  const auto start = std::chrono::steady_clock::now();
+  const grpc::Status held = writer->Finish();
+  EXPECT_FALSE(held.ok());
+  EXPECT_LT(std::chrono::steady_clock::now() - start, std::chrono::seconds(10));
+  EXPECT_FALSE(train->Finish().ok());
+  // The slot is free again: a real registration goes through.
+  client::Client c(a);
+  EXPECT_NO_THROW(c.Register(SmallScene().photo, SmallScene().lidar));
+}
+
 TEST(Service, ConcurrencyLimitRefusesInsteadOfQueueingAndCancellationFreesTheSlot) {
   TempDir dir;
   ServerOptions o = Options(dir);
