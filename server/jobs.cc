@@ -1,5 +1,9 @@
 #include "jobs.h"
 
+#include <fcntl.h>
+#include <sys/file.h>
+#include <unistd.h>
+
 #include <google/protobuf/util/json_util.h>
 #include <spdlog/spdlog.h>
 
@@ -88,6 +92,12 @@ JobManager::JobManager(ModelRegistry& registry, Metrics& metrics, std::size_t ma
                                    : (fs::path(registry.root()) / ".jobs").string()) {
   if (!dir_.empty()) {
     fs::create_directories(dir_);
+    lock_fd_ = ::open((fs::path(dir_) / ".lock").c_str(), O_RDWR | O_CREAT | O_CLOEXEC, 0644);
+    if (lock_fd_ < 0 || ::flock(lock_fd_, LOCK_EX | LOCK_NB) != 0) {
+      if (lock_fd_ >= 0) ::close(lock_fd_);
+      throw std::runtime_error("another server already trains on the model root " +
+                               registry.root() + " (its job store is locked)");
+    }
     Recover();
   }
   worker_ = std::thread([this] { Work(); });
@@ -101,6 +111,7 @@ JobManager::~JobManager() {
   }
   changed_.notify_all();
   worker_.join();
+  if (lock_fd_ >= 0) ::close(lock_fd_);  // releases the lock
 }
 
 std::string JobManager::Folder(const std::string& id) const {
@@ -110,10 +121,21 @@ std::string JobManager::Folder(const std::string& id) const {
 void JobManager::Recover() {
   for (const auto& d : fs::directory_iterator(dir_)) {
     if (!d.is_directory()) continue;
+    if (d.path().filename().string().front() == '.') continue;  // .damaged and the like
     auto e = std::make_unique<Entry>();
-    if (!FromJsonFile(d.path() / "job.json", &e->job)) {
+    if (!fs::exists(d.path() / "job.json")) {
       // An upload that never became a job (the server died mid-stream): nothing to keep.
       fs::remove_all(d.path());
+      continue;
+    }
+    if (!FromJsonFile(d.path() / "job.json", &e->job)) {
+      // A damaged state file (a power loss can leave it empty): kept aside for a person.
+      const fs::path aside = fs::path(dir_) / ".damaged" / d.path().filename();
+      fs::create_directories(aside.parent_path());
+      std::error_code ec;
+      fs::rename(d.path(), aside, ec);
+      spdlog::error("job store: {} has a damaged job.json; moved to {}{}", d.path().string(),
+                    aside.string(), ec ? " failed: " + ec.message() : "");
       continue;
     }
     const bool spec_ok = FromJsonFile(d.path() / "spec.json", &e->header);
@@ -121,6 +143,12 @@ void JobManager::Recover() {
       if (!spec_ok || !fs::is_directory(d.path() / "data")) {
         e->job.set_state(v1::JOB_FAILED);
         e->job.set_message("lost its settings or data before a server restart");
+      } else if (e->job.state() == v1::JOB_RUNNING && e->job.attempts() >= 2) {
+        // Its server died (or was killed for hanging) during two runs: it is not retried.
+        e->job.set_state(v1::JOB_FAILED);
+        e->job.set_message("failed: the server stopped during " +
+                           std::to_string(e->job.attempts()) +
+                           " runs of it (a crash or a hang); not re-queued");
       } else {
         e->job.set_message(e->job.state() == v1::JOB_RUNNING
                                ? "resumed after a server restart from step " +
@@ -262,6 +290,7 @@ void JobManager::Work() {
       queue_.pop_front();
       Entry& e = *jobs_[id];
       e.job.set_state(v1::JOB_RUNNING);
+      e.job.set_attempts(e.job.attempts() + 1);  // on disk before the run can crash
       Touch(e);
     }
     Run(id);
@@ -318,7 +347,9 @@ void JobManager::Run(const std::string& id) {
     if (r.cancelled) {
       std::lock_guard<std::mutex> lock(mutex_);
       if (!e->user_cancelled) {
-        // Server shutdown: the job stays running on disk and resumes on the next start.
+        // Server shutdown: the job stays running on disk and resumes on the next start; a
+        // graceful stop is not an attempt that failed.
+        e->job.set_attempts(std::max(0, e->job.attempts() - 1));
         e->job.set_message("interrupted by a server shutdown at step " +
                            std::to_string(e->job.step()) + "; resumes on restart");
         Touch(*e);

@@ -28,7 +28,8 @@ struct QueueFull : std::runtime_error {
 class JobManager {
  public:
   /// max_jobs bounds queued + running jobs; the worker starts at once and picks up jobs left
-  /// queued or running by an earlier server.
+  /// queued or running by an earlier server. Throws std::runtime_error when another server
+  /// already trains on this repository (the job store is locked).
   JobManager(ModelRegistry& registry, Metrics& metrics, std::size_t max_jobs);
   /// Stops the worker; a running job is checkpointed and stays "running" on disk.
   ~JobManager();
@@ -68,6 +69,7 @@ class JobManager {
   Metrics& metrics_;
   std::size_t max_jobs_;
   std::string dir_;
+  int lock_fd_ = -1;  // flock on <dir>/.lock: one trainer per repository
   mutable std::mutex mutex_;
   mutable std::condition_variable changed_;
   std::map<std::string, std::unique_ptr<Entry>> jobs_;

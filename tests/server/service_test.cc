@@ -771,3 +771,41 @@ TEST(Service, ErrorTextsAreEscapedInTheLog) {
 
 }  // namespace
 }  // namespace lprnet::server
+
+namespace lprnet::server {
+namespace {
+
+// The job store after what a power loss or a hang leaves: a 0-byte job.json is kept aside (not
+// deleted), a job its server died in twice is failed (not re-queued forever), and a second
+// trainer on the same repository is refused.
+TEST(Service, JobStoreKeepsDamageAsideFailsRepeatedCrashesAndHasOneTrainer) {
+  TempDir dir;
+  const fs::path jobs = dir.path() / "models" / ".jobs";
+  fs::create_directories(jobs / "j00000000000000a");
+  testing::WriteText((jobs / "j00000000000000a" / "job.json").string(), "");
+  fs::create_directories(jobs / "j00000000000000b" / "data");
+  testing::WriteText((jobs / "j00000000000000b" / "job.json").string(),
+                     R"({"id":"j00000000000000b","state":"JOB_RUNNING","name":"crashy",)"
+                     R"("created":"2026-12-15T00:00:00Z","attempts":2})");
+  testing::WriteText((jobs / "j00000000000000b" / "spec.json").string(), R"({"name":"crashy"})");
+  ServerOptions o = Options(dir);
+  Server server(o);
+  EXPECT_TRUE(fs::exists(jobs / ".damaged" / "j00000000000000a" / "job.json"));
+  EXPECT_FALSE(fs::exists(jobs / "j00000000000000a"));
+  client::Client c(Address(server));
+  const v1::Job crashy = c.GetJob("j00000000000000b");
+  EXPECT_EQ(crashy.state(), v1::JOB_FAILED);
+  EXPECT_NE(crashy.message().find("not re-queued"), std::string::npos) << crashy.message();
+  try {
+    Server second(o);
+    ADD_FAILURE() << "a second trainer started on the same repository";
+  } catch (const std::runtime_error& e) {
+    EXPECT_NE(std::string(e.what()).find("already trains"), std::string::npos) << e.what();
+  }
+  ServerOptions replica = o;
+  replica.training = false;  // serving replicas share the repository freely
+  EXPECT_NO_THROW(Server serving(replica));
+}
+
+}  // namespace
+}  // namespace lprnet::server
