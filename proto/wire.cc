@@ -121,6 +121,19 @@ CloudAssembler::CloudAssembler(const v1::CloudHeader& header, std::size_t max_po
   cloud_.crs = CrsFromHeader(header);
 }
 
+void CloudAssembler::Grow(std::size_t n) {
+  cloud::PointCloud bigger;
+  bigger.Allocate(n, attributes_);  // on huge pages: page faults dominated ingestion
+  bigger.crs = cloud_.crs;
+  std::copy_n(cloud_.xyz.begin(), count_, bigger.xyz.begin());
+  if (attributes_ & cloud::kAttrIntensity)
+    std::copy_n(cloud_.intensity.begin(), count_, bigger.intensity.begin());
+  if (attributes_ & cloud::kAttrClassification)
+    std::copy_n(cloud_.classification.begin(), count_, bigger.classification.begin());
+  if (attributes_ & cloud::kAttrRgb) std::copy_n(cloud_.rgb.begin(), count_, bigger.rgb.begin());
+  cloud_ = std::move(bigger);
+}
+
 void CloudAssembler::Resize(std::size_t n) {
   cloud_.xyz.resize(n);
   if (attributes_ & cloud::kAttrIntensity) cloud_.intensity.resize(n);
@@ -145,10 +158,6 @@ std::string CloudAssembler::Add(const v1::PointChunk& c) {
   const uint32_t bits = ChunkAttributes(c);
   if (next_sequence_ == 0) {
     attributes_ = bits;
-    // Announced clouds get their arrays at once, on huge pages: growing them chunk by chunk
-    // made page faults the largest cost of ingestion.
-    if (header_.expected_points() > 0 && header_.expected_points() <= max_points_)
-      cloud_.Allocate(header_.expected_points(), bits);
   } else if (bits != attributes_) {
     return who + " carries other attributes than the first chunk";
   }
@@ -167,7 +176,13 @@ std::string CloudAssembler::Add(const v1::PointChunk& c) {
   }
   const Eigen::Vector3d origin(c.origin_x(), c.origin_y(), c.origin_z());
   const std::size_t first = count_;
-  if (first + n > cloud_.xyz.size()) Resize(std::max(first + n, 2 * cloud_.xyz.size()));
+  if (first + n > cloud_.xyz.size()) {
+    // Memory follows what arrived, never what a header announced: at most twice the points
+    // received (and 1 M points to start), up to the announced count.
+    std::size_t size = std::max({first + n, 2 * cloud_.xyz.size(), std::size_t{1} << 20});
+    if (header_.expected_points() > 0) size = std::min<std::size_t>(size, header_.expected_points());
+    Grow(size);
+  }
   const char* raw = c.xyz().data();
   for (std::size_t i = 0; i < n; ++i) {
     float p[3];

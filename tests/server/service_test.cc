@@ -809,3 +809,31 @@ TEST(Service, JobStoreKeepsDamageAsideFailsRepeatedCrashesAndHasOneTrainer) {
 
 }  // namespace
 }  // namespace lprnet::server
+
+namespace lprnet::server {
+namespace {
+
+// 50 M points announced with intensity, class and RGB and one chunk sent used to hold ~850 MB:
+// memory now follows what arrived (at most twice it, 1 M points to start).
+TEST(Service, UploadMemoryFollowsWhatArrivedNotWhatWasAnnounced) {
+  cloud::PointCloud c = SmallScene().photo;
+  c.xyz.resize(1000);
+  c.intensity.assign(1000, 7);
+  c.classification.assign(1000, 2);
+  c.rgb.assign(1000, {1, 2, 3});
+  v1::CloudHeader h = wire::MakeHeader(c, v1::ROLE_SOURCE, "big");
+  h.set_expected_points(50'000'000);
+  wire::CloudAssembler assembler(h, 60'000'000);
+  bool first = true;
+  wire::EncodeCloud(c, v1::ROLE_SOURCE, 0, [&](v1::PointChunk& chunk) {
+    if (first) EXPECT_EQ(assembler.Add(chunk), "");
+    first = false;
+    return true;
+  });
+  EXPECT_LE(assembler.capacity(), std::size_t{1} << 20);
+  EXPECT_NE(assembler.Finish().find("ended after 1000 of the 50000000"), std::string::npos)
+      << assembler.Finish();
+}
+
+}  // namespace
+}  // namespace lprnet::server

@@ -41,6 +41,8 @@ class CloudAssembler {
   std::size_t size() const { return count_; }
   /// The assembled cloud (moved out) with the header's CRS.
   cloud::PointCloud Take();
+  /// Points the arrays hold room for now (what memory the upload costs).
+  std::size_t capacity() const { return cloud_.xyz.size(); }
 
  private:
   v1::CloudHeader header_;
@@ -50,6 +52,7 @@ class CloudAssembler {
   std::size_t count_ = 0;    // points received (the arrays may be longer)
   cloud::PointCloud cloud_;
   void Resize(std::size_t n);
+  void Grow(std::size_t n);  // fresh arrays of n points holding the count_ received
 };
 
 /// A whole text file (PEM certificates and keys, JSON); throws std::runtime_error naming it.
