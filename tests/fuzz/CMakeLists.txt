@@ -1,17 +1,29 @@
-# libFuzzer target for the LAS reader, built on its own (-DLPRNET_FUZZ=ON with clang) so the
-# sanitiser flags never touch the main build.
+# libFuzzer targets for the parsers, built on their own (-DLPRNET_FUZZ=ON with clang) so the
+# sanitiser flags never touch the main build. Seeds: tests/fuzz/corpus (LAS) and
+# tests/fuzz/corpus_<target> for the others.
 if(NOT CMAKE_CXX_COMPILER_ID MATCHES "Clang")
   message(FATAL_ERROR "LPRNET_FUZZ needs clang (CXX=clang++)")
 endif()
 set(LPRNET_CORE ${CMAKE_SOURCE_DIR}/core)
-add_executable(las_fuzzer
-  las_fuzzer.cc
+set(LPRNET_FUZZ_FLAGS -g -O1 -fsanitize=fuzzer,address,undefined -fno-sanitize-recover=undefined)
+# The readers under test, with the sanitisers (the fuzzer's own flag only on the targets).
+add_library(lprnet_fuzz_core STATIC
   ${LPRNET_CORE}/src/cloud/point_cloud.cc
+  ${LPRNET_CORE}/src/cloud/transform.cc
   ${LPRNET_CORE}/src/io/byte_io.cc
   ${LPRNET_CORE}/src/io/crs.cc
-  ${LPRNET_CORE}/src/io/las.cc)
-target_include_directories(las_fuzzer PRIVATE ${LPRNET_CORE}/include)
-target_compile_options(las_fuzzer PRIVATE -g -O1 -fsanitize=fuzzer,address,undefined
-                                          -fno-sanitize-recover=undefined)
-target_link_options(las_fuzzer PRIVATE -fsanitize=fuzzer,address,undefined)
-target_link_libraries(las_fuzzer PRIVATE Eigen3::Eigen PROJ::proj)
+  ${LPRNET_CORE}/src/io/las.cc
+  ${LPRNET_CORE}/src/io/ply.cc
+  ${LPRNET_CORE}/src/io/xyz.cc
+  ${LPRNET_CORE}/src/sim/pairs.cc
+  ${LPRNET_CORE}/src/sim/sim_util.cc)
+target_include_directories(lprnet_fuzz_core PUBLIC ${LPRNET_CORE}/include)
+target_compile_options(lprnet_fuzz_core PRIVATE -g -O1 -fsanitize=fuzzer-no-link,address,undefined
+                                                -fno-sanitize-recover=undefined)
+target_link_libraries(lprnet_fuzz_core PUBLIC Eigen3::Eigen PROJ::proj)
+foreach(target las_fuzzer ply_fuzzer xyz_fuzzer transform_fuzzer)
+  add_executable(${target} ${target}.cc)
+  target_compile_options(${target} PRIVATE ${LPRNET_FUZZ_FLAGS})
+  target_link_options(${target} PRIVATE -fsanitize=fuzzer,address,undefined)
+  target_link_libraries(${target} PRIVATE lprnet_fuzz_core)
+endforeach()
