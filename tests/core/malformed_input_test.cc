@@ -3,6 +3,7 @@
 
 #include <cstring>
 
+#include "lprnet/io/atomic_file.h"
 #include "lprnet/io/error.h"
 #include "lprnet/io/formats.h"
 #include "lprnet/io/las.h"
@@ -92,6 +93,43 @@ TEST_F(Malformed, VlrRunsIntoPoints) {
   auto b = ValidLas(dir_);
   Poke<uint32_t>(b, 100, 3);  // claims VLRs where the points are
   EXPECT_MESSAGE(Broken(b), "runs past the start of the point data");
+}
+
+// A scale that turns int32 records into infinities (1e300) once reached PCL's NaN assertion.
+TEST_F(Malformed, ScaleThatOverflowsCoordinates) {
+  auto b = ValidLas(dir_);
+  Poke<double>(b, 131, 1e300);  // x scale
+  EXPECT_MESSAGE(Broken(b), "invalid scale/offset");
+  b = ValidLas(dir_);
+  Poke<double>(b, 139, 1e298);   // y scale: int32 x scale alone is finite (2e307) ...
+  Poke<double>(b, 163, 1.79e308);  // ... and so is the offset, but not their sum
+  EXPECT_MESSAGE(Broken(b), "invalid scale/offset");
+}
+
+// Found by the fuzzers: a header naming a column twice gave an attribute two values a point; a
+// NaN class in a PLY was cast to an integer (undefined).
+TEST_F(Malformed, FuzzerFindsInTextAndPly) {
+  const std::string xyz = dir_.File("twice.xyz");
+  testing::WriteText(xyz, "x y z gpstime time\n1 2 3 4 5\n");
+  EXPECT_MESSAGE(ErrorOf(xyz), "once each");
+  const std::string ply = dir_.File("nan.ply");
+  testing::WriteText(ply, "ply\nformat ascii 1.0\nelement vertex 1\nproperty float x\n"
+                          "property float y\nproperty float z\nproperty float class\n"
+                          "end_header\n1 2 3 nan\n");
+  const cloud::PointCloud c = ReadCloud(ply);
+  ASSERT_EQ(c.classification.size(), 1u);
+  EXPECT_EQ(c.classification[0], 0);
+}
+
+// Small files written whole or not at all: a write that cannot happen leaves nothing.
+TEST_F(Malformed, AtomicWriteToAMissingFolderLeavesNothing) {
+  EXPECT_THROW(WriteFileAtomically(dir_.File("missing/report.json"), "{}"), IoError);
+  EXPECT_TRUE(std::filesystem::is_empty(dir_.path()));
+  WriteFileAtomically(dir_.File("report.json"), "{}");
+  EXPECT_EQ(testing::ReadBytes(dir_.File("report.json")).size(), 2u);
+  EXPECT_EQ(std::distance(std::filesystem::directory_iterator(dir_.path()),
+                          std::filesystem::directory_iterator()),
+            1);
 }
 
 TEST_F(Malformed, UnsupportedVersionAndFormat) {

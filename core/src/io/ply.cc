@@ -232,7 +232,8 @@ cloud::PointCloud ReadPly(const std::string& path) {
         break;
       }
       case Target::kClass:
-        c.classification[i] = static_cast<uint8_t>(std::clamp(v, 0.0, 255.0));
+        // NaN has no class (casting it is undefined: found by ply_fuzzer).
+        c.classification[i] = std::isnan(v) ? 0 : static_cast<uint8_t>(std::clamp(v, 0.0, 255.0));
         break;
       case Target::kGps:
         c.gps_time[i] = v;

@@ -30,6 +30,15 @@ Column ColumnFromName(std::string name) {
   return kSkip;
 }
 
+// A header names x, y and z, and no column twice (a repeated one gave an attribute two values
+// a point: found by xyz_fuzzer).
+bool ValidColumns(const std::vector<Column>& columns) {
+  int seen[kGps + 1] = {};
+  for (Column col : columns)
+    if (col != kSkip && ++seen[col] > 1) return false;
+  return seen[kX] && seen[kY] && seen[kZ];
+}
+
 std::vector<Column> DefaultColumns(std::size_t n) {
   switch (n) {
     case 3:
@@ -72,7 +81,7 @@ cloud::PointCloud ReadXyz(const std::string& path) {
         std::string_view tok;
         std::vector<Column> named;
         while (scan.NextToken(&tok)) named.push_back(ColumnFromName(std::string(tok)));
-        if (named.size() >= 3 && named[0] == kX) columns = named;
+        if (named.size() >= 3 && named[0] == kX && ValidColumns(named)) columns = named;
       }
       continue;
     }
@@ -90,9 +99,10 @@ cloud::PointCloud ReadXyz(const std::string& path) {
     if (!numeric) {
       if (c.empty() && columns.empty()) {  // a header naming the columns
         for (auto tk : tokens) columns.push_back(ColumnFromName(std::string(tk)));
-        int found = 0;
-        for (Column col : columns) found += (col == kX || col == kY || col == kZ);
-        if (found != 3) throw fail(line_no, "header does not name x, y and z columns");
+        if (!ValidColumns(columns)) {
+          throw fail(line_no, "header does not name x, y and z columns once each (nor any "
+                              "other column more than once)");
+        }
         continue;
       }
       throw fail(line_no, "not a number in '" + std::string(t.substr(0, 80)) + "'");
@@ -131,7 +141,8 @@ cloud::PointCloud ReadXyz(const std::string& path) {
           rgb[columns[k] - kRed] = detail::ClampU16(v);
           break;
         case kClass:
-          c.classification.push_back(static_cast<uint8_t>(std::clamp(v, 0.0, 255.0)));
+          c.classification.push_back(
+              std::isnan(v) ? 0 : static_cast<uint8_t>(std::clamp(v, 0.0, 255.0)));
           break;
         case kGps:
           c.gps_time.push_back(v);
