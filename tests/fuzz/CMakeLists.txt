@@ -21,7 +21,21 @@ target_include_directories(lprnet_fuzz_core PUBLIC ${LPRNET_CORE}/include)
 target_compile_options(lprnet_fuzz_core PRIVATE -g -O1 -fsanitize=fuzzer-no-link,address,undefined
                                                 -fno-sanitize-recover=undefined)
 target_link_libraries(lprnet_fuzz_core PUBLIC Eigen3::Eigen PROJ::proj)
-foreach(target las_fuzzer ply_fuzzer xyz_fuzzer transform_fuzzer)
+# The wire's chunk assembler, with the points.proto code generated here.
+find_package(Protobuf REQUIRED)
+set(LPRNET_FUZZ_PROTO ${CMAKE_CURRENT_BINARY_DIR}/gen)
+file(MAKE_DIRECTORY ${LPRNET_FUZZ_PROTO})
+add_custom_command(
+  OUTPUT ${LPRNET_FUZZ_PROTO}/lprnet/v1/points.pb.cc ${LPRNET_FUZZ_PROTO}/lprnet/v1/points.pb.h
+  COMMAND protobuf::protoc -I${CMAKE_SOURCE_DIR}/proto --cpp_out=${LPRNET_FUZZ_PROTO}
+          ${CMAKE_SOURCE_DIR}/proto/lprnet/v1/points.proto
+  DEPENDS ${CMAKE_SOURCE_DIR}/proto/lprnet/v1/points.proto VERBATIM)
+target_sources(lprnet_fuzz_core PRIVATE ${LPRNET_FUZZ_PROTO}/lprnet/v1/points.pb.cc
+                                        ${CMAKE_SOURCE_DIR}/proto/wire.cc)
+target_include_directories(lprnet_fuzz_core PUBLIC ${LPRNET_FUZZ_PROTO}
+                                                   ${CMAKE_SOURCE_DIR}/proto/include)
+target_link_libraries(lprnet_fuzz_core PUBLIC protobuf::libprotobuf)
+foreach(target las_fuzzer ply_fuzzer xyz_fuzzer transform_fuzzer chunk_fuzzer)
   add_executable(${target} ${target}.cc)
   target_compile_options(${target} PRIVATE ${LPRNET_FUZZ_FLAGS})
   target_link_options(${target} PRIVATE -fsanitize=fuzzer,address,undefined)
