@@ -180,7 +180,8 @@ std::string CloudAssembler::Add(const v1::PointChunk& c) {
     // Memory follows what arrived, never what a header announced: at most twice the points
     // received (and 1 M points to start), up to the announced count.
     std::size_t size = std::max({first + n, 2 * cloud_.xyz.size(), std::size_t{1} << 20});
-    if (header_.expected_points() > 0) size = std::min<std::size_t>(size, header_.expected_points());
+    if (header_.expected_points() > 0)
+      size = std::min<std::size_t>(size, header_.expected_points());
     size = std::min(size, max_points_);
     Grow(size);
   }

@@ -128,8 +128,8 @@ class IdleWatch {
 template <typename Stream, typename Request>
 grpc::Status ReadChunks(
     Shared& shared, grpc::ServerContext* context, Stream* stream,
-    const std::function<CloudInput*(const v1::PointChunk&, std::string*)>& route,
-    uint64_t* points, IdleWatch& watch) {
+    const std::function<CloudInput*(const v1::PointChunk&, std::string*)>& route, uint64_t* points,
+    IdleWatch& watch) {
   Request request;
   uint64_t next_log = 5'000'000;
   while (stream->Read(&request)) {

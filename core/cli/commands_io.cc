@@ -22,7 +22,6 @@ namespace {
 
 using nlohmann::json;
 
-
 void PrintSummary(const std::string& path, const io::CloudSummary& s) {
   std::printf("%s\n  format   %s\n  points   %llu\n", path.c_str(), io::FormatName(s.format),
               static_cast<unsigned long long>(s.points));

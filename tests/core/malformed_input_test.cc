@@ -101,7 +101,7 @@ TEST_F(Malformed, ScaleThatOverflowsCoordinates) {
   Poke<double>(b, 131, 1e300);  // x scale
   EXPECT_MESSAGE(Broken(b), "invalid scale/offset");
   b = ValidLas(dir_);
-  Poke<double>(b, 139, 1e298);   // y scale: int32 x scale alone is finite (2e307) ...
+  Poke<double>(b, 139, 1e298);     // y scale: int32 x scale alone is finite (2e307) ...
   Poke<double>(b, 163, 1.79e308);  // ... and so is the offset, but not their sum
   EXPECT_MESSAGE(Broken(b), "invalid scale/offset");
 }
@@ -113,9 +113,10 @@ TEST_F(Malformed, FuzzerFindsInTextAndPly) {
   testing::WriteText(xyz, "x y z gpstime time\n1 2 3 4 5\n");
   EXPECT_MESSAGE(ErrorOf(xyz), "once each");
   const std::string ply = dir_.File("nan.ply");
-  testing::WriteText(ply, "ply\nformat ascii 1.0\nelement vertex 1\nproperty float x\n"
-                          "property float y\nproperty float z\nproperty float class\n"
-                          "end_header\n1 2 3 nan\n");
+  testing::WriteText(ply,
+                     "ply\nformat ascii 1.0\nelement vertex 1\nproperty float x\n"
+                     "property float y\nproperty float z\nproperty float class\n"
+                     "end_header\n1 2 3 nan\n");
   const cloud::PointCloud c = ReadCloud(ply);
   ASSERT_EQ(c.classification.size(), 1u);
   EXPECT_EQ(c.classification[0], 0);

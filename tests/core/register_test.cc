@@ -127,7 +127,8 @@ TEST(Pipeline, AbsurdCoordinatesAreRefusedNamingThePoint) {
       Register(source, scene.lidar, s);
       ADD_FAILURE() << x << " was accepted";
     } catch (const std::invalid_argument& e) {
-      EXPECT_NE(std::string(e.what()).find("source cloud's point 7"), std::string::npos) << e.what();
+      EXPECT_NE(std::string(e.what()).find("source cloud's point 7"), std::string::npos)
+          << e.what();
     }
   }
   cloud::PointCloud wide = scene.lidar;

@@ -1,9 +1,12 @@
 // The service in-process on 127.0.0.1 port 0: results equal the core's, every bad input gets
 // its code, auth / TLS, limits, cancellation, the training job lifecycle across a restart and
 // a hot swap under load.
+#include <arpa/inet.h>
 #include <grpcpp/grpcpp.h>
 #include <gtest/gtest.h>
+#include <sys/socket.h>
 #include <sys/stat.h>
+#include <unistd.h>
 
 #include <atomic>
 #include <filesystem>
@@ -21,6 +24,7 @@
 #include "lprnet/v1/service.grpc.pb.h"
 #include "lprnet/wire/wire.h"
 #include "server.h"
+#include "service_common.h"
 #include "test_util.h"
 
 namespace lprnet::server {
@@ -222,7 +226,7 @@ TEST(Service, EveryBadInputGetsInvalidArgumentWithItsReason) {
       h.mutable_header()->mutable_settings()->set_remove_ground(false);
     }
     expect(Concat({{h}, ChunkMessages(far, v1::ROLE_SOURCE), target}),
-           x < 1e5    ? "too large an area for the coarse search"
+           x < 1e5     ? "too large an area for the coarse search"
            : x < 1e300 ? "source cloud's point 3"
                        : "NaN or infinite coordinate");  // float32 offsets on the wire
   }
@@ -668,10 +672,6 @@ TEST(Service, ServingReplicasFollowTheDefaultSetByTheTrainerAndRefuseTraining) {
 }  // namespace
 }  // namespace lprnet::server
 
-#include <arpa/inet.h>
-#include <sys/socket.h>
-#include <unistd.h>
-
 namespace lprnet::server {
 namespace {
 
@@ -756,8 +756,6 @@ TEST(Service, LearnedVariantsUseTheShippedModelsOfTheirName) {
 
 }  // namespace
 }  // namespace lprnet::server
-
-#include "service_common.h"
 
 namespace lprnet::server {
 namespace {

@@ -100,8 +100,9 @@ cloud::PointCloud ReadXyz(const std::string& path) {
       if (c.empty() && columns.empty()) {  // a header naming the columns
         for (auto tk : tokens) columns.push_back(ColumnFromName(std::string(tk)));
         if (!ValidColumns(columns)) {
-          throw fail(line_no, "header does not name x, y and z columns once each (nor any "
-                              "other column more than once)");
+          throw fail(line_no,
+                     "header does not name x, y and z columns once each (nor any "
+                     "other column more than once)");
         }
         continue;
       }

@@ -17,8 +17,7 @@ struct MaxZGrid {
 
 /// An empty frame from (x0, y0) reaching (x1, y1) at `cell`; throws std::invalid_argument when
 /// a bound or the cell is not finite or positive, or the grid would exceed max_cells.
-MaxZGrid GridFrame(double x0, double y0, double x1, double y1, double cell,
-                   double max_cells = 4e8);
+MaxZGrid GridFrame(double x0, double y0, double x1, double y1, double cell, double max_cells = 4e8);
 
 /// Fills the frame's cells with the highest z of the points over them (others are skipped).
 void RasterizeMaxZ(const std::vector<Eigen::Vector3d>& points, MaxZGrid* grid);

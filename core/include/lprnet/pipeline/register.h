@@ -141,9 +141,9 @@ struct RegisterResult {
   double inliers = 0;
   bool reprojected = false;
   Method method = Method::kLprnet;
-  bool coarse_applied = false;  ///< A coarse candidate (not the delivered pose) won.
-  double coarse_score = 0;      ///< Correlation of the best peak (0..1).
-  double coarse_share = 0;      ///< Share of the source within verify.within_m of the winner.
+  bool coarse_applied = false;    ///< A coarse candidate (not the delivered pose) won.
+  double coarse_score = 0;        ///< Correlation of the best peak (0..1).
+  double coarse_share = 0;        ///< Share of the source within verify.within_m of the winner.
   bool coarse_converged = false;  ///< The winner's quick ICP settled (not on its cap).
   /// The learned consensus was used (a majority of tiles agreed and it lowered the NN-RMSE of
   /// the solved points); otherwise refinement starts from the coarse stage's pose.
