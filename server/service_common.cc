@@ -132,7 +132,8 @@ Slot::~Slot() {
 grpc::Status Slot::Refusal() const {
   return {grpc::StatusCode::RESOURCE_EXHAUSTED,
           std::to_string(shared_.options.max_concurrent) +
-              " registrations are already running (--max-concurrent); retry later"};
+              " calls (registrations, evaluations, training uploads) are already running "
+              "(--max-concurrent); retry later"};
 }
 
 int OpenBeneath(const std::string& root, const std::string& relative) {

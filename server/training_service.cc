@@ -55,6 +55,12 @@ grpc::Status Upload(Shared& shared, grpc::ServerContext* context,
              std::to_string(inputs.size());
       return nullptr;
     }
+    // One job's clouds together, as one registration's cloud: its upload's memory and disk.
+    if (*points + c.xyz().size() / 12 > shared.options.max_points) {
+      *why = "the training clouds together exceed the server's limit of " +
+             std::to_string(shared.options.max_points) + " points";
+      return nullptr;
+    }
     return &inputs[c.cloud()];
   };
   grpc::Status s = ReadChunks<grpc::ServerReader<v1::TrainRequest>, v1::TrainRequest>(
@@ -82,6 +88,9 @@ grpc::Status TrainingService::Train(grpc::ServerContext* context,
     return log.Done({grpc::StatusCode::FAILED_PRECONDITION,
                      "this server does not train (no --model-root, or --no-training)"});
   }
+  // An upload holds memory and a thread like a registration does: it takes a slot.
+  Slot slot(shared_);
+  if (!slot.ok()) return log.Done(slot.Refusal());
   IdleWatch watch(context, shared_.options.idle_timeout_s);
   v1::TrainRequest first;
   if (!reader->Read(&first)) {

@@ -835,3 +835,39 @@ TEST(Service, UploadMemoryFollowsWhatArrivedNotWhatWasAnnounced) {
 
 }  // namespace
 }  // namespace lprnet::server
+
+namespace lprnet::server {
+namespace {
+
+// A job's clouds are bounded together (8 announced clouds once held 3.7 GB), and its upload
+// takes a concurrency slot like a registration.
+TEST(Service, TrainingUploadsAreBoundedAndTakeASlot) {
+  TempDir dir;
+  ServerOptions o = Options(dir);
+  o.max_points = 60000;
+  Server server(o);
+  client::Client c(Address(server));
+  const cloud::PointCloud& lidar = SmallScene().lidar;  // 38 955 points
+  ASSERT_LT(lidar.size(), o.max_points);
+  try {
+    c.Train({lidar, lidar}, SmallJob("twice", 3));
+    ADD_FAILURE() << "two clouds above the limit together were accepted";
+  } catch (const client::RpcError& e) {
+    EXPECT_EQ(e.code, grpc::StatusCode::INVALID_ARGUMENT) << e.what();
+    EXPECT_NE(std::string(e.what()).find("together exceed"), std::string::npos) << e.what();
+  }
+  o.max_concurrent = 0;  // no slot at all
+  TempDir other;
+  o.model_root = (other.path() / "models").string();
+  Server full(o);
+  client::Client f(Address(full));
+  try {
+    f.Train({lidar}, SmallJob("slot", 3));
+    ADD_FAILURE() << "a training upload ran without a slot";
+  } catch (const client::RpcError& e) {
+    EXPECT_EQ(e.code, grpc::StatusCode::RESOURCE_EXHAUSTED) << e.what();
+  }
+}
+
+}  // namespace
+}  // namespace lprnet::server
