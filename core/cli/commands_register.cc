@@ -91,10 +91,10 @@ void AddRegisterCommand(CLI::App& app) {
     s->refine_with_ground = !*no_ground_refine;
     // Only a learned chain loads weights (and the model runtime); fmr / pointnetlk run with
     // their shipped shared-MLP models unless --model names one.
-    const bool learned = pipeline::IsLearnedVariant(s->method) ||
+    const bool use_learned = pipeline::IsLearnedVariant(s->method) ||
                          (s->learned && s->method == pipeline::Method::kLprnet);
     const std::shared_ptr<const solve::LearnedSolver> solver =
-        learned ? LoadLearnedSolver(ModelDirFor(s->method, *model_dir)) : nullptr;
+        use_learned ? LoadLearnedSolver(ModelDirFor(s->method, *model_dir)) : nullptr;
     io::LasMetadata target_meta;
     const cloud::PointCloud src = io::ReadCloud(*source);
     const cloud::PointCloud dst = io::ReadCloud(*target, {}, &target_meta);

@@ -824,7 +824,9 @@ TEST(Service, UploadMemoryFollowsWhatArrivedNotWhatWasAnnounced) {
   wire::CloudAssembler assembler(h, 60'000'000);
   bool first = true;
   wire::EncodeCloud(c, v1::ROLE_SOURCE, 0, [&](v1::PointChunk& chunk) {
-    if (first) EXPECT_EQ(assembler.Add(chunk), "");
+    if (first) {
+      EXPECT_EQ(assembler.Add(chunk), "");
+    }
     first = false;
     return true;
   });
