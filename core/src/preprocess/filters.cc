@@ -10,6 +10,7 @@
 #include <unordered_set>
 
 #include "../common/centred_kdtree.h"
+#include "lprnet/cloud/raster.h"
 #include "lprnet/cloud/transform.h"
 
 namespace lprnet::preprocess {
@@ -18,7 +19,7 @@ namespace {
 int64_t CellKey(double x, double y, double x0, double y0, double cell) {
   const auto i = static_cast<int64_t>(std::floor((x - x0) / cell));
   const auto j = static_cast<int64_t>(std::floor((y - y0) / cell));
-  return (i << 32) ^ (j & 0xffffffff);
+  return cloud::PackCell(i, j);
 }
 
 }  // namespace
@@ -112,10 +113,10 @@ void CropToOverlap(cloud::PointCloud& a, cloud::PointCloud& b, const OverlapSett
   std::unordered_set<int64_t> common;
   for (int64_t k : ca) {
     if (!cb.count(k)) continue;
-    const int64_t i = k >> 32, j = static_cast<int32_t>(k & 0xffffffff);
+    const int64_t i = cloud::CellI(k), j = cloud::CellJ(k);
     for (int di = -s.dilate_cells; di <= s.dilate_cells; ++di) {
       for (int dj = -s.dilate_cells; dj <= s.dilate_cells; ++dj) {
-        common.insert(((i + di) << 32) ^ ((j + dj) & 0xffffffff));
+        common.insert(cloud::PackCell(i + di, j + dj));
       }
     }
   }

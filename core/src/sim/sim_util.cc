@@ -4,12 +4,14 @@
 #include <cmath>
 #include <unordered_map>
 
+#include "lprnet/cloud/raster.h"
+
 namespace lprnet::sim::detail {
 namespace {
 
 int64_t Key(double x, double y, double x0, double y0, double cell) {
-  return (static_cast<int64_t>(std::floor((x - x0) / cell)) << 32) ^
-         (static_cast<int64_t>(std::floor((y - y0) / cell)) & 0xffffffff);
+  return cloud::PackCell(static_cast<int64_t>(std::floor((x - x0) / cell)),
+                         static_cast<int64_t>(std::floor((y - y0) / cell)));
 }
 
 }  // namespace
@@ -106,12 +108,12 @@ cloud::PointCloud PhotogrammetryLike(const cloud::PointCloud& lidar, const Heter
         0.5 + 0.5 * std::sin(kx * (q.x() - x0) + px) * std::sin(ky * (q.y() - y0) + py);
     if (unit(rng) > p.min_keep + (1.0 - p.min_keep) * field) continue;
     const int64_t k = Key(q.x(), q.y(), x0, y0, cell);
-    const int64_t ci = k >> 32, cj = static_cast<int32_t>(k & 0xffffffff);
+    const int64_t ci = cloud::CellI(k), cj = cloud::CellJ(k);
     double sum = 0;
     int count = 0;
     for (int di = -1; di <= 1; ++di) {
       for (int dj = -1; dj <= 1; ++dj) {
-        auto it = sums.find(((ci + di) << 32) ^ ((cj + dj) & 0xffffffff));
+        auto it = sums.find(cloud::PackCell(ci + di, cj + dj));
         if (it == sums.end()) continue;
         sum += it->second.first;
         count += it->second.second;
