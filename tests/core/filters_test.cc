@@ -20,8 +20,9 @@ TEST(Filters, VoxelAndOutliers) {
       grid.xyz.emplace_back(600000 + i * 0.1 + 0.05, 5000000 + j * 0.1 + 0.05, 10.0);
     }
   }
-  EXPECT_EQ(VoxelDownsample(grid, 0.5).size(), 4u);  // 1 m square, 0.5 m voxels
-  grid.xyz.emplace_back(600000.5, 5000000.5, 60.0);  // a bird
+  EXPECT_EQ(VoxelDownsample(grid, 0.5).size(), 4u);                   // 1 m square, 0.5 m voxels
+  EXPECT_THROW(VoxelDownsample(grid, 1e-18), std::invalid_argument);  // indices would overflow
+  grid.xyz.emplace_back(600000.5, 5000000.5, 60.0);                   // a bird
   const std::vector<bool> keep = StatisticalInlierMask(grid, 8, 2.0);
   EXPECT_FALSE(keep.back());
   EXPECT_EQ(std::count(keep.begin(), keep.end(), true), 100);

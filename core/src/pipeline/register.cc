@@ -156,8 +156,8 @@ class Chain {
     cloud::TransformInPlace(source_, coarse_);
   }
 
-  // The start is verified after refinement, not by the correlation alone (docs/BENCHMARKS.md:
-  // unverified peaks lost 5 points strict on heterogeneous pairs).
+  // The start is verified after refinement, not by the correlation alone: a wrong peak can
+  // correlate best (docs/BENCHMARKS.md, the retired unverified variant).
   void Verify(const cloud::PointCloud& sd, const cloud::PointCloud& td,
               const solve::CoarseResult& c) {
     std::vector<Eigen::Matrix4d> starts = {Eigen::Matrix4d::Identity()};

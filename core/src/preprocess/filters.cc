@@ -41,6 +41,9 @@ cloud::PointCloud VoxelDownsample(const cloud::PointCloud& c, double leaf) {
   std::array<int64_t, 3> lo{INT64_MAX, INT64_MAX, INT64_MAX}, hi{INT64_MIN, INT64_MIN, INT64_MIN};
   for (std::size_t i = 0; i < c.size(); ++i) {
     p[i] = (c.xyz[i] - origin).cast<float>();
+    // A cell index must fit its integer (a tiny leaf over a wide cloud would not).
+    if (!(p[i].cwiseAbs().maxCoeff() * inverse < 1e15f))
+      throw std::invalid_argument("voxel leaf too small for the cloud's extent");
     for (int k = 0; k < 3; ++k) {
       cell[i][k] = static_cast<int64_t>(std::floor(p[i][k] * inverse));
       lo[k] = std::min(lo[k], cell[i][k]);

@@ -19,8 +19,9 @@ namespace lprnet::solve {
 namespace {
 
 constexpr double kPi = 3.14159265358979323846;
-// The largest raster / FFT the search builds (4096 x 4096 cells: a 2 km block at 2 m cells);
-// beyond it the clouds are refused, never wrapped or overflowed.
+// The largest raster / FFT the search builds (4096 x 4096 cells: the target's raster plus the
+// source's rotation diagonal, so a square block up to ~3.4 km at 2 m cells); beyond it the
+// clouds are refused, never wrapped or overflowed.
 constexpr double kMaxCells = 16777216.0;
 
 // Dominant surface normal: PCA normals of 3 m voxels, oriented upwards, then the mean of those
