@@ -87,10 +87,10 @@ grpc::Status WithCancellation(grpc::ServerContext* context, std::atomic<bool>& c
 template <typename Stream, typename Request>
 grpc::Status DoRegister(Shared& shared, grpc::ServerContext* context, Stream* stream, RpcLog& log,
                         v1::RegisterResponse* response, Pair* pair,
-                        pipeline::RegisterSettings* settings) {
+                        pipeline::RegisterSettings* settings, Slot* slot) {
   if (grpc::Status s = shared.auth.Check(*context, "register"); !s.ok()) return s;
   if (grpc::Status s = CheckReady(shared); !s.ok()) return s;
-  IdleWatch watch(context, shared.options.idle_timeout_s);
+  IdleWatch watch(context, shared.options.idle_timeout_s, slot);
   Request first;
   if (!stream->Read(&first)) {
     return watch.fired() ? grpc::Status(grpc::StatusCode::DEADLINE_EXCEEDED,
@@ -171,7 +171,7 @@ grpc::Status RegistrationService::Register(grpc::ServerContext* context,
   Pair pair;
   pipeline::RegisterSettings settings;
   return log.Done(DoRegister<grpc::ServerReader<v1::RegisterRequest>, v1::RegisterRequest>(
-      shared_, context, reader, log, response, &pair, &settings));
+      shared_, context, reader, log, response, &pair, &settings, &slot));
 }
 
 grpc::Status RegistrationService::RegisterFused(
@@ -185,7 +185,7 @@ grpc::Status RegistrationService::RegisterFused(
   pipeline::RegisterSettings settings;
   v1::RegisterReply reply;
   grpc::Status s = DoRegister<Stream, v1::RegisterRequest>(
-      shared_, context, stream, log, reply.mutable_result(), &pair, &settings);
+      shared_, context, stream, log, reply.mutable_result(), &pair, &settings, &slot);
   if (!s.ok()) return log.Done(s);
   Eigen::Matrix4d transform;
   for (int i = 0; i < 16; ++i) transform(i / 4, i % 4) = reply.result().transform(i);
@@ -218,7 +218,7 @@ grpc::Status RegistrationService::Evaluate(grpc::ServerContext* context,
   Slot slot(shared_);
   if (!slot.ok()) return log.Done(slot.Refusal());
   response->set_request_id(log.id());
-  IdleWatch watch(context, shared_.options.idle_timeout_s);
+  IdleWatch watch(context, shared_.options.idle_timeout_s, &slot);
   v1::EvaluateRequest first;
   if (!reader->Read(&first)) {
     return log.Done(watch.fired() ? grpc::Status(grpc::StatusCode::DEADLINE_EXCEEDED,

@@ -28,7 +28,8 @@ RpcLog::RpcLog(Shared& shared, const char* rpc, const grpc::ServerContext& conte
   id_ = buf;
 }
 
-IdleWatch::IdleWatch(grpc::ServerContext* context, double timeout_s) : context_(context) {
+IdleWatch::IdleWatch(grpc::ServerContext* context, double timeout_s, Slot* slot)
+    : context_(context), slot_(slot) {
   if (!(timeout_s > 0)) return;
   const auto timeout = std::chrono::duration<double>(timeout_s);
   thread_ = std::thread([this, timeout] {
@@ -39,6 +40,7 @@ IdleWatch::IdleWatch(grpc::ServerContext* context, double timeout_s) : context_(
         continue;
       }
       fired_ = true;
+      if (slot_ != nullptr) slot_->Release();
       context_->TryCancel();
       return;
     }
@@ -121,12 +123,15 @@ Slot::Slot(Shared& shared) : shared_(shared) {
   if (!ok_) {
     shared.in_flight.fetch_sub(1);
   } else {
+    held_ = true;
     shared.metrics.InFlight(now);
   }
 }
 
-Slot::~Slot() {
-  if (ok_) shared_.metrics.InFlight(shared_.in_flight.fetch_sub(1) - 1);
+Slot::~Slot() { Release(); }
+
+void Slot::Release() {
+  if (held_.exchange(false)) shared_.metrics.InFlight(shared_.in_flight.fetch_sub(1) - 1);
 }
 
 grpc::Status Slot::Refusal() const {

@@ -68,10 +68,14 @@ class Slot {
   ~Slot();
   bool ok() const { return ok_; }
   grpc::Status Refusal() const;
+  /// Gives the slot back early (once; thread-safe): a call cancelled by the server frees its
+  /// slot before the client hears of it, so the client's next call finds it free.
+  void Release();
 
  private:
   Shared& shared_;
   bool ok_ = false;
+  std::atomic<bool> held_{false};
 };
 
 /// One cloud of a request, either streamed or read from a file under the data root.
@@ -100,10 +104,11 @@ class CloudInput {
 };
 
 /// Cancels the call when its client sends nothing for timeout_s (0: never) until Stop(): an
-/// idle upload must not hold a slot and a thread for as long as it likes.
+/// idle upload must not hold a slot and a thread for as long as it likes. The slot, if given,
+/// is released before the cancellation is sent.
 class IdleWatch {
  public:
-  IdleWatch(grpc::ServerContext* context, double timeout_s);
+  IdleWatch(grpc::ServerContext* context, double timeout_s, Slot* slot = nullptr);
   ~IdleWatch() { Stop(); }
   IdleWatch(const IdleWatch&) = delete;
   IdleWatch& operator=(const IdleWatch&) = delete;
@@ -116,6 +121,7 @@ class IdleWatch {
 
  private:
   grpc::ServerContext* context_;
+  Slot* slot_;
   std::mutex mutex_;
   std::condition_variable wake_;
   bool touched_ = false, stop_ = false;

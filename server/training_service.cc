@@ -91,7 +91,7 @@ grpc::Status TrainingService::Train(grpc::ServerContext* context,
   // An upload holds memory and a thread like a registration does: it takes a slot.
   Slot slot(shared_);
   if (!slot.ok()) return log.Done(slot.Refusal());
-  IdleWatch watch(context, shared_.options.idle_timeout_s);
+  IdleWatch watch(context, shared_.options.idle_timeout_s, &slot);
   v1::TrainRequest first;
   if (!reader->Read(&first)) {
     return log.Done(watch.fired() ? grpc::Status(grpc::StatusCode::DEADLINE_EXCEEDED,
