@@ -200,6 +200,57 @@ TEST_F(Malformed, TruncatedPlyAndPcd) {
   EXPECT_MESSAGE(ErrorOf(pcd), "not a readable PCD file");
 }
 
+// Found by pcd_fuzzer: PCL allocates what a header declares before it reads a byte.
+TEST_F(Malformed, PcdDeclaredSizesMustFitTheFile) {
+  const std::string head =
+      "VERSION 0.7\nFIELDS x y z\nSIZE 8 8 8\nTYPE F F F\nCOUNT 1 1 1\nWIDTH 3\nHEIGHT 1\n"
+      "POINTS 3\nDATA binary_compressed\n";
+  std::string compressed = head;
+  const uint32_t sizes[2] = {8, 0x45560a74};  // 8 bytes unpacking to 1.16 GB
+  compressed.append(reinterpret_cast<const char*>(sizes), 8).append(8, '\x07');
+  const std::string pcd = dir_.File("c.pcd");
+  testing::WriteText(pcd, compressed);
+  EXPECT_MESSAGE(ErrorOf(pcd), "compressed block's sizes disagree");
+  testing::WriteText(pcd,
+                     "VERSION 0.7\nFIELDS x y z\nSIZE 8 8 8\nTYPE F F F\nWIDTH 1000000000\n"
+                     "HEIGHT 1\nPOINTS 1000000000\nDATA ascii\n1 2 3\n");
+  EXPECT_MESSAGE(ErrorOf(pcd), "fewer values than POINTS declares");
+  testing::WriteText(pcd,
+                     "FIELDS x y z\nFIELDS x\nSIZE 8 8 8\nTYPE F F F\nWIDTH 1\nPOINTS 1\n"
+                     "DATA ascii\n1 2 3\n");
+  EXPECT_MESSAGE(ErrorOf(pcd), "a second FIELDS line");
+}
+
+// A little-endian TIFF of one float32 strip that declares w x h cells (GDAL reads missing
+// strips of a sparse file as zeros, so a few bytes can declare billions of points).
+std::string SparseTiff(uint32_t w, uint32_t h) {
+  std::string b("II*\0\x08\0\0\0", 8);
+  auto put16 = [&](uint16_t v) { b.append(reinterpret_cast<const char*>(&v), 2); };
+  auto put32 = [&](uint32_t v) { b.append(reinterpret_cast<const char*>(&v), 4); };
+  const uint16_t tags[][2] = {{256, 4}, {257, 4}, {258, 3}, {259, 3}, {262, 3},
+                              {273, 4}, {277, 3}, {278, 4}, {279, 4}, {339, 3}};
+  const uint32_t values[] = {w, h, 32, 1, 1, 0, 1, h, 0, 3};
+  put16(10);
+  for (int i = 0; i < 10; ++i) {
+    put16(tags[i][0]);
+    put16(tags[i][1]);
+    put32(1);
+    put32(values[i]);
+  }
+  put32(0);
+  return b;
+}
+
+TEST_F(Malformed, RastersLargerThanTheReaderTakesAreRefused) {
+  const std::string tif = dir_.File("big.tif");
+  testing::WriteText(tif, SparseTiff(4, 3));
+  EXPECT_MESSAGE(ErrorOf(tif), "no geotransform");  // the writer above makes a readable TIFF
+  testing::WriteText(tif, SparseTiff(70000, 1));
+  EXPECT_MESSAGE(ErrorOf(tif), "larger than lprnet reads");
+  testing::WriteText(tif, SparseTiff(20000, 20000));
+  EXPECT_MESSAGE(ErrorOf(tif), "20000 x 20000 cells is larger than lprnet reads");
+}
+
 TEST_F(Malformed, FailedWriteLeavesNothingBehind) {
   cloud::PointCloud c;
   c.xyz = {{0, 0, 0}, {1e12, 0, 0}};  // does not fit 32-bit integers at millimetres

@@ -35,9 +35,23 @@ target_sources(lprnet_fuzz_core PRIVATE ${LPRNET_FUZZ_PROTO}/lprnet/v1/points.pb
 target_include_directories(lprnet_fuzz_core PUBLIC ${LPRNET_FUZZ_PROTO}
                                                    ${CMAKE_SOURCE_DIR}/proto/include)
 target_link_libraries(lprnet_fuzz_core PUBLIC protobuf::libprotobuf)
-foreach(target las_fuzzer ply_fuzzer xyz_fuzzer transform_fuzzer chunk_fuzzer)
+# The module readers: our code instrumented, PCL's and GDAL's parsers as Debian built them (a
+# crash inside them still stops the fuzzer). Eigen must not hand-align under ASan (PCL's
+# buffers are allocated outside it).
+find_package(PCL 1.13 REQUIRED COMPONENTS common io)
+find_package(GDAL CONFIG REQUIRED)
+add_library(lprnet_fuzz_modules STATIC ${LPRNET_CORE}/src/io/pcd.cc ${LPRNET_CORE}/src/io/raster.cc)
+target_compile_options(lprnet_fuzz_modules PRIVATE -g -O1 -fsanitize=fuzzer-no-link,address,undefined
+                                                   -fno-sanitize-recover=undefined)
+target_compile_definitions(lprnet_fuzz_modules PRIVATE ${PCL_DEFINITIONS} EIGEN_MALLOC_ALREADY_ALIGNED=1)
+target_include_directories(lprnet_fuzz_modules PRIVATE ${PCL_INCLUDE_DIRS})
+target_link_libraries(lprnet_fuzz_modules PUBLIC lprnet_fuzz_core ${PCL_LIBRARIES} GDAL::GDAL)
+foreach(target las_fuzzer ply_fuzzer xyz_fuzzer transform_fuzzer chunk_fuzzer pcd_fuzzer
+               geotiff_fuzzer)
   add_executable(${target} ${target}.cc)
   target_compile_options(${target} PRIVATE ${LPRNET_FUZZ_FLAGS})
   target_link_options(${target} PRIVATE -fsanitize=fuzzer,address,undefined)
   target_link_libraries(${target} PRIVATE lprnet_fuzz_core)
 endforeach()
+target_link_libraries(pcd_fuzzer PRIVATE lprnet_fuzz_modules)
+target_link_libraries(geotiff_fuzzer PRIVATE lprnet_fuzz_modules)

@@ -8,6 +8,7 @@
 #include <cstring>
 #include <filesystem>
 #include <fstream>
+#include <set>
 #include <sstream>
 
 #include "../modules/pcl_impl.h"
@@ -80,35 +81,39 @@ std::size_t FieldSize(uint8_t type) {
   }
 }
 
-// PCL's reader crashes on some malformed headers, so the header is checked here first: every
-// required line present, consistent field lists, and enough bytes for binary data.
+// PCL's reader crashes on some malformed headers and allocates whatever a header declares, so
+// the header is checked here first: every required line present once, consistent field lists,
+// and a body that can hold what the header declares (fuzzing found a 300-byte file that made
+// PCL allocate 2.3 GB from a compressed block's declared size).
 void ValidatePcdHeader(const std::string& path) {
   std::ifstream in(path, std::ios::binary);
   auto fail = [&](const std::string& why) {
     throw IoError("'" + path + "': not a readable PCD file (" + why + ")");
   };
   std::string line;
-  std::size_t fields = 0, sizes = 0, types = 0, counts = 0, record = 0;
+  std::size_t fields = 0, sizes = 0, types = 0, counts = 0, record = 0, values_per_point = 0;
   std::vector<std::size_t> size_list, count_list;
   long long width = -1, height = 1, points = -1;
   std::string data;
-  std::size_t header_bytes = 0;
+  std::set<std::string> seen;
+  uint64_t header_bytes = 0;
   for (int lines = 0; std::getline(in, line) && lines < 64; ++lines) {
     header_bytes += line.size() + 1;
     std::istringstream ls(line);
     std::string key;
     ls >> key;
     if (key.empty() || key[0] == '#') continue;
+    if (!seen.insert(key).second) fail("a second " + key.substr(0, 20) + " line");
     std::vector<std::string> values;
     for (std::string v; ls >> v;) values.push_back(v);
     auto number = [&](const std::string& v) {
       try {
         std::size_t used = 0;
         const long long n = std::stoll(v, &used);
-        if (used != v.size() || n < 0) fail("bad number '" + v + "' in " + key);
+        if (used != v.size() || n < 0 || n > (1LL << 40)) fail("bad number '" + v + "' in " + key);
         return n;
       } catch (const std::logic_error&) {
-        fail("bad number '" + v + "' in " + key);
+        fail("bad number '" + v.substr(0, 20) + "' in " + key);
       }
       return 0LL;
     };
@@ -142,15 +147,30 @@ void ValidatePcdHeader(const std::string& path) {
   if (width < 0 || points < 0 || width * height != points)
     fail("WIDTH x HEIGHT differs from POINTS");
   if (data != "ascii" && data != "binary" && data != "binary_compressed")
-    fail("unknown DATA '" + data + "'");
+    fail("unknown DATA '" + data.substr(0, 20) + "'");
   for (std::size_t i = 0; i < fields; ++i) {
-    const std::size_t sz = size_list[i];
+    const std::size_t sz = size_list[i], count = counts ? count_list[i] : 1;
     if (sz != 1 && sz != 2 && sz != 4 && sz != 8) fail("field size " + std::to_string(sz));
-    record += sz * (counts ? count_list[i] : 1);
+    if (count < 1 || count > 4096) fail("field count " + std::to_string(count));
+    record += sz * count;
+    values_per_point += count;
   }
-  if (data == "binary") {
-    const uint64_t need = header_bytes + static_cast<uint64_t>(points) * record;
-    if (std::filesystem::file_size(path) < need) fail("binary data is truncated");
+  const uint64_t file_size = std::filesystem::file_size(path);
+  const uint64_t body = file_size > header_bytes ? file_size - header_bytes : 0;
+  const uint64_t declared = static_cast<uint64_t>(points) * record;
+  if (data == "binary" && body < declared) fail("binary data is truncated");
+  // Text needs at least a digit and a separator per value.
+  if (data == "ascii" && body < static_cast<uint64_t>(points) * values_per_point * 2)
+    fail("fewer values than POINTS declares");
+  if (data == "binary_compressed") {
+    uint32_t sizes_of_block[2] = {0, 0};  // compressed, uncompressed
+    in.read(reinterpret_cast<char*>(sizes_of_block), sizeof sizes_of_block);
+    if (!in) fail("no compressed block");
+    // LZF expands at most ~100x (a 3-byte back reference copies at most 264 bytes).
+    if (sizes_of_block[1] != declared || sizes_of_block[0] > body - 8 ||
+        declared > 100ULL * sizes_of_block[0] + 64) {
+      fail("the compressed block's sizes disagree with the header or the file");
+    }
   }
 }
 

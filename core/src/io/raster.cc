@@ -24,6 +24,14 @@ cloud::PointCloud ReadGeoTiffFile(const std::string& path) {
     throw IoError("'" + path + "': not a readable GeoTIFF" + (why.empty() ? "" : " (" + why + ")"));
   }
   if (ds->GetRasterCount() < 1) throw IoError("'" + path + "': raster has no bands");
+  const int w = ds->GetRasterXSize(), h = ds->GetRasterYSize();
+  // A sparse TIFF declares any size in a few bytes; the points would follow the declared size.
+  if (w > kMaxGeoTiffSide || h > kMaxGeoTiffSide ||
+      static_cast<int64_t>(w) * h > kMaxGeoTiffCells) {
+    throw IoError("'" + path + "': raster of " + std::to_string(w) + " x " + std::to_string(h) +
+                  " cells is larger than lprnet reads (at most " + std::to_string(kMaxGeoTiffSide) +
+                  " a side and " + std::to_string(kMaxGeoTiffCells) + " cells)");
+  }
   double gt[6];
   if (ds->GetGeoTransform(gt) != CE_None) {
     throw IoError("'" + path + "': raster has no geotransform, cell positions are unknown");
@@ -31,7 +39,6 @@ cloud::PointCloud ReadGeoTiffFile(const std::string& path) {
   GDALRasterBand* band = ds->GetRasterBand(1);
   int has_nodata = 0;
   const double nodata = band->GetNoDataValue(&has_nodata);
-  const int w = ds->GetRasterXSize(), h = ds->GetRasterYSize();
   cloud::PointCloud c;
   std::vector<double> row(static_cast<std::size_t>(w));
   for (int r = 0; r < h; ++r) {

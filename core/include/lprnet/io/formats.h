@@ -4,6 +4,7 @@
 
 #include <array>
 #include <cstddef>
+#include <cstdint>
 #include <optional>
 #include <string>
 #include <vector>
@@ -67,6 +68,9 @@ cloud::PointCloud ReadXyz(const std::string& path);
 void WriteXyz(const std::string& path, const cloud::PointCloud& cloud);
 
 /// Valid cell centres of band 1 of a raster (GDAL); nodata and non-finite cells are skipped.
+/// Rasters above kMaxGeoTiffSide a side or kMaxGeoTiffCells cells are refused.
 cloud::PointCloud ReadGeoTiff(const std::string& path);
+inline constexpr int kMaxGeoTiffSide = 65536;
+inline constexpr int64_t kMaxGeoTiffCells = 100'000'000;  // 10 000 x 10 000, 2.4 GB of points
 
 }  // namespace lprnet::io
