@@ -1,6 +1,7 @@
 // Each kind of broken input is refused with its own clear message, without crashing.
 #include <gtest/gtest.h>
 
+#include <cmath>
 #include <cstring>
 
 #include "lprnet/io/atomic_file.h"
@@ -219,6 +220,25 @@ TEST_F(Malformed, PcdDeclaredSizesMustFitTheFile) {
                      "FIELDS x y z\nFIELDS x\nSIZE 8 8 8\nTYPE F F F\nWIDTH 1\nPOINTS 1\n"
                      "DATA ascii\n1 2 3\n");
   EXPECT_MESSAGE(ErrorOf(pcd), "a second FIELDS line");
+}
+
+// Found by pcd_fuzzer: a NaN intensity was cast to an integer (undefined), and an rgb field
+// narrower than its 4 packed bytes was read past the record.
+TEST_F(Malformed, PcdAttributesOfAnyBitsAreSafe) {
+  const std::string pcd = dir_.File("a.pcd");
+  const float values[4] = {1, 2, 3, std::nanf("")};
+  std::string nan_intensity =
+      "FIELDS x y z intensity\nSIZE 4 4 4 4\nTYPE F F F F\nWIDTH 1\nPOINTS 1\nDATA binary\n";
+  nan_intensity.append(reinterpret_cast<const char*>(values), sizeof values);
+  testing::WriteText(pcd, nan_intensity);
+  const cloud::PointCloud c = ReadCloud(pcd);
+  ASSERT_EQ(c.size(), 1u);
+  EXPECT_EQ(c.intensity.at(0), 0);
+  std::string short_rgb =
+      "FIELDS x y z rgb\nSIZE 4 4 4 1\nTYPE F F F U\nWIDTH 1\nPOINTS 1\nDATA binary\n";
+  short_rgb.append(reinterpret_cast<const char*>(values), 13);
+  testing::WriteText(pcd, short_rgb);
+  EXPECT_MESSAGE(ErrorOf(pcd), "field 'rgb' lies outside the point record");
 }
 
 // A little-endian TIFF of one float32 strip that declares w x h cells (GDAL reads missing

@@ -1,5 +1,5 @@
 // Training on real tiles: losses fall, the pose objective makes the feature pose-sensitive,
-// checkpoints resume exactly, cancellation stops between steps.
+// checkpoints resume exactly, cancellation stops between micro-batches.
 #include <gtest/gtest.h>
 
 #include <algorithm>
@@ -113,6 +113,55 @@ TEST(Train, ResumeEqualsUninterrupted) {
   mismatched.resume = true;
   mismatched.seed = 10;
   EXPECT_THROW(Train(mismatched), std::invalid_argument);
+}
+
+// A step over micro-batches is the step over the whole batch (gradients accumulate), and a
+// cancellation inside a step stops it there: at batch 64 one step was ~11 s of no answer.
+TEST(Train, MicroBatchesMakeTheSameStepAndCancellationStopsInsideIt) {
+  testing::TempDir dir;
+  auto settings = [&](const std::string& out, int micro, const char* objective) {
+    TrainSettings s;
+    s.data = {testing::DataFile("lidar/warsaw_small.las")};
+    s.objective = objective;
+    s.steps = 2;
+    s.batch = 4;
+    s.micro_batch = micro;
+    s.seed = 9;
+    s.out = dir.File(out);
+    return s;
+  };
+  // The MAE loss compares directly; the pose loss goes through a float32 finite-difference
+  // Jacobian and a linear solve, which turn the kernels' batch-size-dependent rounding into
+  // ~2e-4 of the loss, so it is checked in the cancellation part below.
+  const TrainResult whole = Train(settings("whole", 4, "mae"));
+  const TrainResult split = Train(settings("split", 1, "mae"));
+  EXPECT_NEAR(split.loss_first, whole.loss_first, 1e-5 * whole.loss_first);
+  cloud::PointCloud tile = io::ReadCloud(testing::DataFile("lidar/warsaw_small.las"));
+  const ProbeResult pw = Probe(Model::Load(whole.out), tile);
+  const ProbeResult ps = Probe(Model::Load(split.out), tile);
+  ASSERT_EQ(pw.mismatch.size(), ps.mismatch.size());
+  for (std::size_t i = 0; i < pw.mismatch.size(); ++i)
+    EXPECT_NEAR(ps.mismatch[i], pw.mismatch[i], 1e-3 * pw.mismatch[i] + 1e-6) << i;
+
+  std::atomic<bool> stop{false};
+  const TrainResult uninterrupted = Train(settings("plain", 1, "mae+pose"));
+  TrainSettings cut = settings("cut", 1, "mae+pose");
+  cut.cancel = &stop;
+  int passes = 0;
+  cut.micro_progress = [&](int done, int batch) {
+    EXPECT_EQ(batch, 4);
+    ++passes;
+    if (done == 1) stop = true;
+  };
+  const TrainResult r = Train(cut);
+  EXPECT_TRUE(r.cancelled);
+  EXPECT_EQ(r.steps, 0);
+  EXPECT_EQ(passes, 1);  // stopped after the first of four micro-batches
+  EXPECT_FALSE(std::filesystem::exists(dir.File("cut")));
+  // The unfinished step left no trace: resuming gives the uninterrupted run bit for bit.
+  TrainSettings rest = settings("cut", 1, "mae+pose");
+  rest.resume = true;
+  EXPECT_EQ(Train(rest).loss_last, uninterrupted.loss_last);
 }
 
 TEST(Train, BadSettingsAreRefused) {

@@ -8,6 +8,7 @@
 #include <cstring>
 #include <filesystem>
 #include <fstream>
+#include <limits>
 #include <set>
 #include <sstream>
 
@@ -64,6 +65,13 @@ double ReadField(const uint8_t* p, uint8_t type) {
     default:
       return std::nan("");
   }
+}
+
+// An attribute in the target type's range; NaN (a float field of any bits) becomes 0.
+template <typename T>
+T Clamped(double v) {
+  if (!(v > 0)) return 0;
+  return static_cast<T>(std::min(v, static_cast<double>(std::numeric_limits<T>::max())));
 }
 
 std::size_t FieldSize(uint8_t type) {
@@ -190,15 +198,17 @@ cloud::PointCloud ReadPcdFile(const std::string& path) {
   if (!fx || !fy || !fz) throw IoError("'" + path + "': PCD has no x, y, z fields");
   const std::size_t n = static_cast<std::size_t>(pc.width) * pc.height;
   if (pc.data.size() < n * pc.point_step) throw IoError("'" + path + "': PCD data is truncated");
-  for (const auto* f : {fx, fy, fz}) {
-    if (f->offset + FieldSize(f->datatype) > pc.point_step) {
-      throw IoError("'" + path + "': field '" + f->name + "' lies outside the point record");
-    }
-  }
   const pcl::PCLPointField* fi = Field(pc, "intensity");
   const pcl::PCLPointField* frgb = Field(pc, "rgb");
   if (!frgb) frgb = Field(pc, "rgba");
   const pcl::PCLPointField* flabel = Field(pc, "label");
+  for (const auto* f : {fx, fy, fz, fi, frgb, flabel}) {
+    // rgb is read as its 4 packed bytes whatever type the header gives it.
+    const std::size_t size = f == frgb ? 4 : f ? FieldSize(f->datatype) : 0;
+    if (f && static_cast<uint64_t>(f->offset) + size > pc.point_step) {
+      throw IoError("'" + path + "': field '" + f->name + "' lies outside the point record");
+    }
+  }
   cloud::PointCloud c;
   c.xyz.reserve(n);
   if (fi) c.intensity.reserve(n);
@@ -212,9 +222,7 @@ cloud::PointCloud ReadPcdFile(const std::string& path) {
     // Unorganised PCD marks missing points with NaN; they are not points.
     if (!q.allFinite()) continue;
     c.xyz.push_back(q);
-    if (fi)
-      c.intensity.push_back(
-          static_cast<uint16_t>(std::clamp(ReadField(p + fi->offset, fi->datatype), 0.0, 65535.0)));
+    if (fi) c.intensity.push_back(Clamped<uint16_t>(ReadField(p + fi->offset, fi->datatype)));
     if (frgb) {
       uint32_t packed;
       std::memcpy(&packed, p + frgb->offset, 4);
@@ -223,8 +231,7 @@ cloud::PointCloud ReadPcdFile(const std::string& path) {
                        static_cast<uint16_t>((packed & 0xFF) * 257)});
     }
     if (flabel)
-      c.classification.push_back(static_cast<uint8_t>(
-          std::clamp(ReadField(p + flabel->offset, flabel->datatype), 0.0, 255.0)));
+      c.classification.push_back(Clamped<uint8_t>(ReadField(p + flabel->offset, flabel->datatype)));
   }
   return c;
 }

@@ -264,16 +264,21 @@ TrainResult Train(const TrainSettings& s) {
   result.blocks = static_cast<long>(data.blocks.size());
   result.out = s.out;
   const bool use_mae = s.objective != "pose", use_pose = s.objective != "mae";
+  auto save_checkpoint = [&](long at) {
+    checkpoint.Save(net, opt,
+                    {{"step", at},
+                     {"total", total},
+                     {"seed", s.seed},
+                     {"objective", s.objective},
+                     {"first", first},
+                     {"last", last}});
+  };
+  auto cancelled = [&] { return s.cancel && s.cancel->load(); };
+  const int micro = std::clamp(s.micro_batch, 1, s.batch);
   for (long step = start; step < total; ++step) {
-    if (s.cancel && s.cancel->load()) {
+    if (cancelled()) {
       result.cancelled = true;
-      checkpoint.Save(net, opt,
-                      {{"step", step},
-                       {"total", total},
-                       {"seed", s.seed},
-                       {"objective", s.objective},
-                       {"first", first},
-                       {"last", last}});
+      save_checkpoint(step);
       result.steps = step;
       return result;
     }
@@ -281,54 +286,72 @@ TrainResult Train(const TrainSettings& s) {
         s.learning_rate * 0.5 * (1 + std::cos(M_PI * static_cast<double>(step) / total));
     for (auto& group : opt.param_groups())
       static_cast<torch::optim::AdamWOptions&>(group.options()).lr(lr);
-    std::vector<patch::PatchSet> views_a, views_b;
-    std::vector<Eigen::Matrix4f> truths;
-    std::vector<std::vector<bool>> masks;
-    for (int item = 0; item < s.batch; ++item) {
-      std::mt19937_64 rng(Mix(s.seed, static_cast<uint64_t>(step), static_cast<uint64_t>(item)));
-      const patch::Points block = SampleBlock(data, config, rng);
+    // Gradients accumulate over micro-batches: both losses are means of per-item terms (the
+    // network has LayerNorm only, no batch statistics), so the step equals one pass over the
+    // whole batch, memory follows the micro-batch, and cancellation is seen between them
+    // instead of after a whole step (~11 s at batch 64 with the paper preset).
+    opt.zero_grad();
+    double value = 0;
+    for (int from = 0; from < s.batch; from += micro) {
+      if (from > 0 && cancelled()) {
+        opt.zero_grad();  // the unfinished step leaves no trace: the checkpoint is at its start
+        result.cancelled = true;
+        save_checkpoint(step);
+        result.steps = step;
+        return result;
+      }
+      const int n = std::min(micro, s.batch - from);
+      std::vector<patch::PatchSet> views_a, views_b;
+      std::vector<Eigen::Matrix4f> truths;
+      std::vector<std::vector<bool>> masks;
+      for (int item = from; item < from + n; ++item) {
+        std::mt19937_64 rng(Mix(s.seed, static_cast<uint64_t>(step), static_cast<uint64_t>(item)));
+        const patch::Points block = SampleBlock(data, config, rng);
+        if (use_mae) {
+          views_a.push_back(patch::Group(block, grouping));
+          masks.push_back(patch::HybridMask(views_a.back(), mask_settings, rng()));
+        }
+        if (use_pose) {
+          const ViewSettings vs;
+          const patch::PatchSet a =
+              patch::Group(MakeView(block, config.scale_m, vs, rng()), grouping);
+          const patch::PatchSet b =
+              patch::Group(MakeView(block, config.scale_m, vs, rng()), grouping);
+          const Eigen::Matrix4f g =
+              RandomPose(rng, s.max_rotation_deg, s.max_translation_m / config.scale_m);
+          const Eigen::Matrix4f gi = g.inverse();
+          views_b.push_back(patch::Move(b, gi.topLeftCorner<3, 3>(), gi.topRightCorner<3, 1>()));
+          views_b.push_back(a);  // stored pairwise: source, target
+          truths.push_back(g);
+        }
+      }
+      torch::Tensor loss = torch::zeros({});
       if (use_mae) {
-        views_a.push_back(patch::Group(block, grouping));
-        masks.push_back(patch::HybridMask(views_a.back(), mask_settings, rng()));
+        torch::Tensor mask = torch::zeros({n, config.groups}, torch::kBool);
+        for (int i = 0; i < n; ++i) {
+          for (int g = 0; g < config.groups; ++g)
+            mask[i][g] = static_cast<bool>(masks[i][static_cast<std::size_t>(g)]);
+        }
+        loss =
+            loss + (use_pose ? s.mae_weight : 1.0) * net->MaeLoss(detail::ToBatch(views_a), mask);
       }
       if (use_pose) {
-        const ViewSettings vs;
-        const patch::PatchSet a =
-            patch::Group(MakeView(block, config.scale_m, vs, rng()), grouping);
-        const patch::PatchSet b =
-            patch::Group(MakeView(block, config.scale_m, vs, rng()), grouping);
-        const Eigen::Matrix4f g =
-            RandomPose(rng, s.max_rotation_deg, s.max_translation_m / config.scale_m);
-        const Eigen::Matrix4f gi = g.inverse();
-        views_b.push_back(patch::Move(b, gi.topLeftCorner<3, 3>(), gi.topRightCorner<3, 1>()));
-        views_b.push_back(a);  // stored pairwise: source, target
-        truths.push_back(g);
+        std::vector<patch::PatchSet> sources, targets;
+        for (std::size_t i = 0; i < views_b.size(); i += 2) {
+          sources.push_back(views_b[i]);
+          targets.push_back(views_b[i + 1]);
+        }
+        loss = loss + (use_mae ? s.pose_weight : 1.0) * PoseLoss(net, detail::ToBatch(targets),
+                                                                 detail::ToBatch(sources),
+                                                                 MatrixTensor(truths), s);
       }
+      loss = loss * (static_cast<double>(n) / s.batch);
+      loss.backward();
+      value += loss.item<double>();
+      if (s.micro_progress) s.micro_progress(from + n, s.batch);
     }
-    torch::Tensor loss = torch::zeros({});
-    if (use_mae) {
-      torch::Tensor mask = torch::zeros({s.batch, config.groups}, torch::kBool);
-      for (int i = 0; i < s.batch; ++i) {
-        for (int g = 0; g < config.groups; ++g)
-          mask[i][g] = static_cast<bool>(masks[i][static_cast<std::size_t>(g)]);
-      }
-      loss = loss + (use_pose ? s.mae_weight : 1.0) * net->MaeLoss(detail::ToBatch(views_a), mask);
-    }
-    if (use_pose) {
-      std::vector<patch::PatchSet> sources, targets;
-      for (std::size_t i = 0; i < views_b.size(); i += 2) {
-        sources.push_back(views_b[i]);
-        targets.push_back(views_b[i + 1]);
-      }
-      loss = loss + (use_mae ? s.pose_weight : 1.0) * PoseLoss(net, detail::ToBatch(targets),
-                                                               detail::ToBatch(sources),
-                                                               MatrixTensor(truths), s);
-    }
-    opt.zero_grad();
-    loss.backward();
     torch::nn::utils::clip_grad_norm_(net->parameters(), 1.0);
     opt.step();
-    const double value = loss.item<double>();
     if (!std::isfinite(value))
       throw std::runtime_error("training diverged (loss is not finite) at step " +
                                std::to_string(step));
@@ -342,15 +365,7 @@ TrainResult Train(const TrainSettings& s) {
       s.progress({static_cast<int>(step / per_epoch) + 1, epochs, step + 1, total, value, lr,
                   per_step * static_cast<double>(total - step - 1)});
     }
-    if ((step + 1) % per_epoch == 0 && step + 1 < total) {
-      checkpoint.Save(net, opt,
-                      {{"step", step + 1},
-                       {"total", total},
-                       {"seed", s.seed},
-                       {"objective", s.objective},
-                       {"first", first},
-                       {"last", last}});
-    }
+    if ((step + 1) % per_epoch == 0 && step + 1 < total) save_checkpoint(step + 1);
   }
   auto mean = [](const std::vector<double>& v) {
     double sum = 0;

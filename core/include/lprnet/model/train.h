@@ -32,6 +32,9 @@ struct TrainSettings {
   int epochs = 300;
   long steps = 0;  ///< > 0: total steps instead of epochs x blocks / batch.
   int batch = 4;
+  /// Items per forward/backward pass; gradients accumulate over the batch (the same step), and
+  /// cancellation is checked between micro-batches.
+  int micro_batch = 4;
   double learning_rate = 1e-3;  ///< AdamW, cosine decay to zero.
   double weight_decay = 0.05;
   uint64_t seed = 1;
@@ -47,7 +50,9 @@ struct TrainSettings {
   double mae_weight = 1.0;           ///< For mae+pose.
   double pose_weight = 1.0;
   std::function<void(const TrainProgress&)> progress;
-  const std::atomic<bool>* cancel = nullptr;  ///< Checked between steps.
+  /// Called after each micro-batch with the items of the step done so far and the batch.
+  std::function<void(int done, int batch)> micro_progress;
+  const std::atomic<bool>* cancel = nullptr;  ///< Checked between micro-batches.
 };
 
 /// Outcome of a run.
