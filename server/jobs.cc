@@ -98,6 +98,7 @@ JobManager::JobManager(ModelRegistry& registry, Metrics& metrics, std::size_t ma
       throw std::runtime_error("another server already trains on the model root " +
                                registry.root() + " (its job store is locked)");
     }
+    registry_.RemoveLeftovers();  // only the lock holder writes models, so only it cleans
     Recover();
   }
   worker_ = std::thread([this] { Work(); });
@@ -143,6 +144,14 @@ void JobManager::Recover() {
       if (!spec_ok || !fs::is_directory(d.path() / "data")) {
         e->job.set_state(v1::JOB_FAILED);
         e->job.set_message("lost its settings or data before a server restart");
+      } else if (e->job.state() == v1::JOB_RUNNING && !e->job.version().empty() &&
+                 !fs::exists(d.path() / "model") &&
+                 fs::exists(fs::path(registry_.root()) / e->header.name() / e->job.version() /
+                            "weights.pt")) {
+        // Killed between publishing its version and recording that: it is done.
+        e->job.set_state(v1::JOB_SUCCEEDED);
+        e->job.set_message("published as version " + e->job.version() +
+                           " just before a server restart");
       } else if (e->job.state() == v1::JOB_RUNNING && e->job.attempts() >= 2) {
         // Its server died (or was killed for hanging) during two runs: it is not retried.
         e->job.set_state(v1::JOB_FAILED);
@@ -343,7 +352,17 @@ void JobManager::Run(const std::string& id) {
     if (!h.base_model().empty()) s.init = registry_.Resolve(h.base_model())->dir;
     spdlog::info("job={} state=running name={} files={} steps={}", id, h.name(), s.data.size(),
                  s.steps);
-    const model::TrainResult r = model::Train(s);
+    // A run that finished training but died before publishing left a whole model: publish it
+    // rather than train again.
+    const bool trained_before =
+        fs::exists(fs::path(s.out) / "weights.pt") && fs::exists(fs::path(s.out) / "config.json");
+    model::TrainResult r;
+    if (trained_before) {
+      r.steps = e->job.steps();
+      spdlog::info("job={} trained before a restart; publishing it", id);
+    } else {
+      r = model::Train(s);
+    }
     if (r.cancelled) {
       std::lock_guard<std::mutex> lock(mutex_);
       if (!e->user_cancelled) {
@@ -359,15 +378,24 @@ void JobManager::Run(const std::string& id) {
       message = "cancelled at step " + std::to_string(e->job.step());
       fs::remove_all(s.out + ".checkpoint");
     } else {
-      // The finished model becomes a version by one rename inside the repository.
+      // The finished model becomes a version by one rename inside the repository. The version
+      // is on disk first, so a crash between the rename and the final state is recognised on
+      // restart (Recover) instead of training and publishing the job twice.
       const fs::path base = fs::path(registry_.root()) / h.name();
       fs::create_directories(base);
       version = registry_.NextVersion(h.name());
+      {
+        std::lock_guard<std::mutex> lock(mutex_);
+        e->job.set_version(version);
+        Touch(*e);
+      }
       fs::rename(s.out, base / version);
       state = v1::JOB_SUCCEEDED;
       message = (e->recovered.empty() ? "" : e->recovered + "; ") + "trained " +
-                std::to_string(r.steps) + " steps; loss " + std::to_string(r.loss_first) + " -> " +
-                std::to_string(r.loss_last);
+                std::to_string(r.steps) + " steps" +
+                (trained_before ? " before a server restart"
+                                : "; loss " + std::to_string(r.loss_first) + " -> " +
+                                      std::to_string(r.loss_last));
       if (h.make_default()) {
         registry_.SetDefault(h.name(), version);
         message += "; now the default model";

@@ -21,6 +21,9 @@ std::string WithPort(const std::string& listen, int port) {
 
 }  // namespace
 
+// Seconds past --drain-seconds after which a SIGTERM ends the process whatever still runs.
+constexpr double kStopBoundS = 10;
+
 int main(int argc, char** argv) {
   CLI::App app{"lprnet-server: point-cloud registration over gRPC"};
   lprnet::server::ServerOptions o;
@@ -86,6 +89,15 @@ int main(int argc, char** argv) {
     int sig = 0;
     sigwait(&signals, &sig);
     spdlog::info("signal {}: draining (up to {} s)", sig, drain_s);
+    // Calls still running after the drain are cancelled and every stage checks for that, and
+    // a training job stops within a micro-batch; should anything still hold on, the process
+    // ends anyway: an orchestrator's SIGKILL would come next, and the job store survives it.
+    std::thread([drain_s] {
+      std::this_thread::sleep_for(std::chrono::duration<double>(drain_s + kStopBoundS));
+      spdlog::error("still not stopped {} s after the drain; exiting", kStopBoundS);
+      spdlog::shutdown();
+      std::_Exit(3);
+    }).detach();
     server->Shutdown(drain_s);
   });
   server->Wait();

@@ -7,6 +7,8 @@
 #include <filesystem>
 #include <fstream>
 
+#include <spdlog/spdlog.h>
+
 namespace lprnet::server {
 namespace fs = std::filesystem;
 
@@ -34,14 +36,45 @@ ModelRegistry::ModelRegistry(std::string root, std::string embedded_dir, std::si
       embedded_dir_(std::move(embedded_dir)),
       max_resident_(std::max<std::size_t>(1, max_resident)) {}
 
+namespace {
+
+// A folder or file of an unfinished write ("<name>.tmp-<pid>", "<name>.old-<pid>").
+bool IsLeftover(const std::string& name) {
+  return name.find(".tmp-") != std::string::npos || name.find(".old-") != std::string::npos;
+}
+
+}  // namespace
+
+void ModelRegistry::RemoveLeftovers() const {
+  if (root_.empty() || !fs::is_directory(root_)) return;
+  std::error_code ec;
+  for (const auto& n : fs::directory_iterator(root_)) {
+    const std::string top = n.path().filename().string();
+    if (IsLeftover(top)) fs::remove_all(n.path(), ec);  // a DEFAULT being written
+    if (!n.is_directory() || top.front() == '.') continue;
+    for (const auto& v : fs::directory_iterator(n.path())) {
+      const std::string name = v.path().filename().string();
+      const auto at = name.find(".old-");
+      if (at != std::string::npos && !fs::exists(n.path() / name.substr(0, at))) {
+        // Killed between the two renames of Model::Save: the previous version goes back.
+        fs::rename(v.path(), n.path() / name.substr(0, at), ec);
+        spdlog::warn("restored model {}/{} from an interrupted save", top, name.substr(0, at));
+      } else if (IsLeftover(name)) {
+        fs::remove_all(v.path(), ec);
+        spdlog::warn("removed {}/{}, left by an interrupted save", top, name);
+      }
+    }
+  }
+}
+
 std::vector<ModelEntry> ModelRegistry::List() const {
   std::vector<ModelEntry> out;
   if (!root_.empty() && fs::is_directory(root_)) {
     for (const auto& n : fs::directory_iterator(root_)) {
       if (!n.is_directory() || n.path().filename().string().front() == '.') continue;
       for (const auto& v : fs::directory_iterator(n.path())) {
-        if (v.is_directory() && fs::exists(v.path() / "config.json") &&
-            fs::exists(v.path() / "weights.pt")) {
+        if (v.is_directory() && !IsLeftover(v.path().filename().string()) &&
+            fs::exists(v.path() / "config.json") && fs::exists(v.path() / "weights.pt")) {
           out.push_back({n.path().filename().string(), v.path().filename().string(),
                          v.path().string(), false});
         }

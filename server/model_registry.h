@@ -51,6 +51,9 @@ class ModelRegistry {
   std::shared_ptr<const LoadedModel> Default() const;
   /// Every version on disk (and the embedded one), sorted by name then version.
   std::vector<ModelEntry> List() const;
+  /// Removes the temp and swap folders an interrupted Model::Save or DEFAULT write left (a
+  /// version renamed aside is put back); run by the one server that trains on the root.
+  void RemoveLeftovers() const;
   /// Whether name/version is resident now.
   bool Resident(const std::string& name, const std::string& version) const;
   /// The next free numeric version of a model name ("1" for a new name).

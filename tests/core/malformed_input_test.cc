@@ -220,6 +220,13 @@ TEST_F(Malformed, PcdDeclaredSizesMustFitTheFile) {
                      "FIELDS x y z\nFIELDS x\nSIZE 8 8 8\nTYPE F F F\nWIDTH 1\nPOINTS 1\n"
                      "DATA ascii\n1 2 3\n");
   EXPECT_MESSAGE(ErrorOf(pcd), "a second FIELDS line");
+  // PCL parses on past DATA through keyword lines: binary bytes "COLUMNS..." redefined its
+  // fields mid-read (use-after-free).
+  std::string columns =
+      "FIELDS x y z\nSIZE 8 8 8\nTYPE F F F\nWIDTH 1\nPOINTS 1\nDATA binary\n\nCOLUMNS a\n";
+  columns.append(24, '\x01');
+  testing::WriteText(pcd, columns);
+  EXPECT_MESSAGE(ErrorOf(pcd), "data that PCL would read as a header line");
 }
 
 // Found by pcd_fuzzer: a NaN intensity was cast to an integer (undefined), and an rgb field

@@ -1,9 +1,17 @@
 // The network: its SE(3) exponential, gradients, save / load, ablation variants.
 #include <gtest/gtest.h>
 
+#include <signal.h>
+#include <sys/resource.h>
+#include <sys/wait.h>
+#include <unistd.h>
+
 #include <Eigen/Geometry>
+#include <algorithm>
+#include <filesystem>
 #include <random>
 
+#include "lprnet/io/atomic_file.h"
 #include "lprnet/model/model.h"
 #include "model_impl.h"
 #include "network.h"
@@ -119,6 +127,50 @@ TEST(Network, SaveLoadIsBitExact) {
   EXPECT_THROW(Model::Load(dir.File("nothing")), std::runtime_error);
   testing::WriteText(dir.File("repo/unit/1/weights.pt"), "not weights");
   EXPECT_THROW(Model::Load(dir.File("repo/unit/1")), std::runtime_error);
+}
+
+// A full disk while a model is written (simulated by a file-size limit in a child process:
+// the write fails with EFBIG as it would with ENOSPC) leaves the old version intact and no
+// temp folder behind.
+TEST(Network, AFullDiskWhileSavingLeavesTheOldModelIntact) {
+  testing::TempDir dir;
+  const Model old_model = Model::Create(ModelConfig::Preset("small"), 7);
+  ModelMetadata meta;
+  meta.name = "unit";
+  meta.version = "1";
+  const std::string target = dir.File("repo/unit/1");
+  old_model.Save(target, meta);
+  const std::vector<uint8_t> before = testing::ReadBytes(target + "/weights.pt");
+  const pid_t child = fork();
+  if (child == 0) {
+    signal(SIGXFSZ, SIG_IGN);
+    const rlimit limit{256 * 1024, 256 * 1024};  // far below the weights' size
+    setrlimit(RLIMIT_FSIZE, &limit);
+    int code = 0;
+    try {
+      Model::Create(ModelConfig::Preset("small"), 8).Save(target, meta);  // replaces version 1
+    } catch (const std::exception&) {
+      code |= 1;
+    }
+    try {
+      io::WriteFileAtomically(dir.File("repo/DEFAULT"), std::string(512 * 1024, 'x'));
+    } catch (const std::exception&) {
+      code |= 2;
+    }
+    _exit(code);
+  }
+  int status = 0;
+  ASSERT_EQ(waitpid(child, &status, 0), child);
+  ASSERT_TRUE(WIFEXITED(status));
+  EXPECT_EQ(WEXITSTATUS(status), 3) << "1: the model write failed, 2: the DEFAULT write failed";
+  EXPECT_EQ(testing::ReadBytes(target + "/weights.pt"), before);
+  std::vector<std::string> left;
+  for (const auto& e : std::filesystem::recursive_directory_iterator(dir.File("repo")))
+    left.push_back(std::filesystem::relative(e.path(), dir.File("repo")).string());
+  std::sort(left.begin(), left.end());
+  EXPECT_EQ(left, (std::vector<std::string>{"unit", "unit/1", "unit/1/config.json",
+                                            "unit/1/metadata.json", "unit/1/weights.pt"}));
+  EXPECT_NO_THROW(Model::Load(target));
 }
 
 }  // namespace

@@ -4,9 +4,13 @@
 #include <sys/wait.h>
 #include <unistd.h>
 
+#include <algorithm>
+#include <atomic>
 #include <chrono>
 #include <cstdio>
 #include <filesystem>
+#include <fstream>
+#include <functional>
 #include <nlohmann/json.hpp>
 #include <regex>
 #include <set>
@@ -14,65 +18,38 @@
 #include <thread>
 
 #include "lprnet/client/client.h"
+#include "lprnet/sim/scene.h"
+#include "server/server_process.h"
 
 namespace {
 
-struct ServerProcess {
-  pid_t pid = -1;
-  std::string address;
+using lprnet::testing::ServerProcess;
+namespace fs = std::filesystem;
 
-  // Starts the server on an ephemeral port and waits for its "listening on" line.
-  static ServerProcess Start() {
-    int out[2];
-    EXPECT_EQ(pipe(out), 0);
-    ServerProcess s;
-    s.pid = fork();
-    if (s.pid == 0) {
-      dup2(out[1], STDOUT_FILENO);
-      dup2(out[1], STDERR_FILENO);
-      close(out[0]);
-      execl(LPRNET_SERVER, LPRNET_SERVER, "--listen", "127.0.0.1:0", static_cast<char*>(nullptr));
-      _exit(127);
-    }
-    close(out[1]);
-    FILE* f = fdopen(out[0], "r");
-    char line[512];
-    const std::regex re("listening on (127\\.0\\.0\\.1:[0-9]+)");
-    while (std::fgets(line, sizeof(line), f)) {
-      std::cmatch m;
-      if (std::regex_search(line, m, re)) {
-        s.address = m[1];
-        break;
-      }
-    }
-    // Keep draining the server's output in the background so it never blocks on a full pipe.
-    std::thread([f] {
-      char sink[512];
-      while (std::fgets(sink, sizeof(sink), f)) {
-      }
-      std::fclose(f);
-    }).detach();
-    return s;
-  }
+ServerProcess Start(const std::vector<std::string>& args = {}) {
+  return ServerProcess::Start(LPRNET_SERVER, args);
+}
+
+// A fresh folder under /tmp, removed at the end.
+struct Folder {
+  fs::path path = fs::temp_directory_path() /
+                  ("lprnet-proc-" + std::to_string(getpid()) + "-" + std::to_string(++count));
+  Folder() { fs::create_directories(path); }
+  ~Folder() { fs::remove_all(path); }
+  static inline int count = 0;
 };
 
 TEST(ServerProcess, HealthThenGracefulShutdown) {
-  ServerProcess s = ServerProcess::Start();
+  ServerProcess s = Start();
   ASSERT_FALSE(s.address.empty()) << "server never announced its address";
   lprnet::client::Client client(s.address);
   const auto health = client.Health();
   EXPECT_TRUE(health.serving) << health.detail;
 
   ASSERT_EQ(kill(s.pid, SIGTERM), 0);
-  int status = 0;
-  const auto deadline = std::chrono::steady_clock::now() + std::chrono::seconds(15);
-  pid_t done = 0;
-  while ((done = waitpid(s.pid, &status, WNOHANG)) == 0 &&
-         std::chrono::steady_clock::now() < deadline) {
-    std::this_thread::sleep_for(std::chrono::milliseconds(20));
-  }
-  ASSERT_EQ(done, s.pid) << "server did not stop after SIGTERM";
-  EXPECT_TRUE(WIFEXITED(status) && WEXITSTATUS(status) == 0);
+  const std::optional<int> status = s.WaitExit(std::chrono::seconds(15));
+  ASSERT_TRUE(status) << "server did not stop after SIGTERM";
+  EXPECT_TRUE(WIFEXITED(*status) && WEXITSTATUS(*status) == 0);
   EXPECT_FALSE(client.Health("", std::chrono::milliseconds(500)).serving);
 }
 
@@ -92,14 +69,14 @@ TEST(ServerProcess, ClientRegisterJsonIsTheCliRegisterJson) {
   const std::string dir =
       std::filesystem::temp_directory_path() / ("lprnet-cli-json-" + std::to_string(getpid()));
   Output(std::string(LPRNET_CLI) + " scene --seed 4 --size 60 " + dir + " 2>/dev/null");
-  ServerProcess s = ServerProcess::Start();
+  ServerProcess s = Start();
   ASSERT_FALSE(s.address.empty());
   const std::string pair = " --source " + dir + "/photo.las --target " + dir + "/lidar.las --json";
   const auto remote = nlohmann::json::parse(
       Output(std::string(LPRNET_CLIENT) + " --server " + s.address + " register" + pair));
   const auto local = nlohmann::json::parse(Output(std::string(LPRNET_CLI) + " register" + pair));
   kill(s.pid, SIGTERM);
-  waitpid(s.pid, nullptr, 0);
+  s.WaitExit(std::chrono::seconds(20));
   std::filesystem::remove_all(dir);
   std::set<std::string> remote_keys, local_keys;
   for (const auto& [k, v] : remote.items()) remote_keys.insert(k);
@@ -125,6 +102,165 @@ TEST(ServerProcess, UnreachableServerIsNotHealthy) {
   const auto health = client.Health("", std::chrono::milliseconds(500));
   EXPECT_FALSE(health.serving);
   EXPECT_FALSE(health.detail.empty());
+}
+
+// The small training job of the in-process tests (1 ms-scale steps, checkpoints every ~12).
+lprnet::v1::TrainHeader Job(const std::string& name, long steps) {
+  lprnet::v1::TrainHeader h;
+  h.set_name(name);
+  h.set_preset("small");
+  h.set_objective("mae");
+  h.set_steps(steps);
+  h.set_batch(2);
+  h.set_seed(4);
+  return h;
+}
+
+const lprnet::sim::Scene& Scene() {
+  static const lprnet::sim::Scene scene = [] {
+    lprnet::sim::SceneSettings s;
+    s.seed = 3;
+    s.size_m = 60;
+    return lprnet::sim::MakeScene(s);
+  }();
+  return scene;
+}
+
+lprnet::v1::Job AwaitJob(lprnet::client::Client& c, const std::string& id,
+                         const std::function<bool(const lprnet::v1::Job&)>& done) {
+  for (int i = 0; i < 1200; ++i) {
+    const lprnet::v1::Job j = c.GetJob(id);
+    if (done(j)) return j;
+    std::this_thread::sleep_for(std::chrono::milliseconds(50));
+  }
+  ADD_FAILURE() << "job " << id << " never reached the awaited state";
+  return c.GetJob(id);
+}
+
+std::vector<std::string> Entries(const fs::path& dir) {
+  std::vector<std::string> out;
+  for (const auto& e : fs::directory_iterator(dir)) out.push_back(e.path().filename().string());
+  std::sort(out.begin(), out.end());
+  return out;
+}
+
+// A crash (SIGKILL: the OOM killer, a lost node) in the middle of a job: the restarted server
+// resumes it from its checkpoint, writes its one version, and clears what a save cut short left.
+TEST(ServerProcess, SigkillMidTrainingResumesWithoutADuplicateVersion) {
+  Folder root;
+  const std::vector<std::string> args = {"--model-root", root.path.string()};
+  std::string id;
+  {
+    ServerProcess s = Start(args);
+    ASSERT_FALSE(s.address.empty());
+    lprnet::client::Client c(s.address);
+    id = c.Train({Scene().lidar, Scene().photo}, Job("survey", 60)).id();
+    AwaitJob(c, id, [](const lprnet::v1::Job& j) { return j.step() >= 12; });
+    s.Kill();
+  }
+  // What a kill during Model::Save leaves: a complete-looking temp folder beside the versions.
+  const fs::path leftover = root.path / "survey" / "1.tmp-99999";
+  fs::create_directories(leftover);
+  fs::copy(LPRNET_DEFAULT_MODEL, leftover, fs::copy_options::recursive);
+  ServerProcess s = Start(args);
+  ASSERT_FALSE(s.address.empty());
+  lprnet::client::Client c(s.address);
+  const lprnet::v1::Job done = c.WatchJob(id);
+  EXPECT_EQ(done.state(), lprnet::v1::JOB_SUCCEEDED) << done.message();
+  EXPECT_EQ(done.step(), 60);
+  EXPECT_NE(done.message().find("resumed after a server restart"), std::string::npos)
+      << done.message();
+  EXPECT_EQ(done.version(), "1");
+  EXPECT_EQ(Entries(root.path / "survey"), std::vector<std::string>{"1"});
+  int versions = 0;
+  for (const auto& m : c.ListModels()) versions += m.name() == "survey";
+  EXPECT_EQ(versions, 1);
+}
+
+// SIGKILL while SetDefaultModel calls race: DEFAULT always names one whole version, and the
+// restarted server serves exactly that one.
+TEST(ServerProcess, SigkillDuringSetDefaultLeavesOneValidDefault) {
+  Folder root;
+  for (const char* v : {"1", "2"}) {
+    fs::create_directories(root.path / "m" / v);
+    fs::copy(LPRNET_DEFAULT_MODEL, root.path / "m" / v, fs::copy_options::recursive);
+  }
+  const std::vector<std::string> args = {"--model-root", root.path.string()};
+  for (int round = 0; round < 3; ++round) {
+    {
+      ServerProcess s = Start(args);
+      ASSERT_FALSE(s.address.empty());
+      std::atomic<bool> stop{false};
+      std::atomic<int> calls{0};
+      std::thread setter([&] {
+        lprnet::client::Client c(s.address);
+        for (int i = 0; !stop; ++i) {
+          try {
+            c.SetDefaultModel("m", i % 2 ? "2" : "1");
+            ++calls;
+          } catch (const lprnet::client::RpcError&) {
+            return;  // the server is gone
+          }
+        }
+      });
+      while (calls < 5 + 7 * round) std::this_thread::sleep_for(std::chrono::milliseconds(1));
+      s.Kill();
+      stop = true;
+      setter.join();
+    }
+    std::string spec;
+    std::ifstream(root.path / "DEFAULT") >> spec;
+    EXPECT_TRUE(spec == "m/1" || spec == "m/2") << "DEFAULT holds '" << spec << "'";
+    ServerProcess s = Start(args);
+    ASSERT_FALSE(s.address.empty());
+    lprnet::client::Client c(s.address);
+    std::vector<std::string> defaults;
+    for (const auto& m : c.ListModels())
+      if (m.is_default()) defaults.push_back(m.name() + "/" + m.version());
+    EXPECT_EQ(defaults, std::vector<std::string>{spec});
+    EXPECT_EQ(Entries(root.path), (std::vector<std::string>{".jobs", "DEFAULT", "m"}));
+    kill(s.pid, SIGTERM);
+    s.WaitExit(std::chrono::seconds(20));
+  }
+}
+
+// SIGTERM while a registration and a long training step run: the server ends within the
+// drain time plus a little, exit code 0 (a batch-64 step of the paper preset once held it
+// ~11 s, a wedged one forever).
+TEST(ServerProcess, SigtermEndsTheServerWithinTheDrainWhileWorkRuns) {
+  Folder root;
+  ServerProcess s = Start({"--model-root", root.path.string(), "--drain-seconds", "1"});
+  ASSERT_FALSE(s.address.empty());
+  lprnet::client::Client c(s.address);
+  lprnet::v1::TrainHeader h = Job("slow", 1000);
+  h.set_preset("paper");
+  h.set_batch(64);
+  const std::string id = c.Train({Scene().lidar, Scene().photo}, h).id();
+  AwaitJob(c, id, [](const lprnet::v1::Job& j) { return j.state() == lprnet::v1::JOB_RUNNING; });
+  lprnet::sim::SceneSettings big;
+  big.seed = 5;
+  big.size_m = 240;  // tens of seconds of registration
+  const lprnet::sim::Scene scene = lprnet::sim::MakeScene(big);
+  std::thread registering([&] {
+    try {
+      lprnet::client::Client(s.address).Register(scene.photo, scene.lidar);
+    } catch (const lprnet::client::RpcError&) {
+    }
+  });
+  std::this_thread::sleep_for(std::chrono::seconds(2));  // both are mid-way
+  const auto start = std::chrono::steady_clock::now();
+  ASSERT_EQ(kill(s.pid, SIGTERM), 0);
+  const std::optional<int> status = s.WaitExit(std::chrono::seconds(30));
+  const double took =
+      std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+  registering.join();
+  ASSERT_TRUE(status) << "server still running 30 s after SIGTERM";
+  EXPECT_TRUE(WIFEXITED(*status) && WEXITSTATUS(*status) == 0) << *status;
+  EXPECT_LT(took, 1 + 5.0) << "drain 1 s";
+  // The job was checkpointed, not lost: it is queued again for the next start.
+  std::ifstream state(root.path / ".jobs" / id / "job.json");
+  std::string text((std::istreambuf_iterator<char>(state)), std::istreambuf_iterator<char>());
+  EXPECT_NE(text.find("JOB_RUNNING"), std::string::npos) << text;
 }
 
 }  // namespace

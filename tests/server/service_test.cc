@@ -873,3 +873,155 @@ TEST(Service, TrainingUploadsAreBoundedAndTakeASlot) {
 
 }  // namespace
 }  // namespace lprnet::server
+
+namespace lprnet::server {
+namespace {
+
+// A client that goes away mid-upload (a registration or a training upload) frees its slot,
+// and a training upload leaves no job and no folder behind.
+TEST(Service, ClientGoneMidUploadFreesItsSlotAndLeavesNothing) {
+  TempDir dir;
+  ServerOptions o = Options(dir);
+  o.max_concurrent = 1;
+  Server server(o);
+  const std::string a = Address(server);
+  auto until_free = [&] {
+    grpc::Status after;
+    for (int i = 0; i < 100; ++i) {
+      after = RawRegister(a, {});
+      if (after.error_code() != grpc::StatusCode::RESOURCE_EXHAUSTED) break;
+      std::this_thread::sleep_for(std::chrono::milliseconds(20));
+    }
+    return after.error_code();
+  };
+  {
+    auto stub =
+        v1::Registration::NewStub(grpc::CreateChannel(a, grpc::InsecureChannelCredentials()));
+    grpc::ClientContext context;
+    v1::RegisterResponse ignored;
+    auto writer = stub->Register(&context, &ignored);
+    ASSERT_TRUE(writer->Write(HeaderMessage(SmallScene().photo, SmallScene().lidar)));
+    const auto chunks = ChunkMessages(SmallScene().photo, v1::ROLE_SOURCE);
+    ASSERT_GT(chunks.size(), 0u);
+    ASSERT_TRUE(writer->Write(chunks[0]));
+    context.TryCancel();
+    EXPECT_FALSE(writer->Finish().ok());
+  }
+  EXPECT_EQ(until_free(), grpc::StatusCode::INVALID_ARGUMENT);
+  {
+    auto stub = v1::Training::NewStub(grpc::CreateChannel(a, grpc::InsecureChannelCredentials()));
+    grpc::ClientContext context;
+    v1::Job job;
+    auto writer = stub->Train(&context, &job);
+    v1::TrainRequest header;
+    *header.mutable_header() = SmallJob("gone", 3);
+    *header.mutable_header()->add_clouds() =
+        wire::MakeHeader(SmallScene().lidar, v1::ROLE_SOURCE, "lidar");
+    ASSERT_TRUE(writer->Write(header));
+    bool first = true;
+    wire::EncodeCloud(SmallScene().lidar, v1::ROLE_SOURCE, 0, [&](v1::PointChunk& chunk) {
+      if (!first) return false;
+      first = false;
+      v1::TrainRequest r;
+      *r.mutable_chunk() = chunk;
+      return writer->Write(r);
+    });
+    context.TryCancel();
+    EXPECT_FALSE(writer->Finish().ok());
+  }
+  EXPECT_EQ(until_free(), grpc::StatusCode::INVALID_ARGUMENT);
+  client::Client c(a);
+  EXPECT_TRUE(c.ListJobs().empty());
+  for (const auto& e : fs::directory_iterator(dir.path() / "models" / ".jobs"))
+    EXPECT_EQ(e.path().filename().string().front(), '.') << e.path();  // .lock only
+}
+
+// A version whose weights are damaged is refused with its reason, and the one before keeps
+// serving — whether it is named by SetDefaultModel or by a DEFAULT file a replica follows.
+TEST(Service, CorruptModelIsRefusedAndThePreviousKeepsServing) {
+  TempDir dir;
+  const fs::path m = dir.path() / "models" / "m";
+  for (const char* v : {"1", "2"}) {
+    fs::create_directories(m / v);
+    fs::copy(LPRNET_DEFAULT_MODEL, m / v, fs::copy_options::recursive);
+  }
+  std::vector<uint8_t> weights = testing::ReadBytes((m / "2" / "weights.pt").string());
+  weights.resize(weights.size() / 2);  // a copy cut short
+  testing::WriteBytes((m / "2" / "weights.pt").string(), weights);
+  ServerOptions o = Options(dir);
+  o.reload_s = 0.05;
+  Server server(o);
+  client::Client c(Address(server));
+  c.SetDefaultModel("m", "1");
+  try {
+    c.SetDefaultModel("m", "2");
+    ADD_FAILURE() << "a truncated model became the default";
+  } catch (const client::RpcError& e) {
+    EXPECT_NE(std::string(e.what()).find("does not load"), std::string::npos) << e.what();
+  }
+  client::RegisterOptions learned;
+  learned.settings.set_learned(true);
+  EXPECT_EQ(c.Register(SmallScene().photo, SmallScene().lidar, learned).response.model(), "m/1");
+  std::string spec;
+  std::ifstream(dir.path() / "models" / "DEFAULT") >> spec;
+  EXPECT_EQ(spec, "m/1");
+  // Another writer points DEFAULT at the damaged version: the reload keeps m/1 serving.
+  testing::WriteText((dir.path() / "models" / "DEFAULT").string(), "m/2\n");
+  std::this_thread::sleep_for(std::chrono::milliseconds(300));
+  EXPECT_EQ(c.Register(SmallScene().photo, SmallScene().lidar, learned).response.model(), "m/1");
+  EXPECT_TRUE(c.Health().serving);
+}
+
+// The two instants where a crash could publish a job twice: after training, before the
+// rename into the repository; and after the rename, before the final state was written.
+TEST(Service, AJobKilledWhilePublishingIsPublishedOnce) {
+  TempDir dir;
+  const ServerOptions o = Options(dir);
+  const fs::path jobs = dir.path() / "models" / ".jobs";
+  std::string id;
+  {
+    Server server(o);
+    client::Client c(Address(server));
+    const v1::Job done = c.WatchJob(c.Train({SmallScene().lidar}, SmallJob("pub", 3)).id());
+    ASSERT_EQ(done.state(), v1::JOB_SUCCEEDED) << done.message();
+    ASSERT_EQ(done.version(), "1");
+    id = done.id();
+  }
+  auto set_state = [&](const std::string& version) {
+    std::ifstream in(jobs / id / "job.json");
+    nlohmann::json j = nlohmann::json::parse(in);
+    j["state"] = "JOB_RUNNING";
+    j["attempts"] = 1;
+    if (version.empty())
+      j.erase("version");
+    else
+      j["version"] = version;
+    testing::WriteText((jobs / id / "job.json").string(), j.dump());
+  };
+  // After the rename: the version is there, the state says running.
+  set_state("1");
+  {
+    Server server(o);
+    client::Client c(Address(server));
+    const v1::Job j = c.GetJob(id);
+    EXPECT_EQ(j.state(), v1::JOB_SUCCEEDED) << j.message();
+    EXPECT_EQ(j.version(), "1");
+    EXPECT_FALSE(fs::exists(dir.path() / "models" / "pub" / "2"));
+  }
+  // Before the rename: the trained model still sits in the job's folder.
+  fs::rename(dir.path() / "models" / "pub" / "1", jobs / id / "model");
+  set_state("");
+  {
+    Server server(o);
+    client::Client c(Address(server));
+    const v1::Job j = c.WatchJob(id);
+    EXPECT_EQ(j.state(), v1::JOB_SUCCEEDED) << j.message();
+    EXPECT_EQ(j.version(), "1");
+    EXPECT_NE(j.message().find("before a server restart"), std::string::npos) << j.message();
+    EXPECT_TRUE(fs::exists(dir.path() / "models" / "pub" / "1" / "weights.pt"));
+    EXPECT_FALSE(fs::exists(dir.path() / "models" / "pub" / "2"));
+  }
+}
+
+}  // namespace
+}  // namespace lprnet::server

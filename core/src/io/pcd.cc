@@ -11,6 +11,7 @@
 #include <limits>
 #include <set>
 #include <sstream>
+#include <string_view>
 
 #include "../modules/pcl_impl.h"
 #include "lprnet/io/error.h"
@@ -149,6 +150,27 @@ void ValidatePcdHeader(const std::string& path) {
       fail("unexpected header line '" + line.substr(0, 40) + "'");
   }
   if (data.empty()) fail("no DATA line");
+  // PCL's header parser does not stop at DATA: it goes on through lines that start with a
+  // keyword (by prefix, after skipping empty and comment lines), so body bytes such as
+  // "COLUMNS..." redefine the fields under its feet (a use-after-free found by pcd_fuzzer).
+  {
+    const auto body_at = in.tellg();
+    static const char* kKeywords[] = {"VERSION", "FIELDS", "COLUMNS",   "SIZE",   "TYPE", "COUNT",
+                                      "WIDTH",   "HEIGHT", "VIEWPOINT", "POINTS", "DATA"};
+    for (std::string next; std::getline(in, next);) {
+      if (next.empty()) continue;
+      const std::size_t start = next.find_first_not_of(" \t\r\f\v");
+      if (start == std::string::npos) break;
+      const std::string_view text(next.data() + start, next.size() - start);
+      if (text.front() == '#') continue;
+      for (const char* k : kKeywords) {
+        if (text.rfind(k, 0) == 0) fail("data that PCL would read as a header line");
+      }
+      break;
+    }
+    in.clear();
+    in.seekg(body_at);
+  }
   if (fields == 0 || sizes != fields || types != fields || (counts && counts != fields)) {
     fail("FIELDS, SIZE, TYPE and COUNT disagree");
   }

@@ -1,5 +1,7 @@
 #include "lprnet/model/model.h"
 
+#include <fcntl.h>
+
 #include <malloc.h>
 #include <unistd.h>
 
@@ -24,9 +26,18 @@ std::string ReadText(const fs::path& p) {
 }
 
 void WriteText(const fs::path& p, const std::string& text) {
-  std::ofstream out(p);
+  std::ofstream out(p, std::ios::binary);
   out << text;
+  out.close();  // a full disk shows at the flush
   if (!out) throw std::runtime_error("model: cannot write '" + p.string() + "'");
+}
+
+// Data on disk before the rename that publishes it (a power loss must not publish zeros).
+void SyncToDisk(const fs::path& p) {
+  const int fd = ::open(p.c_str(), O_RDONLY | O_CLOEXEC);
+  const bool ok = fd >= 0 && ::fsync(fd) == 0;
+  if (fd >= 0) ::close(fd);
+  if (!ok) throw std::runtime_error("model: cannot sync '" + p.string() + "' to disk");
 }
 
 nlohmann::json MetadataJson(const ModelMetadata& m) {
@@ -131,7 +142,13 @@ void Model::Save(const std::string& dir, const ModelMetadata& metadata) const {
   try {
     WriteText(temp / "config.json", impl_->config.ToJson() + "\n");
     WriteText(temp / "metadata.json", MetadataJson(metadata).dump(2) + "\n");
-    torch::save(impl_->net, (temp / "weights.pt").string());
+    // Serialised in memory, then written by us: torch's file writer throws from a destructor
+    // when the disk fills (std::terminate, found by a test with a file-size limit).
+    std::ostringstream weights;
+    torch::save(impl_->net, weights);
+    WriteText(temp / "weights.pt", weights.str());
+    for (const char* f : {"config.json", "metadata.json", "weights.pt"}) SyncToDisk(temp / f);
+    SyncToDisk(temp);
     // Swap into place: the old directory (if any) survives until the new one is complete.
     const fs::path old = target.string() + ".old-" + std::to_string(::getpid());
     if (target.has_parent_path()) fs::create_directories(target.parent_path());

@@ -10,8 +10,10 @@
 #include <fstream>
 #include <nlohmann/json.hpp>
 #include <random>
+#include <sstream>
 #include <stdexcept>
 
+#include "lprnet/io/atomic_file.h"
 #include "lprnet/io/formats.h"
 #include "lprnet/model/blocks.h"
 #include "lprnet/preprocess/filters.h"
@@ -185,9 +187,19 @@ struct Checkpoint {
     const fs::path temp = dir.string() + ".tmp-" + std::to_string(::getpid());
     fs::remove_all(temp);
     fs::create_directories(temp);
-    torch::save(net, (temp / "weights.pt").string());
-    torch::save(opt, (temp / "optimizer.pt").string());
-    std::ofstream(temp / "state.json") << state.dump(2);
+    // In memory first, then written with checks and fsync (torch's own file writer ends the
+    // process from a destructor when the disk fills).
+    try {
+      std::ostringstream weights, optimizer;
+      torch::save(net, weights);
+      torch::save(opt, optimizer);
+      io::WriteFileAtomically((temp / "weights.pt").string(), weights.str());
+      io::WriteFileAtomically((temp / "optimizer.pt").string(), optimizer.str());
+      io::WriteFileAtomically((temp / "state.json").string(), state.dump(2));
+    } catch (...) {
+      fs::remove_all(temp);
+      throw;
+    }
     const fs::path old = dir.string() + ".old";
     fs::remove_all(old);
     if (fs::exists(dir)) fs::rename(dir, old);
