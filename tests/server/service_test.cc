@@ -916,16 +916,25 @@ TEST(Service, ClientGoneMidUploadFreesItsSlotAndLeavesNothing) {
     v1::TrainRequest header;
     *header.mutable_header() = SmallJob("gone", 3);
     *header.mutable_header()->add_clouds() =
-        wire::MakeHeader(SmallScene().lidar, v1::ROLE_SOURCE, "lidar");
+        wire::MakeHeader(SmallScene().lidar, v1::ROLE_TRAINING, "lidar");
     ASSERT_TRUE(writer->Write(header));
     bool first = true;
-    wire::EncodeCloud(SmallScene().lidar, v1::ROLE_SOURCE, 0, [&](v1::PointChunk& chunk) {
+    wire::EncodeCloud(SmallScene().lidar, v1::ROLE_TRAINING, 0, [&](v1::PointChunk& chunk) {
       if (!first) return false;
       first = false;
       v1::TrainRequest r;
       *r.mutable_chunk() = chunk;
       return writer->Write(r);
     });
+    // The upload is under way (its job folder reserved) when the client leaves.
+    auto reserved = [&] {
+      for (const auto& e : fs::directory_iterator(dir.path() / "models" / ".jobs"))
+        if (e.path().filename().string().front() != '.') return true;
+      return false;
+    };
+    for (int i = 0; i < 200 && !reserved(); ++i)
+      std::this_thread::sleep_for(std::chrono::milliseconds(10));
+    EXPECT_TRUE(reserved());
     context.TryCancel();
     EXPECT_FALSE(writer->Finish().ok());
   }
