@@ -19,6 +19,7 @@ add_library(lprnet_io
   src/io/crs.cc
   src/io/formats.cc
   src/io/las.cc
+  src/io/pcd_reader.cc
   src/io/ply.cc
   src/io/xyz.cc)
 add_library(lprnet::io ALIAS lprnet_io)

@@ -201,7 +201,7 @@ TEST_F(Malformed, TruncatedPlyAndPcd) {
   EXPECT_MESSAGE(ErrorOf(pcd), "not a readable PCD file");
 }
 
-// Found by pcd_fuzzer: PCL allocates what a header declares before it reads a byte.
+// Found by pcd_fuzzer in PCL's reader, which allocated what a header declares; kept for ours.
 TEST_F(Malformed, PcdDeclaredSizesMustFitTheFile) {
   const std::string head =
       "VERSION 0.7\nFIELDS x y z\nSIZE 8 8 8\nTYPE F F F\nCOUNT 1 1 1\nWIDTH 3\nHEIGHT 1\n"
@@ -221,12 +221,17 @@ TEST_F(Malformed, PcdDeclaredSizesMustFitTheFile) {
                      "DATA ascii\n1 2 3\n");
   EXPECT_MESSAGE(ErrorOf(pcd), "a second FIELDS line");
   // PCL parses on past DATA through keyword lines: binary bytes "COLUMNS..." redefined its
-  // fields mid-read (use-after-free).
+  // fields mid-read (use-after-free). Ours reads them as the data they are.
   std::string columns =
       "FIELDS x y z\nSIZE 8 8 8\nTYPE F F F\nWIDTH 1\nPOINTS 1\nDATA binary\n\nCOLUMNS a\n";
   columns.append(24, '\x01');
   testing::WriteText(pcd, columns);
-  EXPECT_MESSAGE(ErrorOf(pcd), "data that PCL would read as a header line");
+  EXPECT_EQ(ReadCloud(pcd).size(), 1u);
+  // A blank line inside the header made PCL stop there and read from offset 0 (a crash).
+  testing::WriteText(pcd,
+                     "# c\n \nFIELDS x y z\nSIZE 8 8 8\nTYPE F F F\nWIDTH 1\nPOINTS 1\n"
+                     "DATA ascii\n1 2 3\n");
+  EXPECT_EQ(ReadCloud(pcd).size(), 1u);
 }
 
 // Found by pcd_fuzzer: a NaN intensity was cast to an integer (undefined), and an rgb field
@@ -245,7 +250,7 @@ TEST_F(Malformed, PcdAttributesOfAnyBitsAreSafe) {
       "FIELDS x y z rgb\nSIZE 4 4 4 1\nTYPE F F F U\nWIDTH 1\nPOINTS 1\nDATA binary\n";
   short_rgb.append(reinterpret_cast<const char*>(values), 13);
   testing::WriteText(pcd, short_rgb);
-  EXPECT_MESSAGE(ErrorOf(pcd), "field 'rgb' lies outside the point record");
+  EXPECT_MESSAGE(ErrorOf(pcd), "field 'rgb' is not 4 bytes");
 }
 
 // A little-endian TIFF of one float32 strip that declares w x h cells (GDAL reads missing

@@ -4,12 +4,16 @@
 #include <gtest/gtest.h>
 #include <pcl/filters/statistical_outlier_removal.h>
 #include <pcl/filters/voxel_grid.h>
+#include <pcl/io/pcd_io.h>
 #include <pcl/point_cloud.h>
 #include <pcl/point_types.h>
 
 #include <algorithm>
+#include <filesystem>
+#include <random>
 
 #include "lprnet/cloud/transform.h"
+#include "lprnet/io/formats.h"
 #include "lprnet/preprocess/filters.h"
 #include "lprnet/sim/scene.h"
 
@@ -67,6 +71,59 @@ TEST(PclOracle, OutlierMaskMatchesPcl) {
   // Ties at the threshold may fall either way in float32; nothing else may differ.
   EXPECT_LE(differ, c.size() / 10000 + 1);
   for (int k = 0; k < 40; ++k) EXPECT_FALSE(ours[static_cast<std::size_t>(k) * 97]);
+}
+
+// lprnet's PCD reader against PCL's writer and reader, which it replaced: every point and
+// attribute of files PCL writes in all three encodings, with mixed field types and NaN points.
+TEST(PclOracle, PcdReaderReadsWhatPclWritesAsPclReadsIt) {
+  pcl::PointCloud<pcl::PointXYZRGBL> c;
+  std::mt19937 rng(5);
+  std::uniform_real_distribution<float> u(-50, 50);
+  for (int i = 0; i < 3000; ++i) {
+    pcl::PointXYZRGBL p;
+    p.x = u(rng);
+    p.y = u(rng);
+    p.z = i % 97 == 0 ? std::nanf("") : u(rng);  // missing points of an unorganised cloud
+    p.r = static_cast<uint8_t>(i);
+    p.g = static_cast<uint8_t>(i * 7);
+    p.b = static_cast<uint8_t>(i * 13);
+    p.label = static_cast<uint32_t>(i % 300);  // above 255: clamped to a class byte
+    c.push_back(p);
+  }
+  c.is_dense = false;
+  const std::string dir =
+      std::filesystem::temp_directory_path() / ("lprnet-pcd-oracle-" + std::to_string(::getpid()));
+  std::filesystem::create_directories(dir);
+  pcl::PCDWriter writer;
+  for (int encoding = 0; encoding < 3; ++encoding) {
+    const std::string path = dir + "/c" + std::to_string(encoding) + ".pcd";
+    if (encoding == 0) writer.writeASCII(path, c);
+    if (encoding == 1) writer.writeBinary(path, c);
+    if (encoding == 2) writer.writeBinaryCompressed(path, c);
+    pcl::PointCloud<pcl::PointXYZRGBL> back;
+    ASSERT_EQ(pcl::io::loadPCDFile(path, back), 0);
+    const cloud::PointCloud ours = io::ReadPcd(path);
+    ASSERT_EQ(ours.rgb.size(), ours.size());
+    ASSERT_EQ(ours.classification.size(), ours.size());
+    std::size_t k = 0;
+    for (const auto& p : back) {
+      if (!std::isfinite(p.z)) continue;
+      ASSERT_LT(k, ours.size());
+      // ASCII keeps 8 significant digits; binary is exact.
+      const double tol = encoding == 0 ? 1e-5 * 50 : 0;
+      EXPECT_NEAR(ours.xyz[k].x(), p.x, tol) << encoding << " point " << k;
+      EXPECT_NEAR(ours.xyz[k].y(), p.y, tol) << encoding;
+      EXPECT_NEAR(ours.xyz[k].z(), p.z, tol) << encoding;
+      EXPECT_EQ(ours.rgb[k][0], p.r * 257) << encoding;
+      EXPECT_EQ(ours.rgb[k][1], p.g * 257) << encoding;
+      EXPECT_EQ(ours.rgb[k][2], p.b * 257) << encoding;
+      EXPECT_EQ(ours.classification[k], std::min<uint32_t>(p.label, 255)) << encoding;
+      ++k;
+    }
+    EXPECT_EQ(k, ours.size()) << encoding;
+    EXPECT_EQ(ours.size(), 3000u - 31u);
+  }
+  std::filesystem::remove_all(dir);
 }
 
 }  // namespace

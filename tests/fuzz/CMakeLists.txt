@@ -13,6 +13,7 @@ add_library(lprnet_fuzz_core STATIC
   ${LPRNET_CORE}/src/io/byte_io.cc
   ${LPRNET_CORE}/src/io/crs.cc
   ${LPRNET_CORE}/src/io/las.cc
+  ${LPRNET_CORE}/src/io/pcd_reader.cc
   ${LPRNET_CORE}/src/io/ply.cc
   ${LPRNET_CORE}/src/io/xyz.cc
   ${LPRNET_CORE}/src/sim/pairs.cc
@@ -35,17 +36,13 @@ target_sources(lprnet_fuzz_core PRIVATE ${LPRNET_FUZZ_PROTO}/lprnet/v1/points.pb
 target_include_directories(lprnet_fuzz_core PUBLIC ${LPRNET_FUZZ_PROTO}
                                                    ${CMAKE_SOURCE_DIR}/proto/include)
 target_link_libraries(lprnet_fuzz_core PUBLIC protobuf::libprotobuf)
-# The module readers: our code instrumented, PCL's and GDAL's parsers as Debian built them (a
-# crash inside them still stops the fuzzer). Eigen must not hand-align under ASan (PCL's
-# buffers are allocated outside it).
-find_package(PCL 1.13 REQUIRED COMPONENTS common io)
+# The GDAL module's reader: our code instrumented, GDAL's parser as Debian built it (a crash
+# inside it still stops the fuzzer).
 find_package(GDAL CONFIG REQUIRED)
-add_library(lprnet_fuzz_modules STATIC ${LPRNET_CORE}/src/io/pcd.cc ${LPRNET_CORE}/src/io/raster.cc)
+add_library(lprnet_fuzz_modules STATIC ${LPRNET_CORE}/src/io/raster.cc)
 target_compile_options(lprnet_fuzz_modules PRIVATE -g -O1 -fsanitize=fuzzer-no-link,address,undefined
                                                    -fno-sanitize-recover=undefined)
-target_compile_definitions(lprnet_fuzz_modules PRIVATE ${PCL_DEFINITIONS} EIGEN_MALLOC_ALREADY_ALIGNED=1)
-target_include_directories(lprnet_fuzz_modules PRIVATE ${PCL_INCLUDE_DIRS})
-target_link_libraries(lprnet_fuzz_modules PUBLIC lprnet_fuzz_core ${PCL_LIBRARIES} GDAL::GDAL)
+target_link_libraries(lprnet_fuzz_modules PUBLIC lprnet_fuzz_core GDAL::GDAL)
 foreach(target las_fuzzer ply_fuzzer xyz_fuzzer transform_fuzzer chunk_fuzzer pcd_fuzzer
                geotiff_fuzzer)
   add_executable(${target} ${target}.cc)
@@ -53,5 +50,4 @@ foreach(target las_fuzzer ply_fuzzer xyz_fuzzer transform_fuzzer chunk_fuzzer pc
   target_link_options(${target} PRIVATE -fsanitize=fuzzer,address,undefined)
   target_link_libraries(${target} PRIVATE lprnet_fuzz_core)
 endforeach()
-target_link_libraries(pcd_fuzzer PRIVATE lprnet_fuzz_modules)
 target_link_libraries(geotiff_fuzzer PRIVATE lprnet_fuzz_modules)

@@ -1,12 +1,12 @@
-// Arbitrary bytes as a PCD file through the PCL module's reader (our header check, then PCL's
-// parser): read, or IoError; never a crash inside PCL, a hang or a huge allocation.
-#include "../../core/src/modules/pcl_impl.h"
+// Arbitrary bytes as a PCD file (lprnet's own reader; PCL's crashed on three kinds of tiny
+// files this found): read, or IoError; never a crash, a hang or a huge allocation.
 #include "file_fuzzer.h"
 #include "lprnet/io/error.h"
+#include "lprnet/io/formats.h"
 
 extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, std::size_t size) {
   try {
-    lprnet::detail::ReadPcdWithPcl(lprnet::fuzz::AsFile(data, size, ".pcd")).CheckConsistent();
+    lprnet::io::ReadPcd(lprnet::fuzz::AsFile(data, size, ".pcd")).CheckConsistent();
   } catch (const lprnet::io::IoError&) {
   }
   return 0;

@@ -20,7 +20,6 @@ void* ModuleSymbol(const std::string& name, const char* symbol);
 
 /// What lprnet-pcl.so offers.
 struct PclModule {
-  cloud::PointCloud (*read_pcd)(const std::string& path);
   void (*write_pcd)(const std::string& path, const cloud::PointCloud& cloud);
   solve::BaselineResult (*run_baseline)(solve::Baseline method, const cloud::PointCloud& source,
                                         const cloud::PointCloud& target,

@@ -173,7 +173,6 @@ void WriteCloud(const std::string& path, const cloud::PointCloud& cloud,
 }
 
 // PCL and GDAL live in modules loaded on first use (common/modules.h).
-cloud::PointCloud ReadPcd(const std::string& path) { return detail::Pcl().read_pcd(path); }
 void WritePcd(const std::string& path, const cloud::PointCloud& cloud) {
   detail::Pcl().write_pcd(path, cloud);
 }

@@ -1,4 +1,4 @@
-// What the PCL module implements (io/pcd.cc, solve/baselines.cc). Internal.
+// What the PCL module implements (io/pcd.cc: the PCD writer; solve/baselines.cc). Internal.
 #pragma once
 
 #include <string>
@@ -10,7 +10,6 @@
 
 namespace lprnet::detail {
 
-cloud::PointCloud ReadPcdWithPcl(const std::string& path);
 void WritePcdWithPcl(const std::string& path, const cloud::PointCloud& cloud);
 solve::BaselineResult RunBaselineWithPcl(solve::Baseline method, const cloud::PointCloud& source,
                                          const cloud::PointCloud& target,

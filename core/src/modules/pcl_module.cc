@@ -4,8 +4,7 @@
 
 extern "C" __attribute__((visibility("default"))) const lprnet::detail::PclModule*
 lprnet_pcl_module_v1() {
-  static const lprnet::detail::PclModule m{&lprnet::detail::ReadPcdWithPcl,
-                                           &lprnet::detail::WritePcdWithPcl,
+  static const lprnet::detail::PclModule m{&lprnet::detail::WritePcdWithPcl,
                                            &lprnet::detail::RunBaselineWithPcl};
   return &m;
 }
