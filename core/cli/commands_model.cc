@@ -39,9 +39,13 @@ void AddTrain(CLI::App& app) {
   cmd->add_option("--preset", s->preset, "small | paper")
       ->capture_default_str()
       ->check(CLI::IsMember({"small", "paper"}));
-  cmd->add_option("--objective", s->objective, "mae | pose | mae+pose")
+  cmd->add_option("--objective", s->objective, "mae | pose | mae+pose | anchor | mae+anchor")
       ->capture_default_str()
-      ->check(CLI::IsMember({"mae", "pose", "mae+pose"}));
+      ->check(CLI::IsMember({"mae", "pose", "mae+pose", "anchor", "mae+anchor"}));
+  cmd->add_option("--centres", s->centres,
+                  "own | anchored: compare clouds around the reference's patch centres (fresh "
+                  "models; anchored trains with the anchor objective)")
+      ->check(CLI::IsMember({"own", "anchored"}));
   cmd->add_option("--grouping", s->grouping, "Table V switch: knn | msfps (fresh models)");
   cmd->add_option("--embedding", s->embedding, "Table V switch: pe | fe | re (fresh models)");
   cmd->add_option("--integrator", s->integrator,

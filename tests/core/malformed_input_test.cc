@@ -251,6 +251,11 @@ TEST_F(Malformed, PcdAttributesOfAnyBitsAreSafe) {
   short_rgb.append(reinterpret_cast<const char*>(values), 13);
   testing::WriteText(pcd, short_rgb);
   EXPECT_MESSAGE(ErrorOf(pcd), "field 'rgb' is not 4 bytes");
+  // Text values beyond an 8-byte integer field's range (2^63 - 1 rounds up out of it).
+  testing::WriteText(pcd,
+                     "FIELDS x y z label big\nSIZE 4 4 4 8 8\nTYPE F F F U I\nWIDTH 1\n"
+                     "POINTS 1\nDATA ascii\n1 2 3 1e30 -1e30\n");
+  EXPECT_EQ(ReadCloud(pcd).classification.at(0), 255);
 }
 
 // A little-endian TIFF of one float32 strip that declares w x h cells (GDAL reads missing

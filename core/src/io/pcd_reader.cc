@@ -294,13 +294,20 @@ cloud::PointCloud ReadPcd(const std::string& path) {
             const uint32_t x = Clamped<uint32_t>(v);
             std::memcpy(out, &x, 4);
           } else {
-            // Integers are stored as their value clamped to the field's range.
-            const double lo =
-                f.type == 'U' ? 0 : -std::ldexp(1.0, 8 * static_cast<int>(f.size) - 1);
-            const double hi =
-                std::ldexp(1.0, 8 * static_cast<int>(f.size) - (f.type == 'U' ? 0 : 1)) - 1;
-            const double c = std::isnan(v) ? 0 : std::clamp(v, lo, hi);
-            const int64_t x = static_cast<int64_t>(c);
+            // Integers are stored as their value clamped to the field's range (for 8 bytes,
+            // to the largest double below it: 2^63 - 1 itself rounds up out of range).
+            const int bits = 8 * static_cast<int>(f.size);
+            const double c = std::isnan(v) ? 0 : v;
+            uint64_t x = 0;
+            if (f.type == 'U') {
+              const double hi = bits == 64 ? 18446744073709549568.0 : std::ldexp(1.0, bits) - 1;
+              x = static_cast<uint64_t>(std::clamp(c, 0.0, hi));
+            } else {
+              const double hi = bits == 64 ? 9223372036854774784.0 : std::ldexp(1.0, bits - 1) - 1;
+              const int64_t signed_value =
+                  static_cast<int64_t>(std::clamp(c, -std::ldexp(1.0, bits - 1), hi));
+              std::memcpy(&x, &signed_value, 8);
+            }
             std::memcpy(out, &x, f.size);  // little-endian low bytes
           }
         }

@@ -44,6 +44,7 @@ std::string ModelConfig::ToJson() const {
                             {"decoder_depth", decoder_depth},
                             {"mlp_ratio", mlp_ratio},
                             {"pooling", pooling},
+                            {"centres", centres},
                             {"pos_frequencies", pos_frequencies},
                             {"block_size_m", block_size_m},
                             {"scale_m", scale_m}};
@@ -76,6 +77,7 @@ ModelConfig ModelConfig::FromJson(const std::string& text) {
     c.decoder_depth = j.value("decoder_depth", c.decoder_depth);
     c.mlp_ratio = j.value("mlp_ratio", c.mlp_ratio);
     c.pooling = j.value("pooling", c.pooling);
+    c.centres = j.value("centres", c.centres);
     c.pos_frequencies = j.value("pos_frequencies", c.pos_frequencies);
     c.block_size_m = j.value("block_size_m", c.block_size_m);
     c.scale_m = j.value("scale_m", c.scale_m);
@@ -96,6 +98,7 @@ void ModelConfig::Validate() const {
     fail("integrator must be smlp or transformer");
   if (pooling != "max" && pooling != "mean" && pooling != "max+mean")
     fail("pooling must be max, mean or max+mean");
+  if (centres != "own" && centres != "anchored") fail("centres must be own or anchored");
   if (groups < 2 || group_size < 2 || input_points < groups || input_points < group_size) {
     fail("need groups >= 2, group_size >= 2 and input_points >= both");
   }

@@ -188,6 +188,20 @@ std::vector<Eigen::VectorXf> Model::Features(const std::vector<patch::PatchSet>&
   return out;
 }
 
+std::vector<Eigen::VectorXf> Model::TokenFeatures(
+    const std::vector<patch::PatchSet>& blocks) const {
+  torch::NoGradGuard no_grad;
+  const torch::Tensor t = impl_->net->Tokens(detail::ToBatch(blocks)).flatten(1);
+  std::vector<Eigen::VectorXf> out;
+  for (int64_t i = 0; i < t.size(0); ++i) out.push_back(Row(t, i));
+  return out;
+}
+
+std::vector<Eigen::VectorXf> Model::CompareFeatures(
+    const std::vector<patch::PatchSet>& blocks) const {
+  return impl_->config.centres == "anchored" ? TokenFeatures(blocks) : Features(blocks);
+}
+
 std::vector<Eigen::VectorXf> Model::FeaturesUnderMotions(
     const patch::PatchSet& block, const std::vector<Eigen::Matrix4f>& motions) const {
   torch::NoGradGuard no_grad;

@@ -193,9 +193,13 @@ torch::Tensor LprNetImpl::Encode(const torch::Tensor& tokens, const torch::Tenso
   return encoder_norm(x);
 }
 
-torch::Tensor LprNetImpl::Feature(const Batch& batch) {
+torch::Tensor LprNetImpl::Tokens(const Batch& batch) {
   const auto [tokens, pos] = Embed(batch);
-  const torch::Tensor x = Encode(tokens, pos);
+  return Encode(tokens, pos);
+}
+
+torch::Tensor LprNetImpl::Feature(const Batch& batch) {
+  const torch::Tensor x = Tokens(batch);
   // Max pooling is what PointNetLK / FMR use and ignores extra tokens; the mean reacts smoothly
   // to small motions, which the finite-difference Jacobian of IC-LK needs. Both are kept.
   if (config.pooling == "max") return std::get<0>(x.max(1));

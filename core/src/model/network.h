@@ -54,6 +54,8 @@ struct LprNetImpl : torch::nn::Module {
   torch::Tensor PositionInput(const torch::Tensor& centres) const;
   /// Registration feature (B, 2W): max and mean of the encoder tokens of whole blocks.
   torch::Tensor Feature(const Batch& batch);
+  /// Encoded tokens (B, G, W) of whole blocks: the dense feature of anchored comparisons.
+  torch::Tensor Tokens(const Batch& batch);
   /// Reconstruction loss of the masked patches; mask (B, G) bool, same count per row.
   torch::Tensor MaeLoss(const Batch& batch, const torch::Tensor& mask);
 

@@ -12,17 +12,32 @@ ProbeResult Probe(const Model& model, const cloud::PointCloud& c, uint64_t seed)
   const ViewSettings views;
   const patch::PatchSet a =
       patch::Group(MakeView(block, config.scale_m, views, seed * 2 + 1), model.Grouping());
-  const patch::PatchSet bb =
-      patch::Group(MakeView(block, config.scale_m, views, seed * 2 + 2), model.Grouping());
-  const Eigen::VectorXf fa = model.Features({a})[0];
+  const patch::Points b_points = MakeView(block, config.scale_m, views, seed * 2 + 2);
+  const patch::PatchSet bb = patch::Group(b_points, model.Grouping());
+  const bool anchored = config.centres == "anchored";
+  const Eigen::VectorXf fa = model.CompareFeatures({a})[0];
   const double norm = std::max(1e-12, static_cast<double>(fa.norm()));
 
   ProbeResult r;
   auto sweep = [&](auto make, const std::vector<double>& offsets, std::vector<double>* out) {
     std::vector<Eigen::Matrix4f> motions;
     for (double v : offsets) motions.push_back(make(v));
-    for (const auto& f : model.FeaturesUnderMotions(bb, motions))
-      out->push_back((f - fa).norm() / norm);
+    std::vector<Eigen::VectorXf> features;
+    if (anchored) {
+      // The moved view regrouped around the reference's centres, as IC-LK compares them.
+      std::vector<patch::PatchSet> sets;
+      for (const auto& m : motions) {
+        patch::Points moved;
+        moved.reserve(b_points.size());
+        for (const auto& p : b_points)
+          moved.push_back(m.topLeftCorner<3, 3>() * p + m.topRightCorner<3, 1>());
+        sets.push_back(patch::GroupAround(moved, a.centres, model.Grouping()));
+      }
+      features = model.CompareFeatures(sets);
+    } else {
+      features = model.FeaturesUnderMotions(bb, motions);
+    }
+    for (const auto& f : features) out->push_back((f - fa).norm() / norm);
   };
   for (int d = -30; d <= 30; d += 5) {
     r.yaw_deg.push_back(d);

@@ -219,12 +219,55 @@ std::string NowIso() {
 
 namespace {
 
+// The anchor objective (issue 12): the second view regrouped around the first view's centres
+// at the true pose (identity: both views are of one block) and at `anchor_negatives` drawn
+// offsets: shifts of 0.1-2 m in any direction, or rotations of 2-20 degrees about the block
+// centre. Self-supervised: the trainer draws the offsets, no ground truth is used.
+void AnchorCandidates(const patch::Points& block, const ModelConfig& config,
+                      const patch::GroupSettings& grouping, const TrainSettings& s,
+                      std::mt19937_64& rng, std::vector<patch::PatchSet>* anchors,
+                      std::vector<patch::PatchSet>* candidates) {
+  const ViewSettings vs;
+  anchors->push_back(patch::Group(MakeView(block, config.scale_m, vs, rng()), grouping));
+  const patch::Points b = MakeView(block, config.scale_m, vs, rng());
+  std::uniform_real_distribution<float> u(0, 1);
+  std::normal_distribution<float> normal(0, 1);
+  for (int k = 0; k <= s.anchor_negatives; ++k) {
+    Eigen::Matrix3f r = Eigen::Matrix3f::Identity();
+    Eigen::Vector3f t = Eigen::Vector3f::Zero();
+    const Eigen::Vector3f dir = Eigen::Vector3f(normal(rng), normal(rng), normal(rng)).normalized();
+    if (k > 0 && k % 2 == 1) {
+      t = dir * static_cast<float>((0.1 + 1.9 * u(rng)) / config.scale_m);
+    } else if (k > 0) {
+      r = AxisAngle(dir, static_cast<float>((2 + 18 * u(rng)) * M_PI / 180));
+    }
+    patch::Points moved;
+    moved.reserve(b.size());
+    for (const auto& p : b) moved.push_back(r * p + t);
+    candidates->push_back(patch::GroupAround(moved, anchors->back().centres, grouping));
+  }
+}
+
+// InfoNCE over the candidates' per-token mismatch with the anchor view, each relative to the
+// mean over the candidates (scale-free), asking the true pose (candidate 0) to be the least.
+torch::Tensor AnchorLoss(detail::LprNet& net, const detail::Batch& anchors,
+                         const detail::Batch& candidates) {
+  const int64_t n = anchors.centres.size(0);
+  const torch::Tensor all = net->Tokens(detail::Cat({anchors, candidates}));  // (n + nK, G, W)
+  const torch::Tensor a = all.slice(0, 0, n);
+  const torch::Tensor c = all.slice(0, n).reshape({n, -1, a.size(1), a.size(2)});
+  const torch::Tensor m = (c - a.unsqueeze(1)).pow(2).sum(-1).mean(-1);  // (n, K + 1)
+  const torch::Tensor logits = -10.0 * m / (m.mean(1, true).detach() + 1e-6);
+  return (torch::logsumexp(logits, 1) - logits.select(1, 0)).mean();
+}
+
 // The preset with the ablation switches applied (checked by Validate).
 ModelConfig FreshConfig(const TrainSettings& s) {
   ModelConfig c = ModelConfig::Preset(s.preset);
   if (!s.grouping.empty()) c.grouping = s.grouping;
   if (!s.embedding.empty()) c.embedding = s.embedding;
   if (!s.integrator.empty()) c.integrator = s.integrator;
+  if (!s.centres.empty()) c.centres = s.centres;
   c.Validate();
   return c;
 }
@@ -232,8 +275,9 @@ ModelConfig FreshConfig(const TrainSettings& s) {
 }  // namespace
 
 TrainResult Train(const TrainSettings& s) {
-  if (s.objective != "mae" && s.objective != "pose" && s.objective != "mae+pose") {
-    throw std::invalid_argument("objective must be mae, pose or mae+pose");
+  if (s.objective != "mae" && s.objective != "pose" && s.objective != "mae+pose" &&
+      s.objective != "anchor" && s.objective != "mae+anchor") {
+    throw std::invalid_argument("objective must be mae, pose, mae+pose, anchor or mae+anchor");
   }
   if (s.out.empty()) throw std::invalid_argument("training needs an output directory");
   if (s.batch < 1 || s.epochs < 1 || s.learning_rate <= 0 || s.unroll_steps < 1) {
@@ -275,7 +319,18 @@ TrainResult Train(const TrainSettings& s) {
   TrainResult result;
   result.blocks = static_cast<long>(data.blocks.size());
   result.out = s.out;
-  const bool use_mae = s.objective != "pose", use_pose = s.objective != "mae";
+  const bool use_anchor = s.objective.find("anchor") != std::string::npos;
+  const bool use_mae = s.objective.find("mae") != std::string::npos;
+  const bool use_pose = s.objective.find("pose") != std::string::npos;
+  if (use_pose && config.centres == "anchored") {
+    throw std::invalid_argument(
+        "the pose objective moves self-centred patches; an anchored "
+        "model trains with the anchor objective");
+  }
+  if (use_anchor && config.centres != "anchored") {
+    throw std::invalid_argument(
+        "the anchor objective trains anchored models (--centres anchored for a fresh model)");
+  }
   auto save_checkpoint = [&](long at) {
     checkpoint.Save(net, opt,
                     {{"step", at},
@@ -316,6 +371,7 @@ TrainResult Train(const TrainSettings& s) {
       std::vector<patch::PatchSet> views_a, views_b;
       std::vector<Eigen::Matrix4f> truths;
       std::vector<std::vector<bool>> masks;
+      std::vector<patch::PatchSet> anchors, candidates;
       for (int item = from; item < from + n; ++item) {
         std::mt19937_64 rng(Mix(s.seed, static_cast<uint64_t>(step), static_cast<uint64_t>(item)));
         const patch::Points block = SampleBlock(data, config, rng);
@@ -336,6 +392,7 @@ TrainResult Train(const TrainSettings& s) {
           views_b.push_back(a);  // stored pairwise: source, target
           truths.push_back(g);
         }
+        if (use_anchor) AnchorCandidates(block, config, grouping, s, rng, &anchors, &candidates);
       }
       torch::Tensor loss = torch::zeros({});
       if (use_mae) {
@@ -356,6 +413,10 @@ TrainResult Train(const TrainSettings& s) {
         loss = loss + (use_mae ? s.pose_weight : 1.0) * PoseLoss(net, detail::ToBatch(targets),
                                                                  detail::ToBatch(sources),
                                                                  MatrixTensor(truths), s);
+      }
+      if (use_anchor) {
+        loss = loss + (use_mae ? s.pose_weight : 1.0) *
+                          AnchorLoss(net, detail::ToBatch(anchors), detail::ToBatch(candidates));
       }
       loss = loss * (static_cast<double>(n) / s.batch);
       loss.backward();

@@ -63,7 +63,60 @@ std::vector<std::vector<std::size_t>> KNearest(const Points& points, const Point
   return result;
 }
 
-PatchSet Group(const Points& block, const GroupSettings& s) {
+namespace {
+
+// The points patches take their members from: the block's FPS prefix of n_in points, cut at
+// n, n/2, n/4 ... for msFPS (one cloud for kKnn, whose members come from the raw block).
+struct Scales {
+  std::vector<std::size_t> order;  // FPS order of the block's first n_in points
+  std::vector<Points> clouds;
+};
+
+std::size_t InputCount(const Points& block, const GroupSettings& s) {
+  return std::max({std::min(s.input_points, block.size()), s.groups, s.group_size});
+}
+
+Scales MakeScales(const Points& block, const GroupSettings& s) {
+  Scales out;
+  const std::size_t n_in = InputCount(block, s);
+  out.order = FarthestPointSample(block, n_in);
+  if (s.grouping == Grouping::kKnn) return out;
+  const std::size_t scales = std::max<std::size_t>(1, s.scales);
+  out.clouds.resize(scales);
+  for (std::size_t j = 0; j < scales; ++j) {
+    const std::size_t n = std::max(s.group_size, n_in >> j);
+    for (std::size_t i = 0; i < n && i < out.order.size(); ++i)
+      out.clouds[j].push_back(block[out.order[i]]);
+  }
+  return out;
+}
+
+// Members of each centre's patch, relative to that centre.
+PatchSet Members(const Points& block, const Scales& sc, const std::vector<Eigen::Vector3f>& centres,
+                 const GroupSettings& s) {
+  PatchSet p;
+  p.groups = centres.size();
+  p.group_size = s.group_size;
+  p.centres = centres;
+  p.relative.reserve(p.groups * s.group_size);
+  p.scale.assign(p.groups, 0);
+  if (s.grouping == Grouping::kKnn) {
+    const auto members = KNearest(block, centres, s.group_size);
+    for (std::size_t g = 0; g < p.groups; ++g) {
+      for (std::size_t i : members[g]) p.relative.push_back(block[i] - centres[g]);
+    }
+    return p;
+  }
+  for (std::size_t g = 0; g < p.groups; ++g) {
+    const std::size_t j = g % sc.clouds.size();
+    p.scale[g] = static_cast<uint8_t>(j);
+    const auto members = KNearest(sc.clouds[j], {centres[g]}, s.group_size);
+    for (std::size_t i : members[0]) p.relative.push_back(sc.clouds[j][i] - centres[g]);
+  }
+  return p;
+}
+
+void CheckBlock(const Points& block, const GroupSettings& s) {
   if (s.groups == 0 || s.group_size == 0 || block.size() < s.groups ||
       block.size() < s.group_size) {
     throw std::invalid_argument(
@@ -71,36 +124,25 @@ PatchSet Group(const Points& block, const GroupSettings& s) {
         "size (it has " +
         std::to_string(block.size()) + ")");
   }
-  PatchSet p;
-  p.groups = s.groups;
-  p.group_size = s.group_size;
-  const std::size_t n_in =
-      std::max({std::min(s.input_points, block.size()), s.groups, s.group_size});
-  const std::vector<std::size_t> order = FarthestPointSample(block, n_in);
-  p.centres.reserve(s.groups);
-  for (std::size_t g = 0; g < s.groups; ++g) p.centres.push_back(block[order[g]]);
-  p.relative.reserve(s.groups * s.group_size);
-  p.scale.assign(s.groups, 0);
-  if (s.grouping == Grouping::kKnn) {
-    const auto members = KNearest(block, p.centres, s.group_size);
-    for (std::size_t g = 0; g < s.groups; ++g) {
-      for (std::size_t i : members[g]) p.relative.push_back(block[i] - p.centres[g]);
-    }
-    return p;
-  }
-  const std::size_t scales = std::max<std::size_t>(1, s.scales);
-  std::vector<Points> clouds(scales);
-  for (std::size_t j = 0; j < scales; ++j) {
-    const std::size_t n = std::max(s.group_size, n_in >> j);
-    for (std::size_t i = 0; i < n && i < order.size(); ++i) clouds[j].push_back(block[order[i]]);
-  }
-  for (std::size_t g = 0; g < s.groups; ++g) {
-    const std::size_t j = g % scales;
-    p.scale[g] = static_cast<uint8_t>(j);
-    const auto members = KNearest(clouds[j], {p.centres[g]}, s.group_size);
-    for (std::size_t i : members[0]) p.relative.push_back(clouds[j][i] - p.centres[g]);
-  }
-  return p;
+}
+
+}  // namespace
+
+PatchSet Group(const Points& block, const GroupSettings& s) {
+  CheckBlock(block, s);
+  const Scales sc = MakeScales(block, s);
+  std::vector<Eigen::Vector3f> centres;
+  centres.reserve(s.groups);
+  for (std::size_t g = 0; g < s.groups; ++g) centres.push_back(block[sc.order[g]]);
+  return Members(block, sc, centres, s);
+}
+
+PatchSet GroupAround(const Points& block, const std::vector<Eigen::Vector3f>& centres,
+                     const GroupSettings& s) {
+  GroupSettings around = s;
+  around.groups = centres.size();
+  CheckBlock(block, around);
+  return Members(block, MakeScales(block, around), centres, around);
 }
 
 PatchSet Move(const PatchSet& patches, const Eigen::Matrix3f& r, const Eigen::Vector3f& t) {

@@ -65,10 +65,39 @@ IclkResult RegisterIclk(const model::Model& model, const cloud::PointCloud& sour
   }
   const double scale = model.config().scale_m;
   const Eigen::Vector3d centre = cloud::Centroid(target);
-  const auto target_sets = Groupings(ToFrame(target, Eigen::Matrix4d::Identity(), centre, scale), g,
-                                     s.subsamples, s.seed);
-  const auto source_sets =
-      Groupings(ToFrame(source, initial, centre, scale), g, s.subsamples, s.seed + 1);
+  const patch::Points target_points = ToFrame(target, Eigen::Matrix4d::Identity(), centre, scale);
+  const patch::Points source_points = ToFrame(source, initial, centre, scale);
+  // Own centres (the paper, PointNetLK): each cloud grouped once, its patches moved rigidly.
+  // Anchored (issue 12): the moved cloud is regrouped around the target's centres at every
+  // evaluation, so a shift changes every patch's content, and per-token features compare.
+  const bool anchored = model.config().centres == "anchored";
+  std::vector<patch::PatchSet> target_sets, source_sets;
+  patch::PatchSet anchor;
+  if (anchored) {
+    anchor = patch::Group(target_points, g);
+  } else {
+    target_sets = Groupings(target_points, g, s.subsamples, s.seed);
+    source_sets = Groupings(source_points, g, s.subsamples, s.seed + 1);
+  }
+  auto regrouped = [&](const patch::Points& points, const std::vector<Eigen::Matrix4f>& motions) {
+    std::vector<patch::PatchSet> sets;
+    for (const auto& m : motions) {
+      patch::Points moved;
+      moved.reserve(points.size());
+      for (const auto& p : points)
+        moved.push_back(m.topLeftCorner<3, 3>() * p + m.topRightCorner<3, 1>());
+      sets.push_back(patch::GroupAround(moved, anchor.centres, g));
+    }
+    std::vector<Eigen::VectorXd> out;
+    for (const auto& f : model.CompareFeatures(sets)) out.push_back(f.cast<double>());
+    return out;
+  };
+  auto target_features = [&](const std::vector<Eigen::Matrix4f>& motions) {
+    return anchored ? regrouped(target_points, motions) : Features(model, target_sets, motions);
+  };
+  auto source_features = [&](const std::vector<Eigen::Matrix4f>& motions) {
+    return anchored ? regrouped(source_points, motions) : Features(model, source_sets, motions);
+  };
 
   // Eq. 10: the Jacobian once, on the target, from six perturbed passes batched with the plain one.
   std::vector<Eigen::Matrix4f> motions = {Eigen::Matrix4f::Identity()};
@@ -77,7 +106,7 @@ IclkResult RegisterIclk(const model::Model& model, const cloud::PointCloud& sour
     xi[i] = s.jacobian_step;
     motions.push_back(Exp(xi).cast<float>());
   }
-  const auto ft_all = Features(model, target_sets, motions);
+  const auto ft_all = target_features(motions);
   const Eigen::VectorXd& ft = ft_all[0];
   Eigen::MatrixXd j(ft.size(), 6);
   for (int i = 0; i < 6; ++i)
@@ -89,7 +118,7 @@ IclkResult RegisterIclk(const model::Model& model, const cloud::PointCloud& sour
 
   IclkResult r;
   Eigen::Matrix4d current = Eigen::Matrix4d::Identity();  // network frame, on top of `initial`
-  Eigen::VectorXd fs = Features(model, source_sets, {Eigen::Matrix4f::Identity()})[0];
+  Eigen::VectorXd fs = source_features({Eigen::Matrix4f::Identity()})[0];
   double mismatch = (fs - ft).norm();
   r.mismatch_initial = mismatch / norm_t;
   for (int it = 0; it < s.max_iterations; ++it) {
@@ -105,7 +134,7 @@ IclkResult RegisterIclk(const model::Model& model, const cloud::PointCloud& sour
       candidates.push_back(Exp(-alpha * xi) * current);
       as_float.push_back(candidates.back().cast<float>());
     }
-    const auto f = Features(model, source_sets, as_float);
+    const auto f = source_features(as_float);
     int best = -1;
     double best_mismatch = mismatch;
     for (std::size_t k = 0; k < f.size(); ++k) {

@@ -28,6 +28,10 @@ struct ModelConfig {
   double mlp_ratio = 4.0;
   int pos_frequencies = 0;  ///< > 0: sin/cos features of the centres at octave frequencies.
   std::string pooling = "max+mean";  ///< Registration feature: max | mean | max+mean
+  /// Where two clouds are compared (IC-LK, probe, training): "own" groups each around its own
+  /// FPS centres (the paper, PointNetLK); "anchored" groups the moving cloud around the
+  /// reference's centres and compares per-token features (issue 12), so a shift shows.
+  std::string centres = "own";
   // Data frame: blocks of block_size_m, centred, divided by scale_m.
   double block_size_m = 40.0;
   double scale_m = 20.0;

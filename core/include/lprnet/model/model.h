@@ -50,6 +50,11 @@ class Model {
   patch::GroupSettings Grouping() const;
   /// Registration features of whole (unmasked) blocks, one forward pass for all.
   std::vector<Eigen::VectorXf> Features(const std::vector<patch::PatchSet>& blocks) const;
+  /// Per-token features of whole blocks, flattened (groups x width): what anchored models
+  /// compare (config().centres == "anchored").
+  std::vector<Eigen::VectorXf> TokenFeatures(const std::vector<patch::PatchSet>& blocks) const;
+  /// The feature the model registers with: pooled, or per-token for anchored models.
+  std::vector<Eigen::VectorXf> CompareFeatures(const std::vector<patch::PatchSet>& blocks) const;
   /// Features of one grouped block under each rigid motion (4x4, network frame), batched; the
   /// patches are moved, not regrouped (grouping is equivariant).
   std::vector<Eigen::VectorXf> FeaturesUnderMotions(

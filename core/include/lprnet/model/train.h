@@ -28,7 +28,11 @@ struct TrainSettings {
   std::string preset = "small";
   /// Table V switches over the preset for fresh models ("" keeps the preset's).
   std::string grouping, embedding, integrator;
-  std::string objective = "pose";  ///< mae | pose | mae+pose
+  std::string objective = "pose";  ///< mae | pose | mae+pose | anchor | mae+anchor
+  /// Fresh models: "anchored" groups compared clouds around the reference's centres (issue 12;
+  /// the anchor objective needs it); "" keeps the preset's ("own").
+  std::string centres;
+  int anchor_negatives = 16;  ///< Offsets the anchor objective contrasts with the true pose.
   int epochs = 300;
   long steps = 0;  ///< > 0: total steps instead of epochs x blocks / batch.
   int batch = 4;

@@ -50,6 +50,14 @@ struct PatchSet {
 /// i mod scales: extents follow the FPS spacing, not the raw density, and differ by scale.
 PatchSet Group(const Points& block, const GroupSettings& settings);
 
+/// Groups a block around given centres (anchored grouping, issue 12): the members of patch i are
+/// chosen as in Group (kKnn: among the block's FPS sample; kMsFps: in the scale cloud i mod
+/// scales) but around centres[i], and are stored relative to it without re-centring. Two
+/// samplings compared around the same centres differ by a shift in every patch's content,
+/// which self-centred patches hide (each view's own centres move with its sampling).
+PatchSet GroupAround(const Points& block, const std::vector<Eigen::Vector3f>& centres,
+                     const GroupSettings& settings);
+
 /// Applies a rigid motion to grouped patches: centres move, relative points rotate. Equal to
 /// regrouping the moved block (grouping is equivariant), without the cost.
 PatchSet Move(const PatchSet& patches, const Eigen::Matrix3f& rotation,
