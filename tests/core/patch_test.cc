@@ -46,6 +46,59 @@ TEST_P(Equivariance, PatchesMoveWithTheBlock) {
   EXPECT_EQ(a.scale, b.scale);
 }
 
+// Anchored grouping (issue 12): around a block's own centres it is Group; around fixed centres
+// a shifted block's patches carry the shift in their content, where self-centred patches
+// (the equivariance above) hide it.
+TEST_P(Equivariance, AnchoredPatchesCarryAShiftInTheirContent) {
+  // Structure is what a shift shows against (a uniform random cloud looks the same shifted):
+  // 40 tight clusters of 50 points, far apart compared with the shift.
+  Points block;
+  std::mt19937_64 rng(4);
+  std::uniform_real_distribution<float> u(-1.0f, 1.0f);
+  std::normal_distribution<float> spread(0.0f, 0.004f);
+  for (int c = 0; c < 40; ++c) {
+    const Eigen::Vector3f at(static_cast<float>(c % 8) * 0.3f - 1, static_cast<float>(c / 8) * 0.3f,
+                             0.1f * u(rng));
+    for (int i = 0; i < 50; ++i)
+      block.push_back(at + Eigen::Vector3f(spread(rng), spread(rng), spread(rng)));
+  }
+  GroupSettings s;
+  s.input_points = 2000;
+  s.groups = 32;
+  s.group_size = 8;  // within one cluster at msFPS's finest scale (the whole block)
+  s.grouping = GetParam();
+  const PatchSet own = Group(block, s);
+  const PatchSet around = GroupAround(block, own.centres, s);
+  EXPECT_EQ(around.centres, own.centres);
+  EXPECT_EQ(around.relative, own.relative);
+  EXPECT_EQ(around.scale, own.scale);
+  const Eigen::Vector3f t(0.04f, -0.03f, 0.0f);  // below the patches' extent
+  Points shifted;
+  for (const auto& p : block) shifted.push_back(p + t);
+  const PatchSet moved = GroupAround(shifted, own.centres, s);
+  // Patches of msFPS's coarser scales span several clusters; the finest shows the content.
+  Eigen::Vector3f mean_own = Eigen::Vector3f::Zero(), mean_moved = Eigen::Vector3f::Zero();
+  float count = 0;
+  for (std::size_t i = 0; i < own.relative.size(); ++i) {
+    if (own.scale[i / s.group_size] != 0) continue;
+    mean_own += own.relative[i];
+    mean_moved += moved.relative[i];
+    ++count;
+  }
+  mean_own /= count;
+  mean_moved /= count;
+  // Each patch still holds its cluster, now seen moved by the shift (less the pull of the
+  // nearest-neighbour choice towards the centre).
+  const Eigen::Vector3f seen = mean_moved - mean_own;
+  EXPECT_LT((seen - t).norm(), 0.25f * t.norm()) << seen.transpose();
+  // Self-centred grouping of the shifted block has the same content as the original.
+  const PatchSet self = Group(shifted, s);
+  for (std::size_t i = 0; i < own.relative.size(); ++i)
+    EXPECT_LT((self.relative[i] - own.relative[i]).norm(), 1e-5f);
+  Points tiny(s.group_size - 1, Eigen::Vector3f::Zero());
+  EXPECT_THROW(GroupAround(tiny, own.centres, s), std::invalid_argument);
+}
+
 INSTANTIATE_TEST_SUITE_P(BothGroupings, Equivariance,
                          ::testing::Values(Grouping::kKnn, Grouping::kMsFps));
 

@@ -47,6 +47,36 @@ TEST(Iclk, RecoversAKnownMotionAtUtmCoordinates) {
   }
 }
 
+// Anchored comparison (issue 12): the source is regrouped around the target's centres at every
+// evaluation, so at the true pose an exact copy gives the target's very patches (mismatch 0)
+// and the solve must still undo a small motion with the regrouping in the loop.
+TEST(Iclk, AnchoredSolveUndoesAMotionOfAnExactCopy) {
+  sim::SceneSettings s;
+  s.size_m = 40;
+  s.make_photo = false;
+  s.seed = 5;
+  s.origin_x = 600000;
+  s.origin_y = 5000000;
+  const cloud::PointCloud target = sim::MakeScene(s).lidar;
+  model::ModelConfig config = model::ModelConfig::Preset("small");
+  config.centres = "anchored";
+  const model::Model m = model::Model::Create(config, 4);
+  cloud::PointCloud source = target;
+  const Eigen::Matrix4d motion =
+      cloud::RigidAboutPivot(Eigen::Vector3d(0.1, 0.2, 1), 2 * M_PI / 180, cloud::Centroid(target),
+                             Eigen::Vector3d(0.2, -0.1, 0.05));
+  cloud::TransformInPlace(source, motion);
+  const IclkResult r = RegisterIclk(m, source, target);
+  const Eigen::Matrix4d truth = motion.inverse();
+  EXPECT_LT(eval::RotationErrorDeg(r.transform, truth), 0.5);
+  EXPECT_LT(eval::TranslationErrorM(r.transform, truth, cloud::Centroid(source)), 0.1);
+  EXPECT_LT(r.mismatch_final, 0.5 * r.mismatch_initial);
+  for (std::size_t k = 1; k < r.mismatch.size(); ++k) EXPECT_LE(r.mismatch[k], r.mismatch[k - 1]);
+  const IclkResult still = RegisterIclk(m, target, target);
+  EXPECT_LT(still.mismatch_initial, 1e-5);  // float rounding of a batch of one
+  EXPECT_TRUE(still.converged);
+}
+
 TEST(Iclk, StartingAtTheTruthStaysThere) {
   sim::SceneSettings s;
   s.size_m = 40;

@@ -4,6 +4,7 @@
 
 #include <algorithm>
 #include <atomic>
+#include <cmath>
 
 #include "lprnet/io/formats.h"
 #include "lprnet/model/train.h"
@@ -36,6 +37,26 @@ TEST(Train, LossFallsForEachObjective) {
     EXPECT_EQ(m.metadata().objective, objective);
     EXPECT_EQ(m.metadata().steps, 25);
   }
+}
+
+// The anchor objective (issue 12) trains anchored models: its contrast over drawn offsets
+// starts near chance (ln 17 for 16 offsets) and falls (stated factor: 5 % within 40 steps on
+// one block; 2.20 -> 0.94 in 300 steps on autzen + Haus29, docs/BENCHMARKS.md); it refuses
+// self-centred models and the pose objective refuses anchored ones.
+TEST(Train, AnchorObjectiveTrainsAnAnchoredModel) {
+  testing::TempDir dir;
+  TrainSettings s = Quick(dir, "anchor", 40);
+  s.data = {testing::DataFile("lidar/warsaw_small.las")};
+  s.centres = "anchored";
+  const TrainResult r = Train(s);
+  EXPECT_LT(r.loss_first, 1.1 * std::log(17.0));
+  EXPECT_LT(r.loss_last, 0.95 * r.loss_first);
+  EXPECT_EQ(Model::Load(r.out).config().centres, "anchored");
+  TrainSettings own = Quick(dir, "anchor", 1);
+  EXPECT_THROW(Train(own), std::invalid_argument);
+  TrainSettings pose = Quick(dir, "pose", 1);
+  pose.centres = "anchored";
+  EXPECT_THROW(Train(pose), std::invalid_argument);
 }
 
 TEST(Train, PoseTrainingPutsTheProbeMinimumAtZero) {
