@@ -46,6 +46,12 @@ void AddTrain(CLI::App& app) {
                   "own | anchored: compare clouds around the reference's patch centres (fresh "
                   "models; anchored trains with the anchor objective)")
       ->check(CLI::IsMember({"own", "anchored"}));
+  cmd->add_option("--anchor-min-shift", s->anchor_min_shift_m,
+                  "anchor objective: smallest drawn shift, m (log-uniform up to 2 m)")
+      ->capture_default_str();
+  cmd->add_option("--anchor-min-rotation", s->anchor_min_rotation_deg,
+                  "anchor objective: smallest drawn rotation, degrees (log-uniform up to 20)")
+      ->capture_default_str();
   cmd->add_option("--grouping", s->grouping, "Table V switch: knn | msfps (fresh models)");
   cmd->add_option("--embedding", s->embedding, "Table V switch: pe | fe | re (fresh models)");
   cmd->add_option("--integrator", s->integrator,

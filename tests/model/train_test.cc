@@ -41,7 +41,7 @@ TEST(Train, LossFallsForEachObjective) {
 
 // The anchor objective (issue 12) trains anchored models: its contrast over drawn offsets
 // starts near chance (ln 17 for 16 offsets) and falls (stated factor: 5 % within 40 steps on
-// one block; 2.20 -> 0.94 in 300 steps on autzen + Haus29, docs/BENCHMARKS.md); it refuses
+// one block; longer runs in docs/BENCHMARKS.md); it refuses
 // self-centred models and the pose objective refuses anchored ones.
 TEST(Train, AnchorObjectiveTrainsAnAnchoredModel) {
   testing::TempDir dir;

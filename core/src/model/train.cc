@@ -221,7 +221,7 @@ namespace {
 
 // The anchor objective (issue 12): the second view regrouped around the first view's centres
 // at the true pose (identity: both views are of one block) and at `anchor_negatives` drawn
-// offsets: shifts of 0.1-2 m in any direction, or rotations of 2-20 degrees about the block
+// offsets: shifts up to 2 m in any direction, or rotations up to 20 degrees about the block
 // centre. Self-supervised: the trainer draws the offsets, no ground truth is used.
 void AnchorCandidates(const patch::Points& block, const ModelConfig& config,
                       const patch::GroupSettings& grouping, const TrainSettings& s,
@@ -236,10 +236,14 @@ void AnchorCandidates(const patch::Points& block, const ModelConfig& config,
     Eigen::Matrix3f r = Eigen::Matrix3f::Identity();
     Eigen::Vector3f t = Eigen::Vector3f::Zero();
     const Eigen::Vector3f dir = Eigen::Vector3f(normal(rng), normal(rng), normal(rng)).normalized();
+    // Log-uniform sizes: as many offsets near the true pose as far from it, so the contrast
+    // also separates zero from its neighbourhood.
+    auto log_uniform = [&](double lo, double hi) { return lo * std::pow(hi / lo, u(rng)); };
     if (k > 0 && k % 2 == 1) {
-      t = dir * static_cast<float>((0.1 + 1.9 * u(rng)) / config.scale_m);
+      t = dir * static_cast<float>(log_uniform(s.anchor_min_shift_m, 2.0) / config.scale_m);
     } else if (k > 0) {
-      r = AxisAngle(dir, static_cast<float>((2 + 18 * u(rng)) * M_PI / 180));
+      r = AxisAngle(dir,
+                    static_cast<float>(log_uniform(s.anchor_min_rotation_deg, 20.0) * M_PI / 180));
     }
     patch::Points moved;
     moved.reserve(b.size());

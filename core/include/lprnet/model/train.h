@@ -32,7 +32,9 @@ struct TrainSettings {
   /// Fresh models: "anchored" groups compared clouds around the reference's centres (issue 12;
   /// the anchor objective needs it); "" keeps the preset's ("own").
   std::string centres;
-  int anchor_negatives = 16;  ///< Offsets the anchor objective contrasts with the true pose.
+  int anchor_negatives = 16;        ///< Offsets the anchor objective contrasts with the true pose.
+  double anchor_min_shift_m = 0.05;  ///< Smallest drawn shift (log-uniform up to 2 m).
+  double anchor_min_rotation_deg = 1.0;  ///< Smallest drawn rotation (log-uniform up to 20 deg).
   int epochs = 300;
   long steps = 0;  ///< > 0: total steps instead of epochs x blocks / batch.
   int batch = 4;
