@@ -127,52 +127,26 @@ Header ReadHeader(std::ifstream& in, const std::string& path) {
   return h;
 }
 
+template <typename T>
+double Load(const uint8_t* p) {
+  T v;
+  std::memcpy(&v, p, sizeof v);
+  return static_cast<double>(v);
+}
+
+// One value of a field (little-endian, as PCD stores it on every platform PCL writes).
 double Value(const uint8_t* p, const Field& f) {
-  switch (f.type == 'F' ? 10 + f.size : (f.type == 'I' ? 0 : 20) + f.size) {
-    case 14: {
-      float v;
-      std::memcpy(&v, p, 4);
-      return v;
-    }
-    case 18: {
-      double v;
-      std::memcpy(&v, p, 8);
-      return v;
-    }
+  if (f.type == 'F') return f.size == 4 ? Load<float>(p) : Load<double>(p);
+  const bool s = f.type == 'I';
+  switch (f.size) {
     case 1:
-      return static_cast<int8_t>(*p);
-    case 21:
-      return *p;
-    case 2: {
-      int16_t v;
-      std::memcpy(&v, p, 2);
-      return v;
-    }
-    case 22: {
-      uint16_t v;
-      std::memcpy(&v, p, 2);
-      return v;
-    }
-    case 4: {
-      int32_t v;
-      std::memcpy(&v, p, 4);
-      return v;
-    }
-    case 24: {
-      uint32_t v;
-      std::memcpy(&v, p, 4);
-      return v;
-    }
-    case 8: {
-      int64_t v;
-      std::memcpy(&v, p, 8);
-      return static_cast<double>(v);
-    }
-    default: {
-      uint64_t v;
-      std::memcpy(&v, p, 8);
-      return static_cast<double>(v);
-    }
+      return s ? Load<int8_t>(p) : Load<uint8_t>(p);
+    case 2:
+      return s ? Load<int16_t>(p) : Load<uint16_t>(p);
+    case 4:
+      return s ? Load<int32_t>(p) : Load<uint32_t>(p);
+    default:
+      return s ? Load<int64_t>(p) : Load<uint64_t>(p);
   }
 }
 

@@ -26,13 +26,9 @@ ProbeResult Probe(const Model& model, const cloud::PointCloud& c, uint64_t seed)
     if (anchored) {
       // The moved view regrouped around the reference's centres, as IC-LK compares them.
       std::vector<patch::PatchSet> sets;
-      for (const auto& m : motions) {
-        patch::Points moved;
-        moved.reserve(b_points.size());
-        for (const auto& p : b_points)
-          moved.push_back(m.topLeftCorner<3, 3>() * p + m.topRightCorner<3, 1>());
-        sets.push_back(patch::GroupAround(moved, a.centres, model.Grouping()));
-      }
+      for (const auto& m : motions)
+        sets.push_back(
+            patch::GroupAround(patch::Transformed(b_points, m), a.centres, model.Grouping()));
       features = model.CompareFeatures(sets);
     } else {
       features = model.FeaturesUnderMotions(bb, motions);

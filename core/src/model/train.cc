@@ -245,10 +245,11 @@ void AnchorCandidates(const patch::Points& block, const ModelConfig& config,
       r = AxisAngle(dir,
                     static_cast<float>(log_uniform(s.anchor_min_rotation_deg, 20.0) * M_PI / 180));
     }
-    patch::Points moved;
-    moved.reserve(b.size());
-    for (const auto& p : b) moved.push_back(r * p + t);
-    candidates->push_back(patch::GroupAround(moved, anchors->back().centres, grouping));
+    Eigen::Matrix4f m = Eigen::Matrix4f::Identity();
+    m.topLeftCorner<3, 3>() = r;
+    m.topRightCorner<3, 1>() = t;
+    candidates->push_back(
+        patch::GroupAround(patch::Transformed(b, m), anchors->back().centres, grouping));
   }
 }
 

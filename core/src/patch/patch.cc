@@ -145,6 +145,14 @@ PatchSet GroupAround(const Points& block, const std::vector<Eigen::Vector3f>& ce
   return Members(block, MakeScales(block, around), centres, around);
 }
 
+Points Transformed(const Points& points, const Eigen::Matrix4f& m) {
+  Points out;
+  out.reserve(points.size());
+  for (const auto& p : points)
+    out.push_back(m.topLeftCorner<3, 3>() * p + m.topRightCorner<3, 1>());
+  return out;
+}
+
 PatchSet Move(const PatchSet& patches, const Eigen::Matrix3f& r, const Eigen::Vector3f& t) {
   PatchSet out = patches;
   for (auto& c : out.centres) c = r * c + t;

@@ -81,13 +81,8 @@ IclkResult RegisterIclk(const model::Model& model, const cloud::PointCloud& sour
   }
   auto regrouped = [&](const patch::Points& points, const std::vector<Eigen::Matrix4f>& motions) {
     std::vector<patch::PatchSet> sets;
-    for (const auto& m : motions) {
-      patch::Points moved;
-      moved.reserve(points.size());
-      for (const auto& p : points)
-        moved.push_back(m.topLeftCorner<3, 3>() * p + m.topRightCorner<3, 1>());
-      sets.push_back(patch::GroupAround(moved, anchor.centres, g));
-    }
+    for (const auto& m : motions)
+      sets.push_back(patch::GroupAround(patch::Transformed(points, m), anchor.centres, g));
     std::vector<Eigen::VectorXd> out;
     for (const auto& f : model.CompareFeatures(sets)) out.push_back(f.cast<double>());
     return out;

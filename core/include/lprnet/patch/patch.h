@@ -58,6 +58,9 @@ PatchSet Group(const Points& block, const GroupSettings& settings);
 PatchSet GroupAround(const Points& block, const std::vector<Eigen::Vector3f>& centres,
                      const GroupSettings& settings);
 
+/// The points moved by a rigid motion (4x4), for regrouping after the move.
+Points Transformed(const Points& points, const Eigen::Matrix4f& motion);
+
 /// Applies a rigid motion to grouped patches: centres move, relative points rotate. Equal to
 /// regrouping the moved block (grouping is equivariant), without the cost.
 PatchSet Move(const PatchSet& patches, const Eigen::Matrix3f& rotation,
