@@ -225,7 +225,7 @@ TEST(ServerProcess, SigkillDuringSetDefaultLeavesOneValidDefault) {
 }
 
 // SIGTERM while a registration and a long training step run: the server ends within the
-// drain time plus a little, exit code 0 (a batch-64 step of the paper preset once held it
+// drain time plus its bound, exit code 0 (a batch-64 step of the paper preset once held it
 // ~11 s, a wedged one forever).
 TEST(ServerProcess, SigtermEndsTheServerWithinTheDrainWhileWorkRuns) {
   Folder root;
@@ -256,7 +256,10 @@ TEST(ServerProcess, SigtermEndsTheServerWithinTheDrainWhileWorkRuns) {
   registering.join();
   ASSERT_TRUE(status) << "server still running 30 s after SIGTERM";
   EXPECT_TRUE(WIFEXITED(*status) && WEXITSTATUS(*status) == 0) << *status;
-  EXPECT_LT(took, 1 + 5.0) << "drain 1 s";
+  // Within the drain plus the stated bound (10 s, after which the process would exit 3): the
+  // step stops at its micro-batch and the checkpoint is written (~2 s here, ~5 s under ASan;
+  // a whole batch-64 step took ~11 s more before).
+  EXPECT_LT(took, 1 + 9.0) << "drain 1 s";
   // The job was checkpointed, not lost: it is queued again for the next start.
   std::ifstream state(root.path / ".jobs" / id / "job.json");
   std::string text((std::istreambuf_iterator<char>(state)), std::istreambuf_iterator<char>());
