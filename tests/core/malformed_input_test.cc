@@ -220,6 +220,27 @@ TEST_F(Malformed, PcdDeclaredSizesMustFitTheFile) {
                      "FIELDS x y z\nFIELDS x\nSIZE 8 8 8\nTYPE F F F\nWIDTH 1\nPOINTS 1\n"
                      "DATA ascii\n1 2 3\n");
   EXPECT_MESSAGE(ErrorOf(pcd), "a second FIELDS line");
+  // Sizes whose product wraps around 2^64 (a compressed block's declared size could then match
+  // a small one while the points are copied far past it).
+  testing::WriteText(pcd,
+                     "FIELDS x y z\nSIZE 8 8 8\nTYPE F F F\nWIDTH 1099511627776\n"
+                     "HEIGHT 1099511627776\nDATA binary_compressed\n");
+  EXPECT_MESSAGE(ErrorOf(pcd), "WIDTH x HEIGHT is too large");
+  testing::WriteText(pcd,
+                     "FIELDS x y z\nSIZE 8 8 8\nTYPE F F F\nCOUNT 1 1 4096\nWIDTH 1\n"
+                     "POINTS 1\nDATA binary\n");
+  EXPECT_EQ(ErrorOf(pcd).find("too large"), std::string::npos);  // 32 KiB records are fine
+  std::string wide = "FIELDS x y z", size_line = "SIZE 8 8 8", types = "TYPE F F F",
+              counts = "COUNT 1 1 1";
+  for (int i = 0; i < 40; ++i) {
+    wide += " a" + std::to_string(i);
+    size_line += " 8";
+    types += " F";
+    counts += " 4096";
+  }
+  testing::WriteText(pcd, wide + "\n" + size_line + "\n" + types + "\n" + counts +
+                              "\nWIDTH 1\nPOINTS 1\nDATA binary\n");
+  EXPECT_MESSAGE(ErrorOf(pcd), "a point record above 1 MiB");
   // PCL parses on past DATA through keyword lines: binary bytes "COLUMNS..." redefined its
   // fields mid-read (use-after-free). Ours reads them as the data they are.
   std::string columns =

@@ -257,8 +257,8 @@ TEST(ServerProcess, SigtermEndsTheServerWithinTheDrainWhileWorkRuns) {
   ASSERT_TRUE(status) << "server still running 30 s after SIGTERM";
   EXPECT_TRUE(WIFEXITED(*status) && WEXITSTATUS(*status) == 0) << *status;
   // Within the drain plus the stated bound (10 s, after which the process would exit 3): the
-  // step stops at its micro-batch and the checkpoint is written (~2 s here, ~5 s under ASan;
-  // a whole batch-64 step took ~11 s more before).
+  // step stops at its micro-batch and the checkpoint is written (under ASan this once took
+  // 6.05 s in all; a whole batch-64 step held it ~11 s more before).
   EXPECT_LT(took, 1 + 9.0) << "drain 1 s";
   // The job was checkpointed, not lost: it is queued again for the next start.
   std::ifstream state(root.path / ".jobs" / id / "job.json");

@@ -106,6 +106,8 @@ Header ReadHeader(std::ifstream& in, const std::string& path) {
       (!counts.empty() && counts.size() != names.size())) {
     Fail(path, "FIELDS, SIZE, TYPE and COUNT disagree");
   }
+  // Every count stays far below 2^64 in the products that follow (points x record bytes).
+  if (width != 0 && height > (1ULL << 40) / width) Fail(path, "WIDTH x HEIGHT is too large");
   if (!have_points) h.points = width * height;
   if ((have_width && width * height != h.points)) Fail(path, "WIDTH x HEIGHT differs from POINTS");
   for (std::size_t i = 0; i < names.size(); ++i) {
@@ -123,6 +125,7 @@ Header ReadHeader(std::ifstream& in, const std::string& path) {
     f.offset = h.record;
     h.record += f.size * f.count;
     h.fields.push_back(f);
+    if (h.record > (1u << 20)) Fail(path, "a point record above 1 MiB");
   }
   return h;
 }

@@ -69,7 +69,8 @@ IclkResult RegisterIclk(const model::Model& model, const cloud::PointCloud& sour
   const patch::Points source_points = ToFrame(source, initial, centre, scale);
   // Own centres (the paper, PointNetLK): each cloud grouped once, its patches moved rigidly.
   // Anchored (issue 12): the moved cloud is regrouped around the target's centres at every
-  // evaluation, so a shift changes every patch's content, and per-token features compare.
+  // evaluation, so a shift changes every patch's content, and per-token features compare
+  // (one grouping: `subsamples` applies to own-centre models only).
   const bool anchored = model.config().centres == "anchored";
   std::vector<patch::PatchSet> target_sets, source_sets;
   patch::PatchSet anchor;

@@ -21,7 +21,7 @@ struct IclkSettings {
   double damping = 1e-2;        ///< Levenberg-Marquardt: lambda = damping * trace(J^T J) / 6.
   double max_step = 0.5;        ///< Twists are clamped to this length.
   int backtrack = 4;            ///< Halvings tried when a step does not lower the mismatch.
-  int subsamples = 1;           ///< > 1: features averaged over this many random subsamples.
+  int subsamples = 1;           ///< > 1: features averaged over random subsamples (own centres).
   uint64_t seed = 1;            ///< Of the subsamples.
 };
 
