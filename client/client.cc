@@ -147,9 +147,11 @@ RegisterOutcome Client::Register(const cloud::PointCloud& source, const cloud::P
   }
   Check(stream->Finish());
   if (error.empty() && have_header) error = assembler.Finish();
-  if (!have_header) error = "the server sent no fused cloud";
+  // Below settings.accept the server withholds the fused cloud (the result says why).
+  if (!have_header) return out;
   if (!error.empty()) throw RpcError(grpc::StatusCode::DATA_LOSS, error);
   out.fused = assembler.Take();
+  out.fused_received = true;
   return out;
 }
 

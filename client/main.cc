@@ -137,6 +137,15 @@ int main(int argc, char** argv) {
   reg->add_option("-o,--output", fused, "Write the fused cloud here (streamed back)");
   reg->add_option("--report", report, "Write the JSON report to this file");
   reg->add_flag("--json", as_json, "Print one JSON object (as lprnet register --json)");
+  std::string accept = "good";
+  reg->add_option("--accept", accept,
+                  "Lowest verdict whose fused cloud is written and that exits 0 (good, "
+                  "uncertain, failed); a failed verdict exits 3 unless accepted")
+      ->check(CLI::IsMember({"good", "uncertain", "failed"}))
+      ->capture_default_str();
+  bool require_good = false;
+  reg->add_flag("--require-good", require_good,
+                "Ask the server to refuse (FAILED_PRECONDITION) any verdict but good");
   reg->callback([&] {
     if (refine && no_refine)
       throw CLI::ValidationError("--refine and --no-refine exclude each other");
@@ -157,6 +166,9 @@ int main(int argc, char** argv) {
           "ICP_METRIC_", icp_metric, "--icp-metric", lprnet::v1::IcpMetric_Parse));
     if (keep_ground) ro.settings.set_remove_ground(false);
     ro.settings.set_force_crs(force_crs);
+    ro.settings.set_require_good(require_good);
+    ro.settings.set_accept(
+        WireEnum<lprnet::v1::Verdict>("VERDICT_", accept, "--accept", lprnet::v1::Verdict_Parse));
     ro.model = model;
     ro.fused = !fused.empty();
     lprnet::io::LasMetadata target_meta;
@@ -165,16 +177,28 @@ int main(int argc, char** argv) {
     Client client = make();
     const auto out = client.Register(src, dst, ro);
     json j = json::parse(out.response.report_json());
-    if (ro.fused) {
+    const auto& q = out.response.quality();
+    if (out.fused_received) {
       const bool las = lprnet::io::FormatFromPath(target) == lprnet::io::Format::kLas;
       lprnet::io::WriteCloud(fused, out.fused, las ? &target_meta : nullptr);
       j["output"] = fused;
+    } else if (ro.fused) {
+      j["output_withheld"] =
+          "verdict " + j["quality"]["verdict"].get<std::string>() + " is below --accept " + accept;
     }
     if (!report.empty()) WriteAtomically(report, j.dump(2));
+    // As `lprnet register`: a failed verdict exits 3 unless --accept failed.
+    if (q.verdict() == lprnet::v1::VERDICT_FAILED && accept != "failed") code = 3;
     if (as_json) {
       std::cout << j.dump() << "\n";
       return;
     }
+    std::printf("verdict: %s\n", j["quality"]["verdict"].get<std::string>().c_str());
+    for (const auto& why : q.reasons()) std::printf("  - %s\n", why.c_str());
+    if (j.contains("output_withheld"))
+      std::printf("fused output not written: %s\n",
+                  j["output_withheld"].get<std::string>().c_str());
+    if (!q.solved()) return;
     const std::string model_used = out.response.model().empty()
                                        ? std::string("no model (classical chain)")
                                        : "model " + out.response.model();
@@ -186,10 +210,15 @@ int main(int argc, char** argv) {
     }
     const auto& r = out.response;
     std::printf(
-        "NN-RMSE (1 m cap) of the solved points %.3f m -> %.3f m (%.0f %% -> %.0f %% within 1 m); "
-        "%s, %d iterations, %.0f ms on the server\n",
+        "NN-RMSE (1 m cap) of the solved points %.3f m -> %.3f m (%.0f %% -> %.0f %% within 1 m; "
+        "nan: none within); %s, %d iterations, %.0f ms on the server\n",
         r.rmse_initial(), r.rmse(), 100 * r.inliers_initial(), 100 * r.inliers(),
         r.converged() ? "converged" : "not converged", r.iterations(), r.ms());
+    std::printf(
+        "within %.2f m: %.0f %% -> %.0f %%, inlier RMSE %.3f m, overlap %.0f %%, "
+        "constraint %.3g, peak %.3f\n",
+        q.inlier_distance_m(), 100 * q.inliers_before(), 100 * q.inliers_after(), q.inlier_rmse_m(),
+        100 * q.overlap(), q.constraint(), q.peak());
   });
 
   auto* ev = app.add_subcommand("evaluate",

@@ -89,7 +89,57 @@ std::optional<Eigen::Matrix4d> MatrixFromProto(const google::protobuf::RepeatedF
   return out;
 }
 
+v1::Verdict VerdictToProto(pipeline::Verdict v) {
+  switch (v) {
+    case pipeline::Verdict::kGood:
+      return v1::VERDICT_GOOD;
+    case pipeline::Verdict::kUncertain:
+      return v1::VERDICT_UNCERTAIN;
+    case pipeline::Verdict::kFailed:
+      return v1::VERDICT_FAILED;
+  }
+  return v1::VERDICT_UNSPECIFIED;
+}
+
+pipeline::Verdict VerdictFromProto(v1::Verdict v) {
+  switch (v) {
+    case v1::VERDICT_UNSPECIFIED:
+    case v1::VERDICT_GOOD:
+      return pipeline::Verdict::kGood;
+    case v1::VERDICT_UNCERTAIN:
+      return pipeline::Verdict::kUncertain;
+    case v1::VERDICT_FAILED:
+      return pipeline::Verdict::kFailed;
+    default:
+      throw std::invalid_argument("accept must be a Verdict, not " + std::to_string(v));
+  }
+}
+
+void ToProto(const pipeline::Quality& q, v1::Quality* out) {
+  out->set_verdict(VerdictToProto(q.verdict));
+  for (const auto& why : q.reasons) out->add_reasons(why);
+  out->set_solved(q.solved);
+  if (!q.solved) return;
+  out->set_inlier_distance_m(q.inlier_distance_m);
+  out->set_overlap(q.overlap);
+  out->set_inliers_before(q.inliers_before);
+  out->set_inliers_after(q.inliers_after);
+  out->set_inlier_rmse_m(q.inlier_rmse_m);
+  out->set_constraint(q.constraint);
+  out->set_weakest(q.weakest);
+  out->set_peak(q.peak);
+  if (std::isfinite(q.coarse_margin)) out->set_coarse_margin(q.coarse_margin);
+}
+
 void ToProto(const pipeline::RegisterResult& r, v1::RegisterResponse* out) {
+  ToProto(r.quality, out->mutable_quality());
+  out->set_method(v1::METHOD_UNSPECIFIED);
+  for (const auto& [wire, core] : Methods())
+    if (core == r.method) out->set_method(wire);
+  out->set_reprojected(r.reprojected);
+  out->set_ms(r.ms);
+  out->set_report_json(pipeline::RegisterJson(r).dump());
+  if (!r.quality.solved) return;  // nothing was measured: no transform, no figures
   MatrixToProto(r.transform, out->mutable_transform());
   MatrixToProto(r.transform_unrefined, out->mutable_transform_unrefined());
   MatrixToProto(r.transform_learned, out->mutable_transform_learned());
@@ -98,7 +148,6 @@ void ToProto(const pipeline::RegisterResult& r, v1::RegisterResponse* out) {
   out->set_rmse(r.rmse);
   out->set_rmse_initial(r.rmse_initial);
   out->set_rmse_unrefined(r.rmse_unrefined);
-  out->set_reprojected(r.reprojected);
   out->set_learned_accepted(r.learned_accepted);
   out->set_ground_source(r.ground_source);
   out->set_ground_target(r.ground_target);
@@ -106,8 +155,6 @@ void ToProto(const pipeline::RegisterResult& r, v1::RegisterResponse* out) {
   MatrixToProto(r.transform_coarse, out->mutable_transform_coarse());
   out->set_inliers(r.inliers);
   out->set_inliers_initial(r.inliers_initial);
-  for (const auto& [wire, core] : Methods())
-    if (core == r.method) out->set_method(wire);
   out->set_coarse_applied(r.coarse_applied);
   out->set_coarse_score(r.coarse_score);
   out->set_coarse_share(r.coarse_share);
@@ -125,8 +172,6 @@ void ToProto(const pipeline::RegisterResult& r, v1::RegisterResponse* out) {
     MatrixToProto(t.transform, p->mutable_transform());
   }
   for (const auto& [stage, ms] : r.stage_ms) (*out->mutable_stage_ms())[stage] = ms;
-  out->set_ms(r.ms);
-  out->set_report_json(pipeline::RegisterJson(r).dump());
 }
 
 void ToProto(const pipeline::PairMetrics& m, v1::EvaluateResponse* out) {

@@ -16,6 +16,11 @@ namespace lprnet::server {
 
 /// Core settings from the request's (unset fields keep the CLI's defaults).
 pipeline::RegisterSettings ToCore(const v1::RegisterSettings& settings);
+/// Verdicts on the wire; VerdictFromProto reads unspecified as good and throws
+/// std::invalid_argument on an unknown value.
+v1::Verdict VerdictToProto(pipeline::Verdict verdict);
+pipeline::Verdict VerdictFromProto(v1::Verdict verdict);
+void ToProto(const pipeline::Quality& quality, v1::Quality* out);
 /// The response, report_json included.
 void ToProto(const pipeline::RegisterResult& result, v1::RegisterResponse* response);
 /// Evaluate's answer for a transform / ground truth, report_json included.

@@ -87,7 +87,8 @@ grpc::Status WithCancellation(grpc::ServerContext* context, std::atomic<bool>& c
 template <typename Stream, typename Request>
 grpc::Status DoRegister(Shared& shared, grpc::ServerContext* context, Stream* stream, RpcLog& log,
                         v1::RegisterResponse* response, Pair* pair,
-                        pipeline::RegisterSettings* settings, Slot* slot) {
+                        pipeline::RegisterSettings* settings, Slot* slot,
+                        pipeline::Verdict* accept = nullptr) {
   if (grpc::Status s = shared.auth.Check(*context, "register"); !s.ok()) return s;
   if (grpc::Status s = CheckReady(shared); !s.ok()) return s;
   IdleWatch watch(context, shared.options.idle_timeout_s, slot);
@@ -102,6 +103,8 @@ grpc::Status DoRegister(Shared& shared, grpc::ServerContext* context, Stream* st
   const v1::RegisterHeader& header = first.header();
   try {
     *settings = ToCore(header.settings());
+    const pipeline::Verdict floor = VerdictFromProto(header.settings().accept());
+    if (accept) *accept = floor;
   } catch (const std::invalid_argument& e) {
     return Invalid(e.what());
   }
@@ -156,7 +159,15 @@ grpc::Status DoRegister(Shared& shared, grpc::ServerContext* context, Stream* st
   ToProto(result, response);
   if (model) response->set_model(model->name + "/" + model->version);
   response->set_request_id(log.id());
-  log.Note("rmse=" + std::to_string(result.rmse));
+  log.Note(std::string("verdict=") + pipeline::VerdictName(result.quality.verdict));
+  if (result.quality.solved) log.Note("rmse=" + std::to_string(result.rmse));
+  if (header.settings().require_good() && result.quality.verdict != pipeline::Verdict::kGood) {
+    std::string why;
+    for (const auto& r : result.quality.reasons) why += (why.empty() ? "" : "; ") + r;
+    return {grpc::StatusCode::FAILED_PRECONDITION,
+            std::string("registration verdict is ") +
+                pipeline::VerdictName(result.quality.verdict) + " (require_good): " + why};
+  }
   return grpc::Status::OK;
 }
 
@@ -184,12 +195,20 @@ grpc::Status RegistrationService::RegisterFused(
   Pair pair;
   pipeline::RegisterSettings settings;
   v1::RegisterReply reply;
+  pipeline::Verdict accept = pipeline::Verdict::kGood;
   grpc::Status s = DoRegister<Stream, v1::RegisterRequest>(
-      shared_, context, stream, log, reply.mutable_result(), &pair, &settings, &slot);
+      shared_, context, stream, log, reply.mutable_result(), &pair, &settings, &slot, &accept);
   if (!s.ok()) return log.Done(s);
-  Eigen::Matrix4d transform;
-  for (int i = 0; i < 16; ++i) transform(i / 4, i % 4) = reply.result().transform(i);
+  const v1::Quality& quality = reply.result().quality();
+  const bool fuse =
+      quality.solved() && pipeline::AtLeast(VerdictFromProto(quality.verdict()), accept);
+  Eigen::Matrix4d transform = Eigen::Matrix4d::Identity();
+  for (int i = 0; fuse && i < 16; ++i) transform(i / 4, i % 4) = reply.result().transform(i);
   if (!stream->Write(reply)) return log.Done({grpc::StatusCode::CANCELLED, "client went away"});
+  if (!fuse) {
+    log.Note("fused=withheld");
+    return log.Done(grpc::Status::OK);
+  }
   cloud::PointCloud fused;
   try {
     fused = pipeline::Fuse(pair.source, pair.target, transform, settings);

@@ -20,7 +20,8 @@ add_executable(lprnet_core_tests
   core/icp_test.cc
   core/baseline_test.cc
   core/coarse_test.cc
-  core/register_test.cc)
+  core/register_test.cc
+  core/quality_test.cc)
 target_link_libraries(lprnet_core_tests PRIVATE lprnet::core GTest::gtest_main
                                                 nlohmann_json::nlohmann_json)
 target_include_directories(lprnet_core_tests PRIVATE ${CMAKE_CURRENT_SOURCE_DIR})

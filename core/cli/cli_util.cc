@@ -1,5 +1,6 @@
 #include "cli_util.h"
 
+#include <cmath>
 #include <cstdio>
 #include <cstdlib>
 #include <filesystem>
@@ -16,11 +17,36 @@ int RunApp(CLI::App& app, int argc, char** argv) {
     app.parse(argc, argv);
   } catch (const CLI::ParseError& e) {
     return app.exit(e);
+  } catch (const ExitStatus& e) {
+    return e.code;
   } catch (const std::exception& e) {
     std::fprintf(stderr, "lprnet: error: %s\n", e.what());
     return 1;
   }
   return 0;
+}
+
+std::string Metres(double v) {
+  if (!std::isfinite(v)) return "n/a";
+  char text[32];
+  std::snprintf(text, sizeof text, "%.3f m", v);
+  return text;
+}
+
+std::string VerdictLines(const pipeline::Quality& q) {
+  std::string out = std::string("verdict: ") + pipeline::VerdictName(q.verdict);
+  if (q.solved) {
+    char figures[256];
+    std::snprintf(figures, sizeof figures,
+                  " (within %.2f m: %.0f %% -> %.0f %%, inlier RMSE %s, overlap %.0f %%, "
+                  "constraint %.3g)",
+                  q.inlier_distance_m, 100 * q.inliers_before, 100 * q.inliers_after,
+                  Metres(q.inlier_rmse_m).c_str(), 100 * q.overlap, q.constraint);
+    out += figures;
+  }
+  out += "\n";
+  for (const auto& why : q.reasons) out += "  - " + why + "\n";
+  return out;
 }
 
 void WriteScene(const sim::Scene& scene, const std::string& dir) {

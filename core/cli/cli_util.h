@@ -20,6 +20,17 @@ namespace lprnet::cli {
 /// Parses and runs the app; errors end as one line `lprnet: error: <reason>` and exit code 1.
 int RunApp(CLI::App& app, int argc, char** argv);
 
+/// Thrown by a command that has printed its result but must exit with `code` (register: 3
+/// when the verdict is failed).
+struct ExitStatus {
+  int code;
+};
+
+/// The verdict and its reasons as the lines the CLI prints.
+std::string VerdictLines(const pipeline::Quality& quality);
+/// "0.123 m", or "n/a" for a figure with nothing to measure (NaN).
+std::string Metres(double value);
+
 /// Wall time since construction.
 class Stopwatch {
  public:

@@ -32,7 +32,9 @@ void AddBenchCommand(CLI::App& app) {
   auto methods = std::make_shared<std::string>("default,paper,icp");
   auto out = std::make_shared<std::string>(), model_dir = std::make_shared<std::string>();
   auto as_json = std::make_shared<bool>(false);
-  cmd->add_option("--protocol", o->protocol, "paper | hetero | cross | scene")
+  cmd->add_option("--protocol", o->protocol,
+                  "paper | hetero | cross | scene | quality (the verdict on positive and "
+                  "negative pairs, default chain)")
       ->capture_default_str();
   cmd->add_option("--scene-size", o->scene_size_m, "Edge of the generated scenes (scene, m)")
       ->capture_default_str();
@@ -63,19 +65,23 @@ void AddBenchCommand(CLI::App& app) {
     o->solver = [named](pipeline::Method m) {
       return LoadLearnedSolver(ModelDirFor(m, pipeline::IsLearnedVariant(m) ? "" : named));
     };
-    const pipeline::BenchResult r = pipeline::RunBench(*o);
-    const nlohmann::json j = pipeline::BenchJson(r);
     const std::filesystem::path dir(*out);
-    std::filesystem::create_directories(dir);
-    WriteText(dir / "bench.json", j.dump(2) + "\n");
-    const std::string md = pipeline::BenchMarkdown(r);
-    WriteText(dir / "bench.md", md);
-    pipeline::WriteBenchChart(r, (dir / "bench.png").string());
-    if (*as_json) {
-      std::cout << j.dump() << "\n";
-    } else {
-      std::cout << md;
+    // bench.json and bench.md into --out; the JSON or the Markdown on stdout.
+    const auto report = [&](const nlohmann::json& j, const std::string& md) {
+      std::filesystem::create_directories(dir);
+      WriteText(dir / "bench.json", j.dump(2) + "\n");
+      WriteText(dir / "bench.md", md);
+      std::cout << (*as_json ? j.dump() + "\n" : md);
+    };
+    if (o->protocol == "quality") {
+      // The default chain on positive and negative pairs: the verdict's calibration.
+      const pipeline::QualityBenchResult q = pipeline::RunQualityBench(*o);
+      report(pipeline::QualityBenchJson(q), pipeline::QualityMarkdown(q));
+      return;
     }
+    const pipeline::BenchResult r = pipeline::RunBench(*o);
+    report(pipeline::BenchJson(r), pipeline::BenchMarkdown(r));
+    pipeline::WriteBenchChart(r, (dir / "bench.png").string());
   });
 }
 

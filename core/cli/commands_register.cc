@@ -74,6 +74,12 @@ void AddRegisterCommand(CLI::App& app) {
   cmd->add_option("--target-crs", s->unify.target_crs, "Override the target CRS");
   cmd->add_flag("--force-crs", s->unify.force, "Accept a CRS on one side only");
   cmd->add_flag("--json", *as_json, "Print one JSON object");
+  auto accept = std::make_shared<std::string>("good");
+  cmd->add_option("--accept", *accept,
+                  "Lowest verdict whose fused output is written and that exits 0 "
+                  "(good, uncertain, failed); a failed verdict exits 3 unless accepted")
+      ->check(CLI::IsMember({"good", "uncertain", "failed"}))
+      ->capture_default_str();
   cmd->callback([=] {
     s->method = pipeline::ParseMethod(*method);
     s->coarse = pipeline::ParseCoarseMode(*coarse);
@@ -92,7 +98,7 @@ void AddRegisterCommand(CLI::App& app) {
     // Only a learned chain loads weights (and the model runtime); fmr / pointnetlk run with
     // their shipped shared-MLP models unless --model names one.
     const bool use_learned = pipeline::IsLearnedVariant(s->method) ||
-                         (s->learned && s->method == pipeline::Method::kLprnet);
+                             (s->learned && s->method == pipeline::Method::kLprnet);
     const std::shared_ptr<const solve::LearnedSolver> solver =
         use_learned ? LoadLearnedSolver(ModelDirFor(s->method, *model_dir)) : nullptr;
     io::LasMetadata target_meta;
@@ -100,27 +106,44 @@ void AddRegisterCommand(CLI::App& app) {
     const cloud::PointCloud dst = io::ReadCloud(*target, {}, &target_meta);
     const pipeline::RegisterResult r = pipeline::Register(src, dst, *s, solver.get());
     json j = pipeline::RegisterJson(r);
-    if (!fused->empty()) {
+    const pipeline::Verdict floor = pipeline::ParseVerdict(*accept);
+    const bool accepted = pipeline::AtLeast(r.quality.verdict, floor);
+    if (!fused->empty() && accepted && r.quality.solved) {
       const bool las = io::FormatFromPath(*target) == io::Format::kLas;
       io::WriteCloud(*fused, pipeline::Fuse(src, dst, r.transform, *s),
                      las ? &target_meta : nullptr);
       j["output"] = *fused;
+    } else if (!fused->empty()) {
+      j["output_withheld"] = r.quality.solved ? std::string("verdict ") +
+                                                    pipeline::VerdictName(r.quality.verdict) +
+                                                    " is below --accept " + *accept
+                                              : std::string("nothing was solved");
     }
     if (!report->empty()) io::WriteFileAtomically(*report, j.dump(2) + "\n");
+    const int status = r.quality.verdict == pipeline::Verdict::kFailed && !accepted ? 3 : 0;
     if (*as_json) {
       std::cout << j.dump() << "\n";
+      if (status != 0) throw ExitStatus{status};
       return;
     }
-    std::printf("transform (source -> target):\n");
-    for (const auto& row : j["transform"]) {
-      std::printf("  %12.8f %12.8f %12.8f %16.4f\n", row[0].get<double>(), row[1].get<double>(),
-                  row[2].get<double>(), row[3].get<double>());
+    if (r.quality.solved) {
+      std::printf("transform (source -> target):\n");
+      for (const auto& row : j["transform"]) {
+        std::printf("  %12.8f %12.8f %12.8f %16.4f\n", row[0].get<double>(), row[1].get<double>(),
+                    row[2].get<double>(), row[3].get<double>());
+      }
+      std::printf(
+          "NN-RMSE (1 m cap) of the solved points %s -> %s (%.0f %% -> %.0f %% within 1 m; "
+          "before ICP %s); %s, %d iterations, %.0f ms\n",
+          Metres(r.rmse_initial).c_str(), Metres(r.rmse).c_str(), 100 * r.inliers_initial,
+          100 * r.inliers, Metres(r.rmse_unrefined).c_str(),
+          r.converged ? "converged" : "not converged", r.iterations, r.ms);
     }
-    std::printf(
-        "NN-RMSE (1 m cap) of the solved points %.3f m -> %.3f m (%.0f %% -> %.0f %% within 1 m; "
-        "before ICP %.3f m); %s, %d iterations, %.0f ms\n",
-        r.rmse_initial, r.rmse, 100 * r.inliers_initial, 100 * r.inliers, r.rmse_unrefined,
-        r.converged ? "converged" : "not converged", r.iterations, r.ms);
+    std::printf("%s", VerdictLines(r.quality).c_str());
+    if (j.contains("output_withheld"))
+      std::printf("fused output not written: %s\n",
+                  j["output_withheld"].get<std::string>().c_str());
+    if (status != 0) throw ExitStatus{status};
   });
 }
 

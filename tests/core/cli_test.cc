@@ -240,6 +240,10 @@ TEST(Cli, RegisterContractWithTheEmbeddedModel) {
   EXPECT_TRUE(j["converged"].is_boolean());
   EXPECT_TRUE(j["iterations"].is_number_integer());
   EXPECT_LE(j["rmse"].get<double>(), j["rmse_initial"].get<double>() + 1e-9);
+  EXPECT_EQ(j["quality"]["verdict"], "good") << j["quality"].dump();
+  for (const char* key : {"inliers_before", "inliers_after", "inlier_rmse_m", "overlap",
+                          "constraint", "weakest", "peak", "coarse_margin", "reasons"})
+    EXPECT_TRUE(j["quality"].contains(key)) << key;
   EXPECT_EQ(lprnet::io::ReadCloud(fused).size(),
             lprnet::io::ReadCloud(scene + "/photo.las").size() +
                 lprnet::io::ReadCloud(scene + "/lidar.las").size());
@@ -248,6 +252,29 @@ TEST(Cli, RegisterContractWithTheEmbeddedModel) {
       RunCli("register --source " + scene + "/photo.las --target " + dir.File("none.las"), dir)
           .code,
       0);
+}
+
+// Clouds of two states (Oregon, Indiana): refused before solving, exit 3, nothing written.
+TEST(Cli, RegisterExitsThreeOnAFailedVerdictAndWithholdsTheOutput) {
+  lprnet::testing::TempDir dir;
+  const std::string fused = dir.File("fused.las");
+  const std::string pair = "--source " + lprnet::testing::DataFile("lidar/autzen_trim.las") +
+                           " --target " + lprnet::testing::DataFile("cross_source/pc.las");
+  const CliRun r = RunCli("register --json " + pair + " -o " + fused, dir);
+  EXPECT_EQ(r.code, 3) << r.err;
+  const auto j = nlohmann::json::parse(r.out);
+  EXPECT_TRUE(j["transform"].is_null());
+  EXPECT_EQ(j["quality"]["verdict"], "failed");
+  EXPECT_FALSE(j["quality"]["solved"].get<bool>());
+  EXPECT_NE(j["quality"]["reasons"][0].get<std::string>().find("footprints"), std::string::npos);
+  EXPECT_FALSE(j.contains("rmse"));  // nothing measured reads like a measurement
+  EXPECT_TRUE(j.contains("output_withheld"));
+  EXPECT_FALSE(std::filesystem::exists(fused));
+  const CliRun text = RunCli("register " + pair, dir);
+  EXPECT_EQ(text.code, 3);
+  EXPECT_NE(text.out.find("verdict: failed"), std::string::npos) << text.out;
+  EXPECT_EQ(RunCli("register --accept failed " + pair, dir).code, 0);
+  EXPECT_NE(RunCli("register --accept fine " + pair, dir).code, 0);
 }
 
 }  // namespace
@@ -288,6 +315,35 @@ TEST(Cli, BenchJsonSchemaIsStable) {
   EXPECT_EQ(k["methods"][0]["strict"], j["methods"][0]["strict"]);
   EXPECT_EQ(k["runs"][0]["rre_deg"], j["runs"][0]["rre_deg"]);
   EXPECT_NE(RunCli("bench --protocol nope --out " + dir.File("d"), dir).code, 0);
+}
+
+// The verdict's calibration bench: every kind of pair per seed, halves, the bounds it chose.
+TEST(Cli, QualityBenchCalibratesOnOneHalfAndReportsTheOther) {
+  lprnet::testing::TempDir dir;
+  const CliRun r = RunCli("bench --protocol quality --pairs 2 --out " + dir.File("q") + " --data " +
+                              lprnet::testing::DataDir().string() + " --json",
+                          dir);
+  ASSERT_EQ(r.code, 0) << r.err;
+  const auto j = nlohmann::json::parse(r.out);
+  EXPECT_EQ(j["protocol"], "quality");
+  ASSERT_EQ(j["runs"].size(), 14u);  // paper, hetero and five negative kinds, twice
+  int held_out = 0, negatives_good = 0;
+  for (const auto& run : j["runs"]) {
+    held_out += run["held_out"].get<bool>();
+    const bool negative = run["class"].get<std::string>().rfind("negative", 0) == 0;
+    negatives_good += negative && run["verdict"] == "good";
+    for (const char* key : {"kind", "class", "verdict", "verdict_calibrated", "solved"})
+      EXPECT_TRUE(run.contains(key)) << key;
+  }
+  EXPECT_EQ(held_out, 7);
+  EXPECT_EQ(negatives_good, 0);
+  for (const char* key : {"good_inliers", "good_margin", "good_constraint"}) {
+    EXPECT_TRUE(j["calibrated"][key].is_number()) << key;
+    EXPECT_TRUE(j["shipped"][key].is_number()) << key;
+  }
+  std::ifstream md(dir.path() / "q" / "bench.md");
+  const std::string text((std::istreambuf_iterator<char>(md)), std::istreambuf_iterator<char>());
+  EXPECT_NE(text.find("Held-out half"), std::string::npos);
 }
 
 }  // namespace

@@ -88,3 +88,42 @@ TEST(Icp, ConvergedMeansThePoseSettledNotTheIterationCap) {
 
 }  // namespace
 }  // namespace lprnet::solve
+
+namespace lprnet::solve {
+namespace {
+
+// Points on the faces x = 0, y = 0, z = 0 of a corner (any subset), at UTM magnitude.
+cloud::PointCloud Faces(bool x, bool y, bool z) {
+  std::mt19937_64 rng(5);
+  std::uniform_real_distribution<double> u(0.5, 20);
+  std::normal_distribution<double> noise(0, 0.02);
+  const Eigen::Vector3d origin(500000, 5800000, 40);
+  cloud::PointCloud c;
+  for (int i = 0; i < 6000; ++i) {
+    const double a = u(rng), b = u(rng);
+    if (z) c.xyz.push_back(origin + Eigen::Vector3d(a, b, noise(rng)));
+    if (x) c.xyz.push_back(origin + Eigen::Vector3d(noise(rng), a, b));
+    if (y) c.xyz.push_back(origin + Eigen::Vector3d(a, noise(rng), b));
+  }
+  return c;
+}
+
+TEST(Icp, ThePoseConstraintNamesWhatAPlaneLeavesFree) {
+  const cloud::PointCloud plane = Faces(false, false, true);
+  const PoseConstraint flat =
+      ConstrainPose(plane, IcpTarget(plane, 30), Eigen::Matrix4d::Identity(), 0.5);
+  EXPECT_GT(flat.pairs, 1000u);
+  EXPECT_LT(flat.eigenvalues(0), 1e-3);
+  EXPECT_LT(flat.plane_rmse_m, 0.05);
+  // Free: shifts along x / y and the turn about z; the weakest direction is one of those.
+  EXPECT_LT(std::fabs(flat.weakest(0)) + std::fabs(flat.weakest(1)) + std::fabs(flat.weakest(5)),
+            0.1);
+  const cloud::PointCloud corner = Faces(true, true, true);
+  const PoseConstraint pinned =
+      ConstrainPose(corner, IcpTarget(corner, 30), Eigen::Matrix4d::Identity(), 0.5);
+  EXPECT_GT(pinned.eigenvalues(0), 0.02);
+  for (int k = 1; k < 6; ++k) EXPECT_GE(pinned.eigenvalues(k), pinned.eigenvalues(k - 1));
+}
+
+}  // namespace
+}  // namespace lprnet::solve

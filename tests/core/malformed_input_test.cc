@@ -281,13 +281,13 @@ TEST_F(Malformed, PcdAttributesOfAnyBitsAreSafe) {
 
 // A little-endian TIFF of one float32 strip that declares w x h cells (GDAL reads missing
 // strips of a sparse file as zeros, so a few bytes can declare billions of points).
-std::string SparseTiff(uint32_t w, uint32_t h) {
+std::string SparseTiff(uint32_t w, uint32_t h, uint32_t samples = 1) {
   std::string b("II*\0\x08\0\0\0", 8);
   auto put16 = [&](uint16_t v) { b.append(reinterpret_cast<const char*>(&v), 2); };
   auto put32 = [&](uint32_t v) { b.append(reinterpret_cast<const char*>(&v), 4); };
   const uint16_t tags[][2] = {{256, 4}, {257, 4}, {258, 3}, {259, 3}, {262, 3},
                               {273, 4}, {277, 3}, {278, 4}, {279, 4}, {339, 3}};
-  const uint32_t values[] = {w, h, 32, 1, 1, 0, 1, h, 0, 3};
+  const uint32_t values[] = {w, h, 32, 1, 1, 0, samples, h, 0, 3};
   put16(10);
   for (int i = 0; i < 10; ++i) {
     put16(tags[i][0]);
@@ -307,6 +307,9 @@ TEST_F(Malformed, RastersLargerThanTheReaderTakesAreRefused) {
   EXPECT_MESSAGE(ErrorOf(tif), "larger than lprnet reads");
   testing::WriteText(tif, SparseTiff(20000, 20000));
   EXPECT_MESSAGE(ErrorOf(tif), "20000 x 20000 cells is larger than lprnet reads");
+  // Few cells, but one strip of them interleaving 4000 float32 samples: 960 MB to decode.
+  testing::WriteText(tif, SparseTiff(60000, 1, 4000));
+  EXPECT_MESSAGE(ErrorOf(tif), "60000 x 1 cells x 4000 samples are larger than lprnet decodes");
 }
 
 TEST_F(Malformed, FailedWriteLeavesNothingBehind) {

@@ -65,7 +65,9 @@ TEST(Pipeline, RecoversAKnownMotionThroughTheDefaultChain) {
   EXPECT_LT(r.rmse, 0.01);
   EXPECT_GT(r.inliers, 0.99);
   EXPECT_GT(r.rmse_initial, 5 * r.rmse);
-  const std::vector<std::string> order = {"unify", "coarse", "verify", "crop", "ground", "refine"};
+  EXPECT_EQ(r.quality.verdict, Verdict::kGood);
+  const std::vector<std::string> order = {"unify",  "coarse", "verify", "crop",
+                                          "ground", "refine", "quality"};
   ASSERT_EQ(r.stage_ms.size(), order.size());
   for (std::size_t k = 0; k < order.size(); ++k) EXPECT_EQ(r.stage_ms[k].first, order[k]);
 

@@ -137,6 +137,10 @@ TEST(Service, RegisterEqualsTheInProcessCoreAndFusesEveryPoint) {
   for (const char* key : {"transform", "converged", "iterations", "rmse", "ms", "tiles"})
     EXPECT_TRUE(j.contains(key)) << key;
   EXPECT_NEAR(j["transform"][0][3].get<double>(), local.transform(0, 3), 1e-6);
+  EXPECT_EQ(remote.response.quality().verdict(), v1::VERDICT_GOOD);
+  EXPECT_NEAR(remote.response.quality().inliers_after(), local.quality.inliers_after, 1e-12);
+  EXPECT_EQ(j["quality"]["verdict"], "good");
+  ASSERT_TRUE(remote.fused_received);
   EXPECT_EQ(remote.fused.size(), scene.photo.size() + scene.lidar.size());
   EXPECT_EQ(remote.fused.crs.epsg, scene.lidar.crs.epsg);
   // Georeferenced coordinates survive the float32 wire to well under a millimetre.
@@ -145,6 +149,38 @@ TEST(Service, RegisterEqualsTheInProcessCoreAndFusesEveryPoint) {
   for (std::size_t i = 0; i < back.size(); ++i)
     worst = std::max(worst, (back.xyz[i] - scene.lidar.xyz[i]).cwiseAbs().maxCoeff());
   EXPECT_LT(worst, 1e-4);
+}
+
+// A valid request is answered OK whatever its verdict, unless the client asks for good only;
+// a fused cloud is streamed back only for the verdict the client accepts.
+TEST(Service, AFailedVerdictIsAnAnswerUnlessGoodIsRequired) {
+  TempDir dir;
+  Server server(Options(dir));
+  client::Client c(Address(server));
+  const auto oregon = io::ReadCloud(lprnet::testing::DataFile("lidar/autzen_trim.las"));
+  const auto indiana = io::ReadCloud(lprnet::testing::DataFile("cross_source/pc.las"));
+  client::RegisterOptions ro;
+  ro.fused = true;
+  const auto out = c.Register(oregon, indiana, ro);
+  EXPECT_EQ(out.response.quality().verdict(), v1::VERDICT_FAILED);
+  EXPECT_FALSE(out.response.quality().solved());
+  EXPECT_EQ(out.response.transform_size(), 0);  // nothing solved: no transform
+  ASSERT_GT(out.response.quality().reasons_size(), 0);
+  EXPECT_NE(out.response.quality().reasons(0).find("EPSG:32616"), std::string::npos);
+  EXPECT_FALSE(out.fused_received);
+  ro.fused = false;
+  ro.settings.set_require_good(true);
+  try {
+    c.Register(oregon, indiana, ro);
+    ADD_FAILURE() << "require_good accepted a failed verdict";
+  } catch (const client::RpcError& e) {
+    EXPECT_EQ(e.code, grpc::StatusCode::FAILED_PRECONDITION);
+    EXPECT_NE(std::string(e.what()).find("footprints do not overlap"), std::string::npos)
+        << e.what();
+  }
+  ro.settings.set_require_good(false);
+  ro.settings.set_accept(static_cast<v1::Verdict>(9));
+  EXPECT_THROW(c.Register(oregon, indiana, ro), client::RpcError);
 }
 
 TEST(Service, EveryBadInputGetsInvalidArgumentWithItsReason) {

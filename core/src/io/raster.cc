@@ -2,6 +2,7 @@
 // module (common/modules.h).
 #include <gdal_priv.h>
 
+#include <algorithm>
 #include <cmath>
 #include <mutex>
 
@@ -32,11 +33,26 @@ cloud::PointCloud ReadGeoTiffFile(const std::string& path) {
                   " cells is larger than lprnet reads (at most " + std::to_string(kMaxGeoTiffSide) +
                   " a side and " + std::to_string(kMaxGeoTiffCells) + " cells)");
   }
+  GDALRasterBand* band = ds->GetRasterBand(1);
+  // GDAL decodes a whole block (tile or strip, every band when pixel-interleaved) at once, and
+  // a few header bytes can declare a block of gigabytes on a small raster.
+  int bx = 0, by = 0;
+  band->GetBlockSize(&bx, &by);
+  const char* interleave = ds->GetMetadataItem("INTERLEAVE", "IMAGE_STRUCTURE");
+  const int64_t samples =
+      interleave && std::string(interleave) == "BAND" ? 1 : ds->GetRasterCount();
+  const int64_t block_bytes = static_cast<int64_t>(std::max(bx, 0)) * std::max(by, 0) * samples *
+                              GDALGetDataTypeSizeBytes(band->GetRasterDataType());
+  if (block_bytes > kMaxGeoTiffBlockBytes) {
+    throw IoError("'" + path + "': raster blocks of " + std::to_string(bx) + " x " +
+                  std::to_string(by) + " cells x " + std::to_string(samples) +
+                  " samples are larger than lprnet decodes (at most " +
+                  std::to_string(kMaxGeoTiffBlockBytes >> 20) + " MiB a block)");
+  }
   double gt[6];
   if (ds->GetGeoTransform(gt) != CE_None) {
     throw IoError("'" + path + "': raster has no geotransform, cell positions are unknown");
   }
-  GDALRasterBand* band = ds->GetRasterBand(1);
   int has_nodata = 0;
   const double nodata = band->GetNoDataValue(&has_nodata);
   cloud::PointCloud c;

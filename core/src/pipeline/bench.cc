@@ -38,6 +38,18 @@ cloud::PointCloud BenchTile(const cloud::PointCloud& c, uint64_t seed, std::size
   }
 }
 
+std::vector<cloud::PointCloud> BenchClouds(const std::string& data_dir) {
+  std::vector<cloud::PointCloud> clouds;
+  for (const char* f :
+       {"lidar/autzen_trim.las", "cross_source/pc.las", "lidar/Haus29_ID04_FWF_V13_amp.las"}) {
+    cloud::PointCloud c = io::ReadCloud(data_dir + "/" + f);
+    preprocess::ToMetres(c);
+    c.crs = cloud::Crs{};
+    clouds.push_back(std::move(c));
+  }
+  return clouds;
+}
+
 const std::vector<std::string>& BenchMethods() {
   static const std::vector<std::string> names = {
       "default", "default+learned", "paper",     "lprnet-alone", "our-icp",
@@ -162,16 +174,8 @@ BenchResult RunBench(const BenchOptions& o) {
   out.seed = o.seed;
   out.pairs = o.pairs;
   const bool scenes = o.protocol == "scene";
-  std::vector<cloud::PointCloud> clouds;
-  for (const char* f :
-       scenes ? std::vector<const char*>{}
-              : std::vector<const char*>{"lidar/autzen_trim.las", "cross_source/pc.las",
-                                         "lidar/Haus29_ID04_FWF_V13_amp.las"}) {
-    cloud::PointCloud c = io::ReadCloud(o.data_dir + "/" + f);
-    preprocess::ToMetres(c);
-    c.crs = cloud::Crs{};  // simulated pairs share one frame
-    clouds.push_back(std::move(c));
-  }
+  const std::vector<cloud::PointCloud> clouds =
+      scenes ? std::vector<cloud::PointCloud>{} : BenchClouds(o.data_dir);
   std::vector<Acc> acc(o.methods.size());
   const int total = o.pairs * static_cast<int>(o.methods.size());
   int done = 0;

@@ -2,9 +2,12 @@
 
 #include <Eigen/LU>
 #include <algorithm>
+#include <cctype>
 #include <chrono>
 #include <cmath>
+#include <cstdio>
 #include <optional>
+#include <set>
 #include <stdexcept>
 
 #include "lprnet/cloud/transform.h"
@@ -60,6 +63,64 @@ const char* NameOf(const Names<E>& names, E value) {
   return "?";
 }
 
+// Poses of the verification this far apart are different answers.
+constexpr double kDistinctDeg = 2.0, kDistinctM = 1.0;
+
+// The assessment's plane neighbourhoods and its moves of the pose.
+constexpr int kConstraintNeighbours = 30;
+constexpr double kPeakShiftM = 2.0, kPeakYawDeg = 3.0;
+
+// Shifts of +-shift along x and y, and +-yaw about the vertical through the pivot.
+std::vector<Eigen::Matrix4d> PeakMoves(const Eigen::Vector3d& pivot, double shift, double yaw_deg) {
+  std::vector<Eigen::Matrix4d> moves;
+  for (const Eigen::Vector3d& d : {Eigen::Vector3d(shift, 0, 0), Eigen::Vector3d(-shift, 0, 0),
+                                   Eigen::Vector3d(0, shift, 0), Eigen::Vector3d(0, -shift, 0)}) {
+    Eigen::Matrix4d m = Eigen::Matrix4d::Identity();
+    m.topRightCorner<3, 1>() = d;
+    moves.push_back(m);
+  }
+  for (double a : {yaw_deg, -yaw_deg}) {
+    moves.push_back(cloud::RigidAboutPivot(Eigen::Vector3d::UnitZ(), a * M_PI / 180, pivot,
+                                           Eigen::Vector3d::Zero()));
+  }
+  return moves;
+}
+
+// A direction of se(3) (rotation x radius, translation) in words: its dominant part and axis.
+std::string DescribeDirection(const Eigen::Matrix<double, 6, 1>& v) {
+  const bool rotation = v.head<3>().norm() > v.tail<3>().norm();
+  const Eigen::Vector3d a = (rotation ? v.head<3>() : v.tail<3>()).normalized();
+  char text[96];
+  std::snprintf(text, sizeof text, "%s along (%.2f, %.2f, %.2f)",
+                rotation ? "rotation" : "translation", a.x(), a.y(), a.z());
+  return text;
+}
+
+// Share of the source's occupied cells (moved by t) that the target occupies or borders.
+double FootprintOverlap(const cloud::PointCloud& source, const cloud::PointCloud& target,
+                        const Eigen::Matrix4d& t, double cell) {
+  if (source.empty() || target.empty()) return 0;
+  const Eigen::Vector3d origin = cloud::Centroid(target);
+  const auto key = [&](const Eigen::Vector3d& p) {
+    return std::make_pair(static_cast<int64_t>(std::floor((p.x() - origin.x()) / cell)),
+                          static_cast<int64_t>(std::floor((p.y() - origin.y()) / cell)));
+  };
+  std::set<std::pair<int64_t, int64_t>> occupied;
+  for (const auto& p : target.xyz) occupied.insert(key(p));
+  std::set<std::pair<int64_t, int64_t>> source_cells;
+  const Eigen::Matrix3d r = t.topLeftCorner<3, 3>();
+  const Eigen::Vector3d tr = t.topRightCorner<3, 1>();
+  for (const auto& p : source.xyz) source_cells.insert(key(r * p + tr));
+  std::size_t hit = 0;
+  for (const auto& [i, j] : source_cells) {
+    bool near = false;
+    for (int64_t di = -1; di <= 1 && !near; ++di)
+      for (int64_t dj = -1; dj <= 1 && !near; ++dj) near = occupied.count({i + di, j + dj}) > 0;
+    hit += near;
+  }
+  return static_cast<double>(hit) / static_cast<double>(source_cells.size());
+}
+
 double MsSince(Clock::time_point t) {
   return std::chrono::duration<double, std::milli>(Clock::now() - t).count();
 }
@@ -103,6 +164,11 @@ class Chain {
     const auto start = Clock::now();
     r_.method = s_.method;
     Timed("unify", [&] { Unify(source, target); });
+    if (s_.refuse_distant_footprints && !source.crs.Empty() && !target.crs.Empty() &&
+        FootprintsApart()) {
+      r_.ms = MsSince(start);
+      return std::move(r_);
+    }
     if (s_.coarse == CoarseMode::kAuto) Coarse();
     if (s_.crop_to_overlap)
       Timed("crop", [&] { preprocess::CropToOverlap(source_, target_, s_.overlap); });
@@ -114,6 +180,7 @@ class Chain {
     if (s_.refine && (!baseline_ || *baseline_ == solve::Baseline::kFpfhRansac))
       Timed("refine", [&] { Refine(); });
     Finish();
+    Timed("quality", [&] { Assess(); });
     r_.ms = MsSince(start);
     return std::move(r_);
   }
@@ -133,6 +200,7 @@ class Chain {
   void Unify(const cloud::PointCloud& source, const cloud::PointCloud& target) {
     source_.xyz = source.xyz;
     source_.crs = source.crs;
+    source_crs_ = source.crs;
     target_.xyz = target.xyz;
     target_.crs = target.crs;
     const preprocess::UnifyReport u = preprocess::UnifyCrs(source_, target_, s_.unify);
@@ -140,11 +208,53 @@ class Chain {
     preprocess::CheckCoordinates(target_, "target", s_.limits);
     r_.reprojected = u.reprojected;
     units_ = u.target_units;
+    // The samples the coarse stage searches on and the footprint overlap is measured on.
+    sd_ = preprocess::VoxelDownsample(source_, s_.verify.voxel_m);
+    td_ = preprocess::VoxelDownsample(target_, s_.verify.voxel_m);
+  }
+
+  // Both clouds carry a CRS, so coordinates are places: a gap wider than the clouds themselves
+  // is not an offset any search should bridge (different sites, or a wrong CRS).
+  bool FootprintsApart() {
+    const cloud::Bounds a = source_.ComputeBounds(), b = target_.ComputeBounds();
+    const double gx = std::max({0.0, a.min.x() - b.max.x(), b.min.x() - a.max.x()});
+    const double gy = std::max({0.0, a.min.y() - b.max.y(), b.min.y() - a.max.y()});
+    const double gap = std::hypot(gx, gy);
+    const double reach = std::max(std::hypot(a.max.x() - a.min.x(), a.max.y() - a.min.y()),
+                                  std::hypot(b.max.x() - b.min.x(), b.max.y() - b.min.y()));
+    if (!(gap > reach)) return false;
+    const auto box = [](const cloud::Bounds& x) {
+      char t[160];
+      std::snprintf(t, sizeof t, "x %.1f..%.1f, y %.1f..%.1f", x.min.x(), x.max.x(), x.min.y(),
+                    x.max.y());
+      return std::string(t);
+    };
+    char gap_text[64], reach_text[64];
+    std::snprintf(gap_text, sizeof gap_text, "%.0f m", gap);
+    std::snprintf(reach_text, sizeof reach_text, "%.0f m", reach);
+    Quality& q = r_.quality;
+    q.solved = false;
+    q.inlier_distance_m = s_.quality.inlier_distance_m;
+    q.reasons.push_back(
+        "the footprints do not overlap: source " + box(a) + ", target " + box(b) + " in " +
+        Describe(target_.crs) + " (source given in " + Describe(source_crs_) + "), " + gap_text +
+        " apart, more than the clouds' extent (" + reach_text + ") that the coarse search reaches");
+    Judge(q, s_.quality);
+    return true;
+  }
+  // One line: a pretty-printed WKT's runs of white space become one space.
+  static std::string Describe(const cloud::Crs& crs) {
+    std::string d;
+    for (char c : crs.Describe()) {
+      const bool space = std::isspace(static_cast<unsigned char>(c)) != 0;
+      if (!space || (!d.empty() && d.back() != ' ')) d += space ? ' ' : c;
+    }
+    return d.size() > 80 ? d.substr(0, 77) + "..." : d;
   }
 
   void Coarse() {
-    const cloud::PointCloud sd = preprocess::VoxelDownsample(source_, s_.verify.voxel_m);
-    const cloud::PointCloud td = preprocess::VoxelDownsample(target_, s_.verify.voxel_m);
+    const cloud::PointCloud& sd = sd_;
+    const cloud::PointCloud& td = td_;
     solve::CoarseResult c;
     Timed("coarse", [&] {
       solve::CoarseSettings cs = s_.coarse_settings;
@@ -173,10 +283,12 @@ class Chain {
     quick.cancel = s_.cancel;
     const solve::IcpTarget prepared(td);
     double best = -1;
+    std::vector<std::pair<Eigen::Matrix4d, double>> refined_starts;
     for (std::size_t k = 0; k < starts.size(); ++k) {
       Check();
       const solve::IcpResult refined = solve::RefineIcp(sd, prepared, starts[k], quick);
       const double share = solve::ShareWithin(sd, prepared, refined.transform, s_.verify.within_m);
+      refined_starts.emplace_back(refined.transform, share);
       if (share > best + 1e-9) {
         best = share;
         coarse_ = refined.transform;
@@ -185,6 +297,16 @@ class Chain {
       }
     }
     r_.coarse_share = best;
+    // A runner-up that explains nearly as much at another pose makes the winner a coin toss
+    // (repetitive rows of houses, a mirrored or unrelated source).
+    const Eigen::Vector3d pivot = cloud::Centroid(sd);
+    double runner_up = 0;
+    for (const auto& [t, share] : refined_starts) {
+      if (eval::RotationErrorDeg(t, coarse_) > kDistinctDeg ||
+          eval::TranslationErrorM(t, coarse_, pivot) > kDistinctM)
+        runner_up = std::max(runner_up, share);
+    }
+    r_.quality.coarse_margin = best - runner_up;
   }
 
   void Ground() {
@@ -273,9 +395,10 @@ class Chain {
   // coarse motion undone) and where refinement starts.
   void Measure() {
     const eval::NnStats initial = Nn(coarse_.inverse());
-    r_.rmse_initial = initial.rmse;
+    r_.rmse_initial = initial.counted > 0 ? initial.rmse : std::nan("");
     r_.inliers_initial = initial.inlier_fraction;
-    r_.rmse_unrefined = Nn(start_).rmse;
+    const eval::NnStats unrefined = Nn(start_);
+    r_.rmse_unrefined = unrefined.counted > 0 ? unrefined.rmse : std::nan("");
   }
 
   // A comparison method in place of the learned solve, on the same preprocessed clouds (with
@@ -308,6 +431,40 @@ class Chain {
     converged_ = out.converged;
   }
 
+  // The figures of the verdict, on the points the last ICP fitted (the ground too when the
+  // fine gates used it) and, for the overlap, the whole unified clouds.
+  void Assess() {
+    Quality& q = r_.quality;
+    q.solved = true;
+    const double d = s_.quality.inlier_distance_m;
+    q.inlier_distance_m = d;
+    const bool all = !source_all_.empty();
+    const cloud::PointCloud& src = all ? source_all_ : source_;
+    const cloud::PointCloud& dst = all ? target_all_ : target_;
+    q.inliers_before = NnOf(src, dst, coarse_.inverse(), d).inlier_fraction;
+    const eval::NnStats after = NnOf(src, dst, *final_, d);
+    q.inliers_after = after.inlier_fraction;
+    q.inlier_rmse_m = after.counted > 0 ? after.rmse : std::nan("");
+    // Wider neighbourhoods than ICP's: the planes' noise would otherwise lift the smallest
+    // eigenvalue of a single roof to that of a weakly pinned scene.
+    const solve::IcpTarget fitted(dst, kConstraintNeighbours);
+    const solve::PoseConstraint pc = solve::ConstrainPose(src, fitted, *final_, d);
+    q.constraint = pc.eigenvalues(0);
+    q.weakest = DescribeDirection(pc.weakest);
+    // The least the share falls when the pose moves by a few inlier distances or degrees: a
+    // pinned pose loses its structure's inliers in every direction.
+    const double share = solve::ShareWithin(src, fitted, *final_, d);
+    const Eigen::Vector3d pivot = cloud::Centroid(src);
+    double least = 1;
+    for (const Eigen::Matrix4d& move : PeakMoves(pivot, kPeakShiftM, kPeakYawDeg)) {
+      const double moved = solve::ShareWithin(src, fitted, move * *final_, d);
+      least = std::min(least, share > 0 ? std::max(0.0, share - moved) / share : 0.0);
+    }
+    q.peak = least;
+    q.overlap = FootprintOverlap(sd_, td_, *final_ * coarse_, s_.quality.footprint_cell_m);
+    Judge(q, s_.quality);
+  }
+
   void Finish() {
     if (!final_) {  // nothing refined: the learned start (or the coarse pose) is the answer
       final_ = start_;
@@ -316,7 +473,7 @@ class Chain {
       converged_ = converged_ && !r_.tiles.empty();
     }
     const eval::NnStats after = Nn(*final_);
-    r_.rmse = after.rmse;
+    r_.rmse = after.counted > 0 ? after.rmse : std::nan("");
     r_.inliers = after.inlier_fraction;
     r_.converged = converged_;
     r_.transform = preprocess::TransformFromMetres(*final_ * coarse_, units_);
@@ -325,12 +482,15 @@ class Chain {
     r_.transform_coarse = preprocess::TransformFromMetres(coarse_, units_);
   }
 
-  // NN-RMSE (1 m cap) of the solved source moved by `t` against the solved target.
-  eval::NnStats Nn(const Eigen::Matrix4d& t) const {
+  // NN-RMSE (1 m cap) of the solved source moved by `t` against the solved target; NnOf: of any
+  // pair of clouds, with a cap.
+  eval::NnStats Nn(const Eigen::Matrix4d& t) const { return NnOf(source_, target_, t, 1.0); }
+  static eval::NnStats NnOf(const cloud::PointCloud& source, const cloud::PointCloud& target,
+                            const Eigen::Matrix4d& t, double cap) {
     cloud::PointCloud moved;
-    moved.xyz = source_.xyz;
+    moved.xyz = source.xyz;
     cloud::TransformInPlace(moved, t);
-    return eval::NearestNeighbourRmse(moved, target_, 1.0);
+    return eval::NearestNeighbourRmse(moved, target, cap);
   }
 
   const RegisterSettings& s_;
@@ -339,6 +499,8 @@ class Chain {
   RegisterResult r_;
   preprocess::UnitScale units_;
   cloud::PointCloud source_, target_, source_all_, target_all_;
+  cloud::PointCloud sd_, td_;  // voxel samples of the unified clouds, before cropping
+  cloud::Crs source_crs_;
   Eigen::Matrix4d coarse_ = Eigen::Matrix4d::Identity();
   Eigen::Matrix4d learned_ = Eigen::Matrix4d::Identity();
   Eigen::Matrix4d start_ = Eigen::Matrix4d::Identity();

@@ -153,7 +153,34 @@ json MetricsJson(const PairMetrics& m) {
   return j;
 }
 
+namespace {
+
+json QualityJson(const Quality& q) {
+  json j = {{"verdict", VerdictName(q.verdict)}, {"reasons", q.reasons}, {"solved", q.solved}};
+  if (!q.solved) return j;
+  j.update({{"inlier_distance_m", q.inlier_distance_m},
+            {"overlap", q.overlap},
+            {"inliers_before", q.inliers_before},
+            {"inliers_after", q.inliers_after},
+            {"inlier_rmse_m", Number(q.inlier_rmse_m)},
+            {"constraint", q.constraint},
+            {"weakest", q.weakest},
+            {"peak", q.peak},
+            {"coarse_margin", Number(q.coarse_margin)}});
+  return j;
+}
+
+}  // namespace
+
 json RegisterJson(const RegisterResult& r) {
+  // Nothing was solved: no transform, no figures that would read like measurements.
+  if (!r.quality.solved) {
+    return {{"transform", nullptr},
+            {"method", MethodName(r.method)},
+            {"reprojected", r.reprojected},
+            {"quality", QualityJson(r.quality)},
+            {"ms", r.ms}};
+  }
   json tiles = json::array();
   for (const auto& t : r.tiles) tiles.push_back(TileJson(t));
   json stages = json::object();
@@ -164,9 +191,9 @@ json RegisterJson(const RegisterResult& r) {
           {"transform_coarse", MatrixJson(r.transform_coarse)},
           {"converged", r.converged},
           {"iterations", r.iterations},
-          {"rmse", r.rmse},
-          {"rmse_initial", r.rmse_initial},
-          {"rmse_unrefined", r.rmse_unrefined},
+          {"rmse", Number(r.rmse)},
+          {"rmse_initial", Number(r.rmse_initial)},
+          {"rmse_unrefined", Number(r.rmse_unrefined)},
           {"inliers", r.inliers},
           {"inliers_initial", r.inliers_initial},
           {"reprojected", r.reprojected},
@@ -180,6 +207,7 @@ json RegisterJson(const RegisterResult& r) {
           {"ground_target", r.ground_target},
           {"ground_kept", r.ground_kept},
           {"tiles", tiles},
+          {"quality", QualityJson(r.quality)},
           {"stage_ms", stages},
           {"ms", r.ms}};
 }

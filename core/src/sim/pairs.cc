@@ -2,6 +2,7 @@
 
 #include <Eigen/LU>
 
+#include <algorithm>
 #include <cmath>
 #include <fstream>
 #include <random>
@@ -70,6 +71,80 @@ SimulatedPair SimulateHetero(const cloud::PointCloud& tile, uint64_t seed,
   pair.target = tile;
   Misalign(pair, detail::PhotogrammetryLike(tile, p, rng, &pair.occlusion, &pair.source_index),
            tile, seed, p.misalignment);
+  return pair;
+}
+
+const std::vector<std::string>& NegativeKinds() {
+  static const std::vector<std::string> kinds = {"unrelated", "beyond-range", "flat", "roof",
+                                                 "mirrored"};
+  return kinds;
+}
+
+namespace {
+
+// A plane z = sx x + sy y over a w x h rectangle at `density` points per m^2, with noise.
+cloud::PointCloud Plane(double w, double h, double sx, double sy, double density, double sigma,
+                        std::mt19937_64& rng) {
+  std::uniform_real_distribution<double> ux(0, w), uy(0, h);
+  std::normal_distribution<double> noise(0, sigma);
+  cloud::PointCloud c;
+  const auto n = static_cast<std::size_t>(w * h * density);
+  for (std::size_t i = 0; i < n; ++i) {
+    const double x = ux(rng), y = uy(rng);
+    c.xyz.emplace_back(x, y, sx * x + sy * y + noise(rng));
+  }
+  return c;
+}
+
+}  // namespace
+
+SimulatedPair SimulateNegative(const std::string& kind, const cloud::PointCloud& tile,
+                               const cloud::PointCloud& other, uint64_t seed) {
+  if (tile.size() < 10 || other.size() < 10)
+    throw std::invalid_argument("simulation needs tiles with at least 10 points");
+  std::mt19937_64 rng(seed);
+  cloud::PointCloud target = tile, source;
+  if (kind == "unrelated") {
+    // Another place, centred over this one: the footprints overlap, the content does not.
+    source = other;
+    const Eigen::Vector3d shift = cloud::Centroid(tile) - cloud::Centroid(other);
+    for (auto& q : source.xyz) q += shift;
+  } else if (kind == "beyond-range") {
+    source = tile;
+    const cloud::Bounds b = tile.ComputeBounds();
+    const double extent = std::hypot(b.max.x() - b.min.x(), b.max.y() - b.min.y());
+    const double a = std::uniform_real_distribution<double>(0, 2 * M_PI)(rng);
+    const double d = std::uniform_real_distribution<double>(2.5, 4.0)(rng) * extent;
+    for (auto& q : source.xyz) q += Eigen::Vector3d(d * std::cos(a), d * std::sin(a), 0);
+    cloud::Crs utm;
+    utm.epsg = 32633;  // any: both sides georeferenced in one CRS
+    source.crs = target.crs = utm;
+  } else if (kind == "flat" || kind == "roof") {
+    const bool roof = kind == "roof";
+    std::uniform_real_distribution<double> slope(-0.02, 0.02);
+    const double sx = roof ? 0.58 : slope(rng), sy = roof ? 0.0 : slope(rng);
+    const double w = roof ? 12 : 60, h = roof ? 8 : 60, density = roof ? 20 : 4;
+    const Eigen::Vector3d at = cloud::Centroid(tile);
+    target = Plane(w, h, sx, sy, density, 0.03, rng);
+    source = Plane(w, h, sx, sy, density * 0.7, 0.03, rng);
+    for (auto* c : {&target, &source})
+      for (auto& q : c->xyz) q += at;
+  } else if (kind == "mirrored") {
+    source = tile;
+    const double cx = cloud::Centroid(tile).x();
+    for (auto& q : source.xyz) q.x() = 2 * cx - q.x();
+  } else {
+    throw std::invalid_argument("unknown negative kind '" + kind + "'");
+  }
+  if (kind != "flat" && kind != "roof") {
+    std::normal_distribution<double> noise(0.0, 0.1);
+    for (auto& q : source.xyz) q += Eigen::Vector3d(noise(rng), noise(rng), noise(rng));
+    detail::OccludeDiscs(source, std::uniform_real_distribution<double>(0.2, 0.5)(rng), rng);
+  }
+  SimulatedPair pair;
+  pair.target = std::move(target);
+  Misalign(pair, std::move(source), pair.target, seed, Misalignment{});
+  pair.gt = Eigen::Matrix4d::Identity();
   return pair;
 }
 

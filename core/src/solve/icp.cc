@@ -117,6 +117,53 @@ double ShareWithin(const cloud::PointCloud& source, const IcpTarget& target,
   return static_cast<double>(near) / static_cast<double>(total);
 }
 
+PoseConstraint ConstrainPose(const cloud::PointCloud& source, const IcpTarget& target,
+                             const Eigen::Matrix4d& transform, double distance,
+                             std::size_t max_points) {
+  PoseConstraint out;
+  if (source.empty() || target.size() < 3) return out;
+  const detail::CentredKdTree& tree = IcpAccess::Of(target).tree;
+  LazyNormals& normals = IcpAccess::Of(target).normals;
+  const std::size_t stride = Stride(source.size(), max_points);
+  const Eigen::Matrix3d rot = transform.topLeftCorner<3, 3>();
+  const Eigen::Vector3d trans = transform.topRightCorner<3, 1>() - tree.origin();
+  std::vector<Eigen::Vector3d> at, n;
+  double plane = 0;
+  for (std::size_t i = 0; i < source.size(); i += stride) {
+    const Eigen::Vector3d q = rot * source.xyz[i] + trans;
+    std::size_t index;
+    float squared;
+    if (!tree.NearestCentred(q, &index, &squared) || squared > distance * distance) continue;
+    const Eigen::Vector3d& normal = normals.At(index);
+    if (normal.squaredNorm() < 0.5) continue;  // no plane there (too few or collinear points)
+    const double r = normal.dot(q - tree.Centred(index));
+    plane += r * r;
+    at.push_back(q);
+    n.push_back(normal);
+  }
+  out.pairs = at.size();
+  if (at.size() < 6) return out;
+  out.plane_rmse_m = std::sqrt(plane / static_cast<double>(at.size()));
+  Eigen::Vector3d c = Eigen::Vector3d::Zero();
+  for (const auto& q : at) c += q;
+  c /= static_cast<double>(at.size());
+  double radius = 0;
+  for (const auto& q : at) radius += (q - c).squaredNorm();
+  radius = std::sqrt(radius / static_cast<double>(at.size()));
+  Eigen::Matrix<double, 6, 6> h = Eigen::Matrix<double, 6, 6>::Zero();
+  for (std::size_t k = 0; k < at.size(); ++k) {
+    Eigen::Matrix<double, 6, 1> j;
+    j.head<3>() = (at[k] - c).cross(n[k]) / std::max(radius, 1e-9);
+    j.tail<3>() = n[k];
+    h += j * j.transpose();
+  }
+  h /= static_cast<double>(at.size());
+  const Eigen::SelfAdjointEigenSolver<Eigen::Matrix<double, 6, 6>> es(h);
+  out.eigenvalues = es.eigenvalues().cwiseMax(0.0);
+  out.weakest = es.eigenvectors().col(0);
+  return out;
+}
+
 IcpResult RefineIcp(const cloud::PointCloud& source, const cloud::PointCloud& target,
                     const Eigen::Matrix4d& initial, const IcpSettings& s) {
   if (source.empty() || target.size() < 3) {

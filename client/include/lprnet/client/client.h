@@ -49,7 +49,8 @@ struct RegisterOptions {
 /// A registration's answer.
 struct RegisterOutcome {
   v1::RegisterResponse response;  ///< response.report_json is the `lprnet register --json` text.
-  cloud::PointCloud fused;        ///< With RegisterOptions::fused.
+  cloud::PointCloud fused;        ///< With RegisterOptions::fused,
+  bool fused_received = false;    ///< when the verdict reached settings.accept.
 };
 
 /// Upload / training progress.

@@ -68,9 +68,11 @@ cloud::PointCloud ReadXyz(const std::string& path);
 void WriteXyz(const std::string& path, const cloud::PointCloud& cloud);
 
 /// Valid cell centres of band 1 of a raster (GDAL); nodata and non-finite cells are skipped.
-/// Rasters above kMaxGeoTiffSide a side or kMaxGeoTiffCells cells are refused.
+/// Rasters above kMaxGeoTiffSide a side or kMaxGeoTiffCells cells, or whose blocks (tiles or
+/// strips) decode to more than kMaxGeoTiffBlockBytes, are refused.
 cloud::PointCloud ReadGeoTiff(const std::string& path);
 inline constexpr int kMaxGeoTiffSide = 65536;
 inline constexpr int64_t kMaxGeoTiffCells = 100'000'000;  // 10 000 x 10 000, 2.4 GB of points
+inline constexpr int64_t kMaxGeoTiffBlockBytes = int64_t{512} << 20;  // one 10^8-cell float32 strip
 
 }  // namespace lprnet::io

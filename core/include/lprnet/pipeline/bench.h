@@ -10,6 +10,8 @@
 #include <string>
 #include <vector>
 
+#include <nlohmann/json_fwd.hpp>
+
 #include "lprnet/pipeline/register.h"
 #include "lprnet/solve/learned.h"
 
@@ -83,6 +85,47 @@ RegisterSettings MethodSettings(const std::string& method);
 /// A 60 m tile of a real cloud (metres) with at least min_points points, placed by the seed;
 /// the tiles the simulated pairs are made from.
 cloud::PointCloud BenchTile(const cloud::PointCloud& cloud, uint64_t seed, std::size_t min_points);
+
+/// One registration of the quality benchmark (the default chain).
+struct QualityRun {
+  std::string kind;  ///< "paper" | "hetero" (positives) or a sim::NegativeKinds() name.
+  int pair = 0;
+  uint64_t seed = 0;
+  bool negative = false;
+  bool held_out = false;  ///< Odd pairs are reported; even pairs choose the thresholds.
+  Quality quality;        ///< Figures measured; its verdict is that of the shipped settings.
+  double rre_deg = 0, rte_m = 0;
+  bool strict = false, loose = false;  ///< Positives only.
+  std::string error;                   ///< The registration threw: no answer (failed).
+  double ms = 0;
+};
+
+/// Positive pairs (paper and hetero protocols) and negative ones (every sim::NegativeKinds()
+/// kind), `pairs` of each; thresholds chosen on the even pairs, confusion of the odd ones.
+struct QualityBenchResult {
+  int pairs = 0;
+  uint64_t seed = 0;
+  QualitySettings shipped;     ///< RegisterSettings' defaults, which the runs' verdicts use.
+  QualitySettings calibrated;  ///< Chosen on the calibration half.
+  std::vector<QualityRun> runs;
+};
+
+/// What a run counts as in the confusion table: "strict", "loose only", "missed" (positives by
+/// their errors) or "negative: <kind>".
+std::string QualityClass(const QualityRun& run);
+/// The verdict of a run's figures under other settings.
+Verdict Rejudge(const QualityRun& run, const QualitySettings& settings);
+/// Thresholds that give no negative or missed pair a good verdict while keeping the most
+/// strict successes good (each bound then centred in the range that does as well).
+QualitySettings CalibrateQuality(const std::vector<QualityRun>& runs, const QualitySettings& base);
+
+QualityBenchResult RunQualityBench(const BenchOptions& options);
+nlohmann::json QualityBenchJson(const QualityBenchResult& result);
+/// The held-out confusion tables (calibrated and shipped thresholds) and the thresholds.
+std::string QualityMarkdown(const QualityBenchResult& result);
+
+/// The real clouds the simulated pairs come from (metres, CRS dropped: pairs share one frame).
+std::vector<cloud::PointCloud> BenchClouds(const std::string& data_dir);
 
 /// Runs the benchmark; a failed registration is a run with its error, never a skip.
 BenchResult RunBench(const BenchOptions& options);

@@ -13,6 +13,7 @@
 #include <Eigen/Core>
 
 #include "lprnet/cloud/point_cloud.h"
+#include "lprnet/pipeline/quality.h"
 #include "lprnet/preprocess/csf.h"
 #include "lprnet/preprocess/filters.h"
 #include "lprnet/preprocess/unify.h"
@@ -98,6 +99,10 @@ struct RegisterSettings {
   std::vector<double> ground_gates_m = {1.0, 0.5, 0.3};
   solve::IcpSettings icp;
   solve::BaselineSettings baseline;
+  QualitySettings quality;
+  /// Georeferenced clouds (both with a CRS) whose footprints lie farther apart than their own
+  /// extent are refused before solving (verdict failed): no search reaches that far.
+  bool refuse_distant_footprints = true;
   /// Checked between and inside stages; when it becomes true, Register throws Cancelled.
   const std::atomic<bool>* cancel = nullptr;
 };
@@ -132,7 +137,8 @@ struct RegisterResult {
   /// after the coarse stage (the verification's quick ICPs are not counted).
   int iterations = 0;
   /// NN-RMSE (1 m cap, metres) of the points the chain solved on (after cropping and ground
-  /// removal) against the target's: at the delivered pose, where ICP started, and registered.
+  /// removal) against the target's: at the delivered pose, where ICP started, and registered;
+  /// NaN when no point was within the cap.
   double rmse_initial = 0;
   double rmse_unrefined = 0;
   double rmse = 0;
@@ -151,6 +157,7 @@ struct RegisterResult {
   std::size_t ground_source = 0, ground_target = 0;
   bool ground_kept = false;  ///< Ground removal would have left too few points; it was skipped.
   std::vector<TileResult> tiles;
+  Quality quality;  ///< The verdict; when !quality.solved the figures above were not measured.
   double ms = 0;
   std::vector<std::pair<std::string, double>> stage_ms;  ///< In the order the stages ran.
 };

@@ -66,6 +66,15 @@ SimulatedPair SimulatePaper(const cloud::PointCloud& tile, uint64_t seed,
 SimulatedPair SimulateHetero(const cloud::PointCloud& tile, uint64_t seed,
                              const HeteroProtocol& protocol = {});
 
+/// Pairs with no right answer, for calibrating and testing the quality verdict:
+/// "unrelated" (`other`, another place, laid over the tile), "beyond-range" (the tile moved
+/// farther than its own extent, both sides georeferenced), "flat" (a gently tilted field),
+/// "roof" (one planar roof), "mirrored" (the tile mirrored in x). The source is a noisy,
+/// misaligned copy as in the paper protocol; gt is the identity and means nothing.
+const std::vector<std::string>& NegativeKinds();
+SimulatedPair SimulateNegative(const std::string& kind, const cloud::PointCloud& tile,
+                               const cloud::PointCloud& other, uint64_t seed);
+
 /// Writes a 4x4 transform as four lines of row-major numbers that read back exactly.
 void WriteTransform(const std::string& path, const Eigen::Matrix4d& transform);
 /// Reads a transform written by WriteTransform (16 numbers, rows first); throws on bad input.

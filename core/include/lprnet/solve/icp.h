@@ -66,6 +66,21 @@ double ShareWithin(const cloud::PointCloud& source, const IcpTarget& target,
                    const Eigen::Matrix4d& transform, double distance,
                    std::size_t max_points = 20000);
 
+/// How well the target's local planes pin a pose: the normal equations of point-to-plane ICP
+/// over the source points within `distance` of the target, per pair, with the rotation part
+/// scaled by the pairs' RMS radius so that all six directions compare (each eigenvalue 0..1).
+struct PoseConstraint {
+  std::size_t pairs = 0;
+  double plane_rmse_m = 0;  ///< RMS distance of those pairs to the target's planes.
+  /// Eigenvalues, smallest first, and the direction of the smallest (rotation x radius about
+  /// the pairs' centroid, then translation; unit length).
+  Eigen::Matrix<double, 6, 1> eigenvalues = Eigen::Matrix<double, 6, 1>::Zero();
+  Eigen::Matrix<double, 6, 1> weakest = Eigen::Matrix<double, 6, 1>::Zero();
+};
+PoseConstraint ConstrainPose(const cloud::PointCloud& source, const IcpTarget& target,
+                             const Eigen::Matrix4d& transform, double distance,
+                             std::size_t max_points = 20000);
+
 /// Refines `initial` (source -> target); both clouds in metres, any magnitude (centred inside).
 IcpResult RefineIcp(const cloud::PointCloud& source, const IcpTarget& target,
                     const Eigen::Matrix4d& initial, const IcpSettings& settings = {});
