@@ -4,6 +4,7 @@
 
 #include <CLI/CLI.hpp>
 #include <cctype>
+#include <cmath>
 #include <cstdio>
 #include <filesystem>
 #include <fstream>
@@ -193,7 +194,21 @@ int main(int argc, char** argv) {
       std::cout << j.dump() << "\n";
       return;
     }
-    std::printf("verdict: %s\n", j["quality"]["verdict"].get<std::string>().c_str());
+    // "0.123 m", or "n/a" where nothing was within the cap.
+    const auto metres = [](double v) {
+      char t[32];
+      std::snprintf(t, sizeof t, std::isfinite(v) ? "%.3f m" : "n/a", v);
+      return std::string(t);
+    };
+    std::printf("verdict: %s", j["quality"]["verdict"].get<std::string>().c_str());
+    if (q.solved()) {
+      std::printf(
+          " (within %.2f m: %.0f %% -> %.0f %%, inlier RMSE %s, overlap %.0f %%, "
+          "constraint %.3g, peak %.3f)",
+          q.inlier_distance_m(), 100 * q.inliers_before(), 100 * q.inliers_after(),
+          metres(q.inlier_rmse_m()).c_str(), 100 * q.overlap(), q.constraint(), q.peak());
+    }
+    std::printf("\n");
     for (const auto& why : q.reasons()) std::printf("  - %s\n", why.c_str());
     if (j.contains("output_withheld"))
       std::printf("fused output not written: %s\n",
@@ -210,15 +225,10 @@ int main(int argc, char** argv) {
     }
     const auto& r = out.response;
     std::printf(
-        "NN-RMSE (1 m cap) of the solved points %.3f m -> %.3f m (%.0f %% -> %.0f %% within 1 m; "
-        "nan: none within); %s, %d iterations, %.0f ms on the server\n",
-        r.rmse_initial(), r.rmse(), 100 * r.inliers_initial(), 100 * r.inliers(),
-        r.converged() ? "converged" : "not converged", r.iterations(), r.ms());
-    std::printf(
-        "within %.2f m: %.0f %% -> %.0f %%, inlier RMSE %.3f m, overlap %.0f %%, "
-        "constraint %.3g, peak %.3f\n",
-        q.inlier_distance_m(), 100 * q.inliers_before(), 100 * q.inliers_after(), q.inlier_rmse_m(),
-        100 * q.overlap(), q.constraint(), q.peak());
+        "NN-RMSE (1 m cap) of the solved points %s -> %s (%.0f %% -> %.0f %% within 1 m); "
+        "%s, %d iterations, %.0f ms on the server\n",
+        metres(r.rmse_initial()).c_str(), metres(r.rmse()).c_str(), 100 * r.inliers_initial(),
+        100 * r.inliers(), r.converged() ? "converged" : "not converged", r.iterations(), r.ms());
   });
 
   auto* ev = app.add_subcommand("evaluate",

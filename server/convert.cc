@@ -126,6 +126,7 @@ void ToProto(const pipeline::Quality& q, v1::Quality* out) {
   out->set_inliers_after(q.inliers_after);
   out->set_inlier_rmse_m(q.inlier_rmse_m);
   out->set_constraint(q.constraint);
+  for (double e : q.eigenvalues) out->add_eigenvalues(e);
   out->set_weakest(q.weakest);
   out->set_peak(q.peak);
   if (std::isfinite(q.coarse_margin)) out->set_coarse_margin(q.coarse_margin);

@@ -39,9 +39,9 @@ std::string VerdictLines(const pipeline::Quality& q) {
     char figures[256];
     std::snprintf(figures, sizeof figures,
                   " (within %.2f m: %.0f %% -> %.0f %%, inlier RMSE %s, overlap %.0f %%, "
-                  "constraint %.3g)",
+                  "constraint %.3g, peak %.3f)",
                   q.inlier_distance_m, 100 * q.inliers_before, 100 * q.inliers_after,
-                  Metres(q.inlier_rmse_m).c_str(), 100 * q.overlap, q.constraint);
+                  Metres(q.inlier_rmse_m).c_str(), 100 * q.overlap, q.constraint, q.peak);
     out += figures;
   }
   out += "\n";

@@ -241,8 +241,9 @@ TEST(Cli, RegisterContractWithTheEmbeddedModel) {
   EXPECT_TRUE(j["iterations"].is_number_integer());
   EXPECT_LE(j["rmse"].get<double>(), j["rmse_initial"].get<double>() + 1e-9);
   EXPECT_EQ(j["quality"]["verdict"], "good") << j["quality"].dump();
-  for (const char* key : {"inliers_before", "inliers_after", "inlier_rmse_m", "overlap",
-                          "constraint", "weakest", "peak", "coarse_margin", "reasons"})
+  for (const char* key :
+       {"inliers_before", "inliers_after", "inlier_rmse_m", "overlap", "constraint", "eigenvalues",
+        "weakest", "peak", "coarse_margin", "reasons"})
     EXPECT_TRUE(j["quality"].contains(key)) << key;
   EXPECT_EQ(lprnet::io::ReadCloud(fused).size(),
             lprnet::io::ReadCloud(scene + "/photo.las").size() +

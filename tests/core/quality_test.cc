@@ -110,6 +110,9 @@ TEST_F(QualityOnRealTiles, APositivePairIsGood) {
   EXPECT_LT(q.inliers_before, q.inliers_after);
   EXPECT_GT(q.coarse_margin, 0.3);
   EXPECT_GT(q.constraint, RegisterSettings{}.quality.good_constraint);
+  ASSERT_EQ(q.eigenvalues.size(), 6u);
+  EXPECT_EQ(q.eigenvalues[0], q.constraint);
+  EXPECT_GE(q.eigenvalues[5], q.eigenvalues[0]);
   EXPECT_GT(q.overlap, 0.95);
 }
 

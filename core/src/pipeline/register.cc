@@ -9,6 +9,7 @@
 #include <optional>
 #include <set>
 #include <stdexcept>
+#include <unordered_set>
 
 #include "lprnet/cloud/transform.h"
 #include "lprnet/eval/metrics.h"
@@ -68,6 +69,7 @@ constexpr double kDistinctDeg = 2.0, kDistinctM = 1.0;
 
 // The assessment's plane neighbourhoods and its moves of the pose.
 constexpr int kConstraintNeighbours = 30;
+constexpr std::size_t kConstraintPoints = 5000;
 constexpr double kPeakShiftM = 2.0, kPeakYawDeg = 3.0;
 
 // Shifts of +-shift along x and y, and +-yaw about the vertical through the pivot.
@@ -101,21 +103,28 @@ double FootprintOverlap(const cloud::PointCloud& source, const cloud::PointCloud
                         const Eigen::Matrix4d& t, double cell) {
   if (source.empty() || target.empty()) return 0;
   const Eigen::Vector3d origin = cloud::Centroid(target);
-  const auto key = [&](const Eigen::Vector3d& p) {
+  // Cells relative to the target's centroid: indices far inside 32 bits for any real footprint.
+  const auto cell_of = [&](const Eigen::Vector3d& p) {
     return std::make_pair(static_cast<int64_t>(std::floor((p.x() - origin.x()) / cell)),
                           static_cast<int64_t>(std::floor((p.y() - origin.y()) / cell)));
   };
-  std::set<std::pair<int64_t, int64_t>> occupied;
-  for (const auto& p : target.xyz) occupied.insert(key(p));
+  const auto key = [](int64_t i, int64_t j) {
+    return static_cast<uint64_t>(i) << 32 ^ (static_cast<uint64_t>(j) & 0xffffffffULL);
+  };
+  std::unordered_set<uint64_t> occupied;
+  for (const auto& p : target.xyz) {
+    const auto [i, j] = cell_of(p);
+    occupied.insert(key(i, j));
+  }
   std::set<std::pair<int64_t, int64_t>> source_cells;
   const Eigen::Matrix3d r = t.topLeftCorner<3, 3>();
   const Eigen::Vector3d tr = t.topRightCorner<3, 1>();
-  for (const auto& p : source.xyz) source_cells.insert(key(r * p + tr));
+  for (const auto& p : source.xyz) source_cells.insert(cell_of(r * p + tr));
   std::size_t hit = 0;
   for (const auto& [i, j] : source_cells) {
     bool near = false;
     for (int64_t di = -1; di <= 1 && !near; ++di)
-      for (int64_t dj = -1; dj <= 1 && !near; ++dj) near = occupied.count({i + di, j + dj}) > 0;
+      for (int64_t dj = -1; dj <= 1 && !near; ++dj) near = occupied.count(key(i + di, j + dj)) > 0;
     hit += near;
   }
   return static_cast<double>(hit) / static_cast<double>(source_cells.size());
@@ -441,19 +450,23 @@ class Chain {
     const bool all = !source_all_.empty();
     const cloud::PointCloud& src = all ? source_all_ : source_;
     const cloud::PointCloud& dst = all ? target_all_ : target_;
-    q.inliers_before = NnOf(src, dst, coarse_.inverse(), d).inlier_fraction;
-    const eval::NnStats after = NnOf(src, dst, *final_, d);
-    q.inliers_after = after.inlier_fraction;
-    q.inlier_rmse_m = after.counted > 0 ? after.rmse : std::nan("");
     // Wider neighbourhoods than ICP's: the planes' noise would otherwise lift the smallest
-    // eigenvalue of a single roof to that of a weakly pinned scene.
+    // eigenvalue of a single roof to that of a weakly pinned scene. The figures below are on
+    // the same evenly strided points (at most 20 000, as ICP's); the constraint, an average
+    // over pairs, on every fourth of them (their planes' PCA is most of this stage's cost).
     const solve::IcpTarget fitted(dst, kConstraintNeighbours);
-    const solve::PoseConstraint pc = solve::ConstrainPose(src, fitted, *final_, d);
+    q.inliers_before = solve::ShareWithin(src, fitted, coarse_.inverse(), d);
+    const solve::Inliers after = solve::InliersWithin(src, fitted, *final_, d);
+    q.inliers_after = after.share;
+    q.inlier_rmse_m = after.rmse_m;
+    const solve::PoseConstraint pc =
+        solve::ConstrainPose(src, fitted, *final_, d, kConstraintPoints);
     q.constraint = pc.eigenvalues(0);
+    q.eigenvalues.assign(pc.eigenvalues.data(), pc.eigenvalues.data() + 6);
     q.weakest = DescribeDirection(pc.weakest);
     // The least the share falls when the pose moves by a few inlier distances or degrees: a
     // pinned pose loses its structure's inliers in every direction.
-    const double share = solve::ShareWithin(src, fitted, *final_, d);
+    const double share = after.share;
     const Eigen::Vector3d pivot = cloud::Centroid(src);
     double least = 1;
     for (const Eigen::Matrix4d& move : PeakMoves(pivot, kPeakShiftM, kPeakYawDeg)) {
@@ -482,15 +495,12 @@ class Chain {
     r_.transform_coarse = preprocess::TransformFromMetres(coarse_, units_);
   }
 
-  // NN-RMSE (1 m cap) of the solved source moved by `t` against the solved target; NnOf: of any
-  // pair of clouds, with a cap.
-  eval::NnStats Nn(const Eigen::Matrix4d& t) const { return NnOf(source_, target_, t, 1.0); }
-  static eval::NnStats NnOf(const cloud::PointCloud& source, const cloud::PointCloud& target,
-                            const Eigen::Matrix4d& t, double cap) {
+  // NN-RMSE (1 m cap) of the solved source moved by `t` against the solved target.
+  eval::NnStats Nn(const Eigen::Matrix4d& t) const {
     cloud::PointCloud moved;
-    moved.xyz = source.xyz;
+    moved.xyz = source_.xyz;
     cloud::TransformInPlace(moved, t);
-    return eval::NearestNeighbourRmse(moved, target, cap);
+    return eval::NearestNeighbourRmse(moved, target_, 1.0);
   }
 
   const RegisterSettings& s_;

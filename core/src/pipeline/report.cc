@@ -164,6 +164,7 @@ json QualityJson(const Quality& q) {
             {"inliers_after", q.inliers_after},
             {"inlier_rmse_m", Number(q.inlier_rmse_m)},
             {"constraint", q.constraint},
+            {"eigenvalues", q.eigenvalues},
             {"weakest", q.weakest},
             {"peak", q.peak},
             {"coarse_margin", Number(q.coarse_margin)}});

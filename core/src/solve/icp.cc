@@ -102,19 +102,32 @@ struct IcpAccess {
 
 double ShareWithin(const cloud::PointCloud& source, const IcpTarget& target,
                    const Eigen::Matrix4d& transform, double distance, std::size_t max_points) {
-  if (source.empty() || target.size() == 0) return 0;
+  return InliersWithin(source, target, transform, distance, max_points).share;
+}
+
+Inliers InliersWithin(const cloud::PointCloud& source, const IcpTarget& target,
+                      const Eigen::Matrix4d& transform, double distance, std::size_t max_points) {
+  Inliers out;
+  out.rmse_m = std::numeric_limits<double>::quiet_NaN();
+  if (source.empty() || target.size() == 0) return out;
   const detail::CentredKdTree& tree = IcpAccess::Of(target).tree;
   const std::size_t stride = Stride(source.size(), max_points);
   const Eigen::Matrix3d rot = transform.topLeftCorner<3, 3>();
   const Eigen::Vector3d trans = transform.topRightCorner<3, 1>() - tree.origin();
   std::size_t near = 0, total = 0;
+  double sum = 0;
   for (std::size_t i = 0; i < source.size(); i += stride, ++total) {
     std::size_t index;
     float squared;
-    near += tree.NearestCentred(rot * source.xyz[i] + trans, &index, &squared) &&
-            squared <= distance * distance;
+    if (tree.NearestCentred(rot * source.xyz[i] + trans, &index, &squared) &&
+        squared <= distance * distance) {
+      ++near;
+      sum += squared;
+    }
   }
-  return static_cast<double>(near) / static_cast<double>(total);
+  out.share = static_cast<double>(near) / static_cast<double>(total);
+  if (near > 0) out.rmse_m = std::sqrt(sum / static_cast<double>(near));
+  return out;
 }
 
 PoseConstraint ConstrainPose(const cloud::PointCloud& source, const IcpTarget& target,

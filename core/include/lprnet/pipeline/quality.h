@@ -45,7 +45,8 @@ struct Quality {
   /// Smallest eigenvalue of the point-to-plane normal equations per pair (0..1, rotations at
   /// the pairs' radius): near 0, a direction is free (flat field, one roof, one façade).
   double constraint = 0;
-  std::string weakest;  ///< That direction in words.
+  std::vector<double> eigenvalues;  ///< All six, smallest first (constraint is the first).
+  std::string weakest;              ///< That direction in words.
   /// Share of the inliers lost when the pose moves 2 m along x or y or 3 degrees of yaw (the
   /// least of those six moves): near 0, the fit does not pin the pose (a flat field, a source
   /// matching only on its ground).

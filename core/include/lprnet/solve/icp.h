@@ -65,6 +65,13 @@ class IcpTarget {
 double ShareWithin(const cloud::PointCloud& source, const IcpTarget& target,
                    const Eigen::Matrix4d& transform, double distance,
                    std::size_t max_points = 20000);
+/// The same share and the RMS distance of those points (NaN when none is within).
+struct Inliers {
+  double share = 0, rmse_m = 0;
+};
+Inliers InliersWithin(const cloud::PointCloud& source, const IcpTarget& target,
+                      const Eigen::Matrix4d& transform, double distance,
+                      std::size_t max_points = 20000);
 
 /// How well the target's local planes pin a pose: the normal equations of point-to-plane ICP
 /// over the source points within `distance` of the target, per pair, with the rotation part
