@@ -62,6 +62,9 @@ pipeline::RegisterSettings ToCore(const v1::RegisterSettings& p) {
   if (p.tile_size_m() != 0 && !(p.tile_size_m() >= 10 && p.tile_size_m() <= 1000))
     throw std::invalid_argument("tile_size_m must be 0 (60 m) or 10..1000 m");
   if (p.tile_size_m() > 0) s.tile_size_m = p.tile_size_m();
+  if (p.target_surface_m() != 0 && !(p.target_surface_m() >= 0.1 && p.target_surface_m() <= 10))
+    throw std::invalid_argument("target_surface_m must be 0 (off) or 0.1..10 m");
+  s.target_surface_m = p.target_surface_m();
   s.unify.force = p.force_crs();
   s.unify.source_crs = p.source_crs();
   s.unify.target_crs = p.target_crs();

@@ -33,13 +33,14 @@ void AddBenchCommand(CLI::App& app) {
   auto out = std::make_shared<std::string>(), model_dir = std::make_shared<std::string>();
   auto as_json = std::make_shared<bool>(false);
   cmd->add_option("--protocol", o->protocol,
-                  "paper | hetero | cross | scene | quality (the verdict on positive and "
-                  "negative pairs, default chain)")
+                  "paper | hetero | surface | cross | scene | quality (the verdict on positive "
+                  "and negative pairs, default chain)")
       ->capture_default_str();
   cmd->add_option("--scene-size", o->scene_size_m, "Edge of the generated scenes (scene, m)")
       ->capture_default_str();
   cmd->add_option("--methods", *methods,
-                  "Comma-separated: default, default+learned, paper, lprnet-alone, our-icp, fmr, "
+                  "Comma-separated: default, default+surface, default+learned, paper, "
+                  "lprnet-alone, our-icp, fmr, "
                   "pointnetlk, icp, icp-plane, gicp, ndt, fpfh-ransac, robust-icp")
       ->capture_default_str();
   cmd->add_option("--out", *out, "Folder for bench.json, bench.md and bench.png")->required();

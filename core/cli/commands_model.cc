@@ -42,6 +42,7 @@ void AddTrain(CLI::App& app) {
   cmd->add_option("--objective", s->objective, "mae | pose | mae+pose | anchor | mae+anchor")
       ->capture_default_str()
       ->check(CLI::IsMember({"mae", "pose", "mae+pose", "anchor", "mae+anchor"}));
+  cmd->add_option("--ball-radius", s->ball_radius_m, "Patch radius of ball grouping (m)");
   cmd->add_option("--centres", s->centres,
                   "own | anchored: compare clouds around the reference's patch centres (fresh "
                   "models; anchored trains with the anchor objective)")
@@ -52,7 +53,8 @@ void AddTrain(CLI::App& app) {
   cmd->add_option("--anchor-min-rotation", s->anchor_min_rotation_deg,
                   "anchor objective: smallest drawn rotation, degrees (log-uniform up to 20)")
       ->capture_default_str();
-  cmd->add_option("--grouping", s->grouping, "Table V switch: knn | msfps (fresh models)");
+  cmd->add_option("--grouping", s->grouping,
+                  "Table V switch: knn | msfps, or ball (KNN cut at --ball-radius; fresh models)");
   cmd->add_option("--embedding", s->embedding, "Table V switch: pe | fe | re (fresh models)");
   cmd->add_option("--integrator", s->integrator,
                   "Table V switch: smlp | transformer (fresh models)");

@@ -68,6 +68,11 @@ void AddRegisterCommand(CLI::App& app) {
   cmd->add_option("--icp-points", s->icp.max_points, "Source points ICP uses (evenly strided)")
       ->capture_default_str();
   cmd->add_option("--tile-size", s->tile_size_m, "Tile edge (m)")->capture_default_str();
+  cmd->add_option("--target-surface", s->target_surface_m,
+                  "Solve against the target's upper surface: its highest point per cell of this "
+                  "size (m; 0: off), for surface-model sources")
+      ->check(CLI::Range(0.0, 10.0))
+      ->capture_default_str();
   cmd->add_option("-o,--output", *fused, "Write the fused cloud (registered source + target)");
   cmd->add_option("--report", *report, "Write the JSON report to this file");
   cmd->add_option("--source-crs", s->unify.source_crs, "Override the source CRS");

@@ -327,7 +327,7 @@ TEST(Cli, QualityBenchCalibratesOnOneHalfAndReportsTheOther) {
   ASSERT_EQ(r.code, 0) << r.err;
   const auto j = nlohmann::json::parse(r.out);
   EXPECT_EQ(j["protocol"], "quality");
-  ASSERT_EQ(j["runs"].size(), 14u);  // paper, hetero and five negative kinds, twice
+  ASSERT_EQ(j["runs"].size(), 16u);  // paper, hetero, surface and five negative kinds, twice
   int held_out = 0, negatives_good = 0;
   for (const auto& run : j["runs"]) {
     held_out += run["held_out"].get<bool>();
@@ -336,7 +336,7 @@ TEST(Cli, QualityBenchCalibratesOnOneHalfAndReportsTheOther) {
     for (const char* key : {"kind", "class", "verdict", "verdict_calibrated", "solved"})
       EXPECT_TRUE(run.contains(key)) << key;
   }
-  EXPECT_EQ(held_out, 7);
+  EXPECT_EQ(held_out, 8);
   EXPECT_EQ(negatives_good, 0);
   for (const char* key : {"good_inliers", "good_margin", "good_constraint"}) {
     EXPECT_TRUE(j["calibrated"][key].is_number()) << key;

@@ -69,5 +69,17 @@ TEST(Filters, TilesCoverEveryPointOnceWithoutOverlap) {
   for (const auto& p : first.xyz) EXPECT_LE(p.x(), small[0].xmax);
 }
 
+TEST(Filters, UpperSurfaceKeepsTheHighestPointOfEachColumn) {
+  cloud::PointCloud c;
+  c.xyz = {{500000.1, 5e6, 10}, {500000.3, 5e6, 25}, {500000.2, 5e6, 12}, {500001.1, 5e6, 11}};
+  c.intensity = {1, 2, 3, 4};
+  const cloud::PointCloud top = UpperSurface(c, 1.0);
+  ASSERT_EQ(top.size(), 2u);
+  EXPECT_EQ(top.xyz[0].z(), 25);  // the crown, not the ground under it
+  EXPECT_EQ(top.intensity[0], 2);
+  EXPECT_EQ(top.xyz[1].z(), 11);
+  EXPECT_THROW(UpperSurface(c, 0), std::invalid_argument);
+}
+
 }  // namespace
 }  // namespace lprnet::preprocess

@@ -2,6 +2,7 @@
 
 #include <Eigen/Geometry>
 #include <Eigen/LU>
+#include <algorithm>
 
 #include "lprnet/cloud/transform.h"
 #include "lprnet/eval/metrics.h"
@@ -90,6 +91,45 @@ TEST(Simulation, HeteroIsPhotogrammetryLike) {
   const Eigen::Vector3d sigma = ResidualSigma(p, tile);
   EXPECT_NEAR(sigma.x(), 0.05, 0.01);
   EXPECT_NEAR(sigma.z(), 0.15, 0.02);
+}
+
+// New samples of the top surface: no source point is a LiDAR return, the ground under the
+// crowns is not seen, and the gross outliers stay within 5 m below / 10 m above the scene.
+TEST(Simulation, SurfaceModelSamplesTheTopSurfaceAnew) {
+  const cloud::PointCloud& tile = Tile();
+  const cloud::Bounds b = tile.ComputeBounds();
+  SurfaceProtocol clean;
+  clean.outlier_fraction = 0;
+  clean.holes = 0;
+  clean.min_sigma_v_m = clean.max_sigma_v_m = 0.001;
+  clean.sigma_h_m = 0;
+  const SimulatedPair p = SimulateSurface(tile, 4, clean);
+  ASSERT_GT(p.source.size(), 1000u);
+  cloud::PointCloud back = p.source;
+  cloud::TransformInPlace(back, p.gt);
+  const eval::NnStats twins = eval::NearestNeighbourRmse(back, tile, 1e-6);
+  EXPECT_LT(twins.inlier_fraction, 0.001);  // never a LiDAR return
+  // Against the highest return around it a surface point sits close (the 3 x 3 blur lowers it
+  // only along edges): nothing under the canopy is reconstructed.
+  std::vector<double> depth;
+  for (const auto& q : back.xyz) {
+    double top = -1e9;
+    for (const auto& t : tile.xyz)
+      if ((t.head<2>() - q.head<2>()).norm() < 0.5) top = std::max(top, t.z());
+    if (top > -1e8) depth.push_back(top - q.z());
+  }
+  ASSERT_GT(depth.size(), back.size() / 2);
+  std::sort(depth.begin(), depth.end());
+  EXPECT_LT(depth[depth.size() / 2], 0.3);
+  EXPECT_LT(depth[depth.size() * 9 / 10], 3.0);  // edges only
+  const SimulatedPair noisy = SimulateSurface(tile, 4);
+  cloud::PointCloud moved = noisy.source;
+  cloud::TransformInPlace(moved, noisy.gt);
+  for (const auto& q : moved.xyz) {
+    EXPECT_GE(q.z(), b.min.z() - 5.2);
+    EXPECT_LE(q.z(), b.max.z() + 10.2);
+  }
+  EXPECT_EQ(SimulateSurface(tile, 4).source.xyz, noisy.source.xyz);  // seeded
 }
 
 TEST(Simulation, SceneHasLidarAndPhotoOfTheSameWorld) {

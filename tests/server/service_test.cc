@@ -245,6 +245,12 @@ TEST(Service, EveryBadInputGetsInvalidArgumentWithItsReason) {
     auto tiles = header;
     tiles.mutable_header()->mutable_settings()->set_tile_size_m(0.02);
     expect(Concat({{tiles}, source, target}), "tile_size_m must be 0 (60 m) or 10..1000 m");
+    auto surface = header;
+    surface.mutable_header()->mutable_settings()->set_target_surface_m(-1);
+    expect(Concat({{surface}, source, target}), "target_surface_m must be 0 (off) or 0.1..10 m");
+    auto accept = header;
+    accept.mutable_header()->mutable_settings()->set_accept(static_cast<v1::Verdict>(9));
+    expect(Concat({{accept}, source, target}), "accept must be a Verdict");
     auto units = HeaderMessage(scene.photo, scene.lidar);
     units.mutable_header()->mutable_source()->set_linear_unit_m(
         std::numeric_limits<double>::infinity());

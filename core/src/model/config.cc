@@ -33,6 +33,7 @@ std::string ModelConfig::ToJson() const {
                             {"group_size", group_size},
                             {"scales", scales},
                             {"grouping", grouping},
+                            {"ball_radius_m", ball_radius_m},
                             {"mask_ratio", mask_ratio},
                             {"block_mask_share", block_mask_share},
                             {"embedding", embedding},
@@ -66,6 +67,7 @@ ModelConfig ModelConfig::FromJson(const std::string& text) {
     c.group_size = j.value("group_size", c.group_size);
     c.scales = j.value("scales", c.scales);
     c.grouping = j.value("grouping", c.grouping);
+    c.ball_radius_m = j.value("ball_radius_m", c.ball_radius_m);
     c.mask_ratio = j.value("mask_ratio", c.mask_ratio);
     c.block_mask_share = j.value("block_mask_share", c.block_mask_share);
     c.embedding = j.value("embedding", c.embedding);
@@ -91,7 +93,9 @@ ModelConfig ModelConfig::FromJson(const std::string& text) {
 
 void ModelConfig::Validate() const {
   auto fail = [](const std::string& why) { throw std::invalid_argument("model config: " + why); };
-  if (grouping != "knn" && grouping != "msfps") fail("grouping must be knn or msfps");
+  if (grouping != "knn" && grouping != "msfps" && grouping != "ball")
+    fail("grouping must be knn, msfps or ball");
+  if (!(ball_radius_m > 0)) fail("ball_radius_m must be positive");
   if (embedding != "pe" && embedding != "fe" && embedding != "re")
     fail("embedding must be pe, fe or re");
   if (integrator != "smlp" && integrator != "transformer")

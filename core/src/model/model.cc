@@ -176,7 +176,11 @@ patch::GroupSettings Model::Grouping() const {
   g.groups = static_cast<std::size_t>(impl_->config.groups);
   g.group_size = static_cast<std::size_t>(impl_->config.group_size);
   g.scales = static_cast<std::size_t>(impl_->config.scales);
-  g.grouping = impl_->config.grouping == "knn" ? patch::Grouping::kKnn : patch::Grouping::kMsFps;
+  const std::string& name = impl_->config.grouping;
+  g.grouping = name == "knn"    ? patch::Grouping::kKnn
+               : name == "ball" ? patch::Grouping::kBall
+                                : patch::Grouping::kMsFps;
+  g.ball_radius = static_cast<float>(impl_->config.ball_radius_m / impl_->config.scale_m);
   return g;
 }
 

@@ -270,6 +270,7 @@ torch::Tensor AnchorLoss(detail::LprNet& net, const detail::Batch& anchors,
 ModelConfig FreshConfig(const TrainSettings& s) {
   ModelConfig c = ModelConfig::Preset(s.preset);
   if (!s.grouping.empty()) c.grouping = s.grouping;
+  if (s.ball_radius_m > 0) c.ball_radius_m = s.ball_radius_m;
   if (!s.embedding.empty()) c.embedding = s.embedding;
   if (!s.integrator.empty()) c.integrator = s.integrator;
   if (!s.centres.empty()) c.centres = s.centres;

@@ -80,7 +80,7 @@ Scales MakeScales(const Points& block, const GroupSettings& s) {
   Scales out;
   const std::size_t n_in = InputCount(block, s);
   out.order = FarthestPointSample(block, n_in);
-  if (s.grouping == Grouping::kKnn) return out;
+  if (s.grouping != Grouping::kMsFps) return out;
   const std::size_t scales = std::max<std::size_t>(1, s.scales);
   out.clouds.resize(scales);
   for (std::size_t j = 0; j < scales; ++j) {
@@ -100,10 +100,16 @@ PatchSet Members(const Points& block, const Scales& sc, const std::vector<Eigen:
   p.centres = centres;
   p.relative.reserve(p.groups * s.group_size);
   p.scale.assign(p.groups, 0);
-  if (s.grouping == Grouping::kKnn) {
+  if (s.grouping == Grouping::kKnn || s.grouping == Grouping::kBall) {
     const auto members = KNearest(block, centres, s.group_size);
+    const float r2 = s.ball_radius * s.ball_radius;
     for (std::size_t g = 0; g < p.groups; ++g) {
-      for (std::size_t i : members[g]) p.relative.push_back(block[i] - centres[g]);
+      const Eigen::Vector3f nearest = block[members[g][0]] - centres[g];
+      for (std::size_t i : members[g]) {
+        const Eigen::Vector3f q = block[i] - centres[g];
+        const bool outside = s.grouping == Grouping::kBall && q.squaredNorm() > r2;
+        p.relative.push_back(outside ? nearest : q);
+      }
     }
     return p;
   }

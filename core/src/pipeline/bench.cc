@@ -51,16 +51,30 @@ std::vector<cloud::PointCloud> BenchClouds(const std::string& data_dir) {
 }
 
 const std::vector<std::string>& BenchMethods() {
-  static const std::vector<std::string> names = {
-      "default", "default+learned", "paper",     "lprnet-alone", "our-icp",
-      "fmr",     "pointnetlk",      "icp",       "icp-plane",    "gicp",
-      "ndt",     "fpfh-ransac",     "robust-icp"};
+  static const std::vector<std::string> names = {"default",
+                                                 "default+surface",
+                                                 "default+learned",
+                                                 "paper",
+                                                 "lprnet-alone",
+                                                 "our-icp",
+                                                 "fmr",
+                                                 "pointnetlk",
+                                                 "icp",
+                                                 "icp-plane",
+                                                 "gicp",
+                                                 "ndt",
+                                                 "fpfh-ransac",
+                                                 "robust-icp"};
   return names;
 }
 
 RegisterSettings MethodSettings(const std::string& m) {
   RegisterSettings s;
   if (m == "default") return s;
+  if (m == "default+surface") {  // the target's upper surface (0.5 m cells)
+    s.target_surface_m = 0.5;
+    return s;
+  }
   if (m == "default+learned") {
     s.learned = true;
     return s;
@@ -163,9 +177,9 @@ struct Acc {
 
 BenchResult RunBench(const BenchOptions& o) {
   if (o.methods.empty()) throw std::invalid_argument("no methods to benchmark");
-  if (o.protocol != "paper" && o.protocol != "hetero" && o.protocol != "scene" &&
-      o.protocol != "cross")
-    throw std::invalid_argument("protocol must be paper, hetero, scene or cross");
+  if (o.protocol != "paper" && o.protocol != "hetero" && o.protocol != "surface" &&
+      o.protocol != "scene" && o.protocol != "cross")
+    throw std::invalid_argument("protocol must be paper, hetero, surface, scene or cross");
   if (o.pairs < 1) throw std::invalid_argument("pairs must be positive");
   const auto solvers = Solvers(o);
   if (o.protocol == "cross") return RunCross(o, solvers);
@@ -194,7 +208,9 @@ BenchResult RunBench(const BenchOptions& o) {
     } else {
       const cloud::PointCloud tile =
           BenchTile(clouds[static_cast<std::size_t>(k) % clouds.size()], 100 + k, 3000);
-      p = o.protocol == "paper" ? sim::SimulatePaper(tile, seed) : sim::SimulateHetero(tile, seed);
+      p = o.protocol == "paper"    ? sim::SimulatePaper(tile, seed)
+          : o.protocol == "hetero" ? sim::SimulateHetero(tile, seed)
+                                   : sim::SimulateSurface(tile, seed);
     }
     const Eigen::Vector3d pivot = cloud::Centroid(p.source);
     for (std::size_t m = 0; m < o.methods.size(); ++m) {

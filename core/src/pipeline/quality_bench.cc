@@ -29,20 +29,19 @@ std::vector<double> Steps(double from, double to, double step) {
   return v;
 }
 
+// good_overlap is not among them: every simulated pair covers its whole tile, so the pairs say
+// nothing about it; it stays the stated design value (half the source's footprint covered).
 const std::vector<Bound>& Bounds() {
   static const std::vector<Bound> bounds = {
       {"good_inliers", &QualitySettings::good_inliers, Steps(0.2, 0.9, 0.05)},
-      {"good_overlap", &QualitySettings::good_overlap, Steps(0.3, 0.9, 0.1)},
       {"good_rmse_m", &QualitySettings::good_rmse_m, Steps(0.15, 0.45, 0.025)},
       {"good_constraint",
        &QualitySettings::good_constraint,
        {0, 1e-4, 3e-4, 1e-3, 2e-3, 3e-3, 5e-3, 1e-2, 2e-2, 3e-2}},
       {"good_margin", &QualitySettings::good_margin, Steps(0, 0.3, 0.025)},
-      {"good_peak", &QualitySettings::good_peak, Steps(0, 0.3, 0.025)}};
+      {"good_peak", &QualitySettings::good_peak, {0, 0.01, 0.02, 0.03, 0.05, 0.075, 0.1, 0.15}}};
   return bounds;
 }
-
-bool Bad(const QualityRun& r) { return r.negative || !r.loose; }
 
 }  // namespace
 
@@ -57,15 +56,23 @@ Verdict Rejudge(const QualityRun& r, const QualitySettings& s) {
 
 QualitySettings CalibrateQuality(const std::vector<QualityRun>& runs, const QualitySettings& base) {
   const auto& bounds = Bounds();
-  // Score of a setting: strict successes judged good, minus a large price per bad good.
+  // The goals: no negative pair good; a good verdict on a pair that missed the loose
+  // threshold on at most 1 % of the pairs; as many strict successes good as possible.
+  const long allowed_missed = static_cast<long>(runs.size() / 100);
   const auto score = [&](const QualitySettings& s) {
-    long good_strict = 0, good_bad = 0;
+    long good_strict = 0, good_negative = 0, good_missed = 0, good_loose_only = 0;
     for (const auto& r : runs) {
       if (Rejudge(r, s) != Verdict::kGood) continue;
       good_strict += r.strict && !r.negative;
-      good_bad += Bad(r);
+      good_negative += r.negative;
+      good_missed += !r.negative && !r.loose;
+      good_loose_only += !r.negative && r.loose && !r.strict;
     }
-    return good_strict - 1000 * good_bad;
+    const long primary =
+        good_strict - 1000 * good_negative - 1000 * std::max(0L, good_missed - allowed_missed);
+    // Then the fewest misses, then the fewest near misses (loose only) judged good: held-out
+    // misses look like the near misses of this half, not like its strict successes.
+    return 1000000 * primary - 1000 * good_missed - good_loose_only;
   };
   // Exhaustive over the grid (a few hundred thousand settings, each a pass over the runs'
   // figures): cheap next to one registration.
@@ -119,7 +126,8 @@ QualityBenchResult RunQualityBench(const BenchOptions& o) {
   out.pairs = o.pairs;
   out.seed = o.seed;
   out.shipped = RegisterSettings{}.quality;
-  std::vector<std::string> kinds = {"paper", "hetero"};
+  const std::vector<std::string> positives = {"paper", "hetero", "surface"};
+  std::vector<std::string> kinds = positives;
   for (const auto& k : sim::NegativeKinds()) kinds.push_back(k);
   const int total = o.pairs * static_cast<int>(kinds.size());
   int done = 0;
@@ -131,12 +139,13 @@ QualityBenchResult RunQualityBench(const BenchOptions& o) {
       QualityRun& run = out.runs.emplace_back();
       run.kind = kinds[kind];
       run.pair = k;
-      run.negative = kind >= 2;
+      run.negative = kind >= positives.size();
       run.held_out = k % 2 == 1;
       run.seed = o.seed + static_cast<uint64_t>(k) + (run.negative ? 7919 * kind : 0);
-      const sim::SimulatedPair p = kind == 0 ? sim::SimulatePaper(tile, run.seed)
-                                   : kind == 1
-                                       ? sim::SimulateHetero(tile, run.seed)
+      const sim::SimulatedPair p = kind == 0   ? sim::SimulatePaper(tile, run.seed)
+                                   : kind == 1 ? sim::SimulateHetero(tile, run.seed)
+                                   : kind == 2
+                                       ? sim::SimulateSurface(tile, run.seed)
                                        : sim::SimulateNegative(run.kind, tile, other, run.seed);
       Eigen::Matrix4d est = Eigen::Matrix4d::Identity();
       try {
@@ -173,6 +182,7 @@ nlohmann::json QualityBenchJson(const QualityBenchResult& r) {
   using nlohmann::json;
   const auto settings = [](const QualitySettings& s) {
     json j = {{"inlier_distance_m", s.inlier_distance_m},
+              {"good_overlap", s.good_overlap},
               {"failed_inliers", s.failed_inliers},
               {"failed_overlap", s.failed_overlap}};
     for (const auto& b : Bounds()) j[b.name] = s.*(b.field);

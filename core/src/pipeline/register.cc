@@ -181,6 +181,8 @@ class Chain {
     if (s_.coarse == CoarseMode::kAuto) Coarse();
     if (s_.crop_to_overlap)
       Timed("crop", [&] { preprocess::CropToOverlap(source_, target_, s_.overlap); });
+    if (s_.target_surface_m > 0)
+      Timed("surface", [&] { target_ = preprocess::UpperSurface(target_, s_.target_surface_m); });
     if (s_.remove_ground) Timed("ground", [&] { Ground(); });
     CheckEnough();
     if (solver_ && (s_.learned || IsLearnedVariant(s_.method))) Timed("solve", [&] { Learned(); });

@@ -28,6 +28,28 @@ int64_t CellKey(double x, double y, double x0, double y0, double cell) {
 // centroid per occupied cell, cells in z-, then y-, then x-major order), so results match the
 // filter this replaced (tests/core/preprocess_test.cc compares them); 64-bit cell indices do
 // not overflow where PCL's int ones give up.
+cloud::PointCloud UpperSurface(const cloud::PointCloud& c, double cell) {
+  if (!(cell > 0) || !std::isfinite(cell))
+    throw std::invalid_argument("surface cell size must be positive");
+  if (c.empty()) return c;
+  const Eigen::Vector3d origin = cloud::Centroid(c);
+  std::unordered_map<int64_t, std::size_t> highest;
+  for (std::size_t i = 0; i < c.size(); ++i) {
+    const Eigen::Vector3d d = (c.xyz[i] - origin) / cell;
+    if (!(d.head<2>().cwiseAbs().maxCoeff() < 2e9))
+      throw std::invalid_argument("surface cell too small for the cloud's extent");
+    const int64_t key = cloud::PackCell(static_cast<int64_t>(std::floor(d.x())),
+                                        static_cast<int64_t>(std::floor(d.y())));
+    auto [it, fresh] = highest.emplace(key, i);
+    if (!fresh && c.xyz[i].z() > c.xyz[it->second].z()) it->second = i;
+  }
+  std::vector<bool> keep(c.size(), false);
+  for (const auto& [key, i] : highest) keep[i] = true;
+  cloud::PointCloud out = c;
+  out.Filter(keep);
+  return out;
+}
+
 cloud::PointCloud VoxelDownsample(const cloud::PointCloud& c, double leaf) {
   if (!(leaf > 0) || !std::isfinite(leaf))
     throw std::invalid_argument("voxel leaf size must be positive");

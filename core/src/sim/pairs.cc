@@ -74,6 +74,17 @@ SimulatedPair SimulateHetero(const cloud::PointCloud& tile, uint64_t seed,
   return pair;
 }
 
+SimulatedPair SimulateSurface(const cloud::PointCloud& tile, uint64_t seed,
+                              const SurfaceProtocol& p) {
+  if (tile.size() < 10)
+    throw std::invalid_argument("simulation needs a tile with at least 10 points");
+  std::mt19937_64 rng(seed);
+  SimulatedPair pair;
+  pair.target = tile;
+  Misalign(pair, detail::SurfaceModel(tile, p, rng), tile, seed, p.misalignment);
+  return pair;
+}
+
 const std::vector<std::string>& NegativeKinds() {
   static const std::vector<std::string> kinds = {"unrelated", "beyond-range", "flat", "roof",
                                                  "mirrored"};

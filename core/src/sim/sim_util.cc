@@ -145,4 +145,81 @@ cloud::PointCloud PhotogrammetryLike(const cloud::PointCloud& lidar, const Heter
   return out;
 }
 
+cloud::PointCloud SurfaceModel(const cloud::PointCloud& lidar, const SurfaceProtocol& p,
+                               std::mt19937_64& rng) {
+  std::uniform_real_distribution<double> unit(0.0, 1.0);
+  const cloud::Bounds b = lidar.ComputeBounds();
+  const double x0 = b.min.x(), y0 = b.min.y(), cell = p.cell_m;
+  const auto nx = static_cast<int64_t>(std::ceil((b.max.x() - x0) / cell)) + 1;
+  const auto ny = static_cast<int64_t>(std::ceil((b.max.y() - y0) / cell)) + 1;
+  // The visible surface: the highest return of each cell; a camera sees nothing below it.
+  std::vector<double> top(static_cast<std::size_t>(nx * ny), NAN);
+  const auto at = [&](int64_t i, int64_t j) -> double& {
+    return top[static_cast<std::size_t>(j * nx + i)];
+  };
+  for (const auto& q : lidar.xyz) {
+    double& z =
+        at(static_cast<int64_t>((q.x() - x0) / cell), static_cast<int64_t>((q.y() - y0) / cell));
+    z = std::isnan(z) ? q.z() : std::max(z, q.z());
+  }
+  // Dense matching interpolates small gaps (up to two cells) and blurs edges.
+  std::vector<double> surface(top.size(), NAN);
+  for (int64_t j = 0; j < ny; ++j) {
+    for (int64_t i = 0; i < nx; ++i) {
+      const int reach = std::isnan(at(i, j)) ? 2 : p.blur_cells;
+      double sum = 0;
+      int count = 0;
+      for (int64_t dj = -reach; dj <= reach; ++dj) {
+        for (int64_t di = -reach; di <= reach; ++di) {
+          if (i + di < 0 || j + dj < 0 || i + di >= nx || j + dj >= ny) continue;
+          const double z = at(i + di, j + dj);
+          if (std::isnan(z)) continue;
+          sum += z;
+          ++count;
+        }
+      }
+      if (count > 0) surface[static_cast<std::size_t>(j * nx + i)] = sum / count;
+    }
+  }
+  const auto height = [&](double x, double y) {
+    const auto i = static_cast<int64_t>((x - x0) / cell), j = static_cast<int64_t>((y - y0) / cell);
+    if (i < 0 || j < 0 || i >= nx || j >= ny) return static_cast<double>(NAN);
+    return surface[static_cast<std::size_t>(j * nx + i)];
+  };
+  // New samples, never the LiDAR's returns, at a smoothly varying density.
+  const double kx = 2 * M_PI / (20 + 40 * unit(rng)), ky = 2 * M_PI / (20 + 40 * unit(rng));
+  const double px = 2 * M_PI * unit(rng), py = 2 * M_PI * unit(rng);
+  const double sigma_v = p.min_sigma_v_m + (p.max_sigma_v_m - p.min_sigma_v_m) * unit(rng);
+  std::normal_distribution<double> nh(0.0, p.sigma_h_m), nv(0.0, sigma_v);
+  const double w = b.max.x() - x0, h = b.max.y() - y0;
+  const auto n = static_cast<std::size_t>(std::max(0.0, w * h * p.density));
+  cloud::PointCloud out;
+  out.crs = lidar.crs;
+  for (std::size_t k = 0; k < n; ++k) {
+    const double x = x0 + w * unit(rng), y = y0 + h * unit(rng);
+    const double field = 0.5 + 0.5 * std::sin(kx * (x - x0) + px) * std::sin(ky * (y - y0) + py);
+    if (unit(rng) > p.min_keep + (1.0 - p.min_keep) * field) continue;
+    const double z = height(x, y);
+    if (std::isnan(z)) continue;
+    out.xyz.emplace_back(x + nh(rng), y + nh(rng), z + nv(rng));
+  }
+  // Holes where reconstruction failed (water, uniform roofs, shadow).
+  const double area = std::max(1e-6, w * h);
+  for (int k = 0; k < p.holes && !out.empty(); ++k) {
+    const Eigen::Vector3d centre =
+        out.xyz[std::uniform_int_distribution<std::size_t>(0, out.size() - 1)(rng)];
+    const double radius = std::sqrt((0.005 + 0.015 * unit(rng)) * area / M_PI);
+    std::vector<bool> keep(out.size());
+    for (std::size_t i = 0; i < out.size(); ++i)
+      keep[i] = (out.xyz[i].head<2>() - centre.head<2>()).norm() > radius;
+    out.Filter(keep);
+  }
+  // Gross outliers from mismatched pixels, spread from 5 m below to 10 m above the scene.
+  for (auto& q : out.xyz) {
+    if (unit(rng) < p.outlier_fraction)
+      q.z() = b.min.z() - 5 + (b.max.z() - b.min.z() + 15) * unit(rng);
+  }
+  return out;
+}
+
 }  // namespace lprnet::sim::detail

@@ -26,4 +26,8 @@ cloud::PointCloud PhotogrammetryLike(const cloud::PointCloud& lidar, const Heter
                                      std::mt19937_64& rng, double* removed,
                                      std::vector<std::size_t>* origin = nullptr);
 
+/// The surface model of SurfaceProtocol (see pairs.h).
+cloud::PointCloud SurfaceModel(const cloud::PointCloud& lidar, const SurfaceProtocol& p,
+                               std::mt19937_64& rng);
+
 }  // namespace lprnet::sim::detail

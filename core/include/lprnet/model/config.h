@@ -14,7 +14,8 @@ struct ModelConfig {
   int groups = 32;                 ///< Patches (tokens) per block.
   int group_size = 16;             ///< Points per patch.
   int scales = 3;                  ///< msFPS scales.
-  std::string grouping = "msfps";  ///< knn | msfps
+  std::string grouping = "msfps";  ///< knn | msfps | ball
+  double ball_radius_m = 3.0;      ///< ball: the patches' radius.
   double mask_ratio = 0.6;         ///< Paper: 60 %.
   double block_mask_share = 0.5;   ///< Of the masked patches, share in contiguous regions.
   // Embedding and transformer (Section III.B.2-3).

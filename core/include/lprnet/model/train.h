@@ -28,11 +28,12 @@ struct TrainSettings {
   std::string preset = "small";
   /// Table V switches over the preset for fresh models ("" keeps the preset's).
   std::string grouping, embedding, integrator;
+  double ball_radius_m = 0;        ///< Fresh models with ball grouping; 0 keeps the preset's.
   std::string objective = "pose";  ///< mae | pose | mae+pose | anchor | mae+anchor
   /// Fresh models: "anchored" groups compared clouds around the reference's centres (issue 12;
   /// the anchor objective needs it); "" keeps the preset's ("own").
   std::string centres;
-  int anchor_negatives = 16;        ///< Offsets the anchor objective contrasts with the true pose.
+  int anchor_negatives = 16;         ///< Offsets the anchor objective contrasts with the true pose.
   double anchor_min_shift_m = 0.05;  ///< Smallest drawn shift (log-uniform up to 2 m).
   double anchor_min_rotation_deg = 1.0;  ///< Smallest drawn rotation (log-uniform up to 20 deg).
   int epochs = 300;

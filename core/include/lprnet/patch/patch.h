@@ -23,8 +23,8 @@ std::vector<std::size_t> FarthestPointSample(const Points& points, std::size_t m
 std::vector<std::vector<std::size_t>> KNearest(const Points& points, const Points& queries,
                                                std::size_t k);
 
-/// How patches are formed (Table V "KNN" vs "msFPS").
-enum class Grouping { kKnn, kMsFps };
+/// How patches are formed (Table V "KNN" vs "msFPS"; kBall: KNN cut at a radius, issue 12).
+enum class Grouping { kKnn, kMsFps, kBall };
 
 /// Grouping settings.
 struct GroupSettings {
@@ -33,6 +33,9 @@ struct GroupSettings {
   std::size_t group_size = 16;      ///< Points per patch.
   Grouping grouping = Grouping::kMsFps;
   std::size_t scales = 3;  ///< msFPS: FPS clouds of n, n/2, n/4 ... points.
+  /// kBall: members are the nearest points within this radius (network units); the places of
+  /// those beyond it repeat the nearest point, so a patch's extent no longer follows density.
+  float ball_radius = 0.15f;
 };
 
 /// Patches of one block: centres and member points relative to their centre.

@@ -19,7 +19,7 @@ namespace lprnet::pipeline {
 
 /// What to run.
 struct BenchOptions {
-  std::string protocol = "paper";  ///< paper | hetero | cross | scene (generated scenes)
+  std::string protocol = "paper";  ///< paper | hetero | surface | cross | scene | quality
   std::vector<std::string> methods = {"default", "paper", "icp"};
   int pairs = 20;                       ///< paper / hetero / scene pairs (cross has one)
   uint64_t seed = 1000;                 ///< First pair's seed.
@@ -88,7 +88,7 @@ cloud::PointCloud BenchTile(const cloud::PointCloud& cloud, uint64_t seed, std::
 
 /// One registration of the quality benchmark (the default chain).
 struct QualityRun {
-  std::string kind;  ///< "paper" | "hetero" (positives) or a sim::NegativeKinds() name.
+  std::string kind;  ///< "paper" | "hetero" | "surface" (positives) or a NegativeKinds() name.
   int pair = 0;
   uint64_t seed = 0;
   bool negative = false;
@@ -100,8 +100,9 @@ struct QualityRun {
   double ms = 0;
 };
 
-/// Positive pairs (paper and hetero protocols) and negative ones (every sim::NegativeKinds()
-/// kind), `pairs` of each; thresholds chosen on the even pairs, confusion of the odd ones.
+/// Positive pairs (paper, hetero and surface protocols) and negative ones (every
+/// sim::NegativeKinds() kind), `pairs` of each; thresholds chosen on the even pairs, confusion of
+/// the odd ones.
 struct QualityBenchResult {
   int pairs = 0;
   uint64_t seed = 0;
@@ -115,8 +116,9 @@ struct QualityBenchResult {
 std::string QualityClass(const QualityRun& run);
 /// The verdict of a run's figures under other settings.
 Verdict Rejudge(const QualityRun& run, const QualitySettings& settings);
-/// Thresholds that give no negative or missed pair a good verdict while keeping the most
-/// strict successes good (each bound then centred in the range that does as well).
+/// Thresholds that give no negative pair and at most 1 % of the pairs that missed the loose
+/// threshold a good verdict while keeping the most strict successes good (each bound then
+/// centred in the range that does as well).
 QualitySettings CalibrateQuality(const std::vector<QualityRun>& runs, const QualitySettings& base);
 
 QualityBenchResult RunQualityBench(const BenchOptions& options);

@@ -21,12 +21,12 @@ bool AtLeast(Verdict verdict, Verdict floor);
 struct QualitySettings {
   double inlier_distance_m = 0.5;  ///< A source point within this of the target is an inlier.
   double footprint_cell_m = 2.0;   ///< Grid of the footprints whose overlap is measured.
-  double good_inliers = 0.75;
-  double good_overlap = 0.6;
-  double good_rmse_m = 0.325;
-  double good_constraint = 3e-4;
-  double good_margin = 0.075;
-  double good_peak = 0;  ///< Calibrated to 0: margin and constraint already say what it says.
+  double good_inliers = 0.25;
+  double good_overlap = 0.5;  ///< A design value: the simulated pairs cannot calibrate it.
+  double good_rmse_m = 0.4;
+  double good_constraint = 1e-4;
+  double good_margin = 0.1;
+  double good_peak = 0.01;
   double failed_inliers = 0.2;
   double failed_overlap = 0.1;
 };

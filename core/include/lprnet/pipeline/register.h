@@ -81,6 +81,9 @@ struct RegisterSettings {
   VerifySettings verify;
   bool crop_to_overlap = true;
   preprocess::OverlapSettings overlap{5.0, 2};
+  /// > 0: the target is reduced to its upper surface (highest point per cell of this size)
+  /// before solving, for surface-model sources (photogrammetry) against multi-return LiDAR.
+  double target_surface_m = 0;
   bool remove_ground = true;  ///< As in the paper: ground is removed before solving.
   preprocess::CsfSettings csf;
   /// Ground removal is skipped (and reported) when it would leave fewer points than this on a

@@ -13,6 +13,10 @@ namespace lprnet::preprocess {
 /// (attributes are dropped: the points are new). Computed on centred coordinates.
 cloud::PointCloud VoxelDownsample(const cloud::PointCloud& cloud, double leaf);
 
+/// The highest point of each `cell` x `cell` column (its attributes kept): what a camera sees
+/// of a LiDAR cloud, to compare a photogrammetric surface model like with like.
+cloud::PointCloud UpperSurface(const cloud::PointCloud& cloud, double cell);
+
 /// PCL's statistical outlier removal: true for points whose mean distance to their mean_k
 /// neighbours is within stddev_mul standard deviations of the cloud's mean.
 std::vector<bool> StatisticalInlierMask(const cloud::PointCloud& cloud, int mean_k = 8,

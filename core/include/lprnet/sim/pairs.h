@@ -41,6 +41,22 @@ struct HeteroProtocol {
   Misalignment misalignment;
 };
 
+/// A photogrammetric surface model as users have one (issue 12): new samples (never LiDAR
+/// returns) of the visible top surface, heights blurred across edges, uneven density, holes,
+/// height noise drawn per pair and gross outliers from 5 m below to 10 m above the scene.
+struct SurfaceProtocol {
+  double cell_m = 0.5;    ///< Top surface: the highest return per cell, gaps filled.
+  int blur_cells = 1;     ///< Heights averaged over (2 b + 1)^2 cells: rounded edges.
+  double density = 5.0;   ///< Points per m^2 where the density field is 1.
+  double min_keep = 0.3;  ///< The density field varies smoothly between this and 1.
+  double sigma_h_m = 0.05;
+  double min_sigma_v_m = 0.10;  ///< Height noise, drawn per pair in [min, max].
+  double max_sigma_v_m = 0.25;
+  int holes = 4;
+  double outlier_fraction = 0.01;
+  Misalignment misalignment;
+};
+
 /// A simulated registration pair in the tile's own coordinates.
 struct SimulatedPair {
   cloud::PointCloud source;
@@ -65,6 +81,10 @@ SimulatedPair SimulatePaper(const cloud::PointCloud& tile, uint64_t seed,
 /// Heterogeneous protocol: target = the tile; source = photogrammetry-like, misaligned.
 SimulatedPair SimulateHetero(const cloud::PointCloud& tile, uint64_t seed,
                              const HeteroProtocol& protocol = {});
+
+/// Surface protocol: target = the tile; source = its surface model, misaligned.
+SimulatedPair SimulateSurface(const cloud::PointCloud& tile, uint64_t seed,
+                              const SurfaceProtocol& protocol = {});
 
 /// Pairs with no right answer, for calibrating and testing the quality verdict:
 /// "unrelated" (`other`, another place, laid over the tile), "beyond-range" (the tile moved
