@@ -32,6 +32,11 @@ Eigen::Matrix4d RandomMisalignment(uint64_t seed, const Eigen::Vector3d& pivot,
 
 namespace {
 
+void CheckTile(const cloud::PointCloud& tile) {
+  if (tile.size() < 10)
+    throw std::invalid_argument("simulation needs a tile with at least 10 points");
+}
+
 // Moves the source by a random misalignment pivoting on the tile's centroid; gt undoes it.
 void Misalign(SimulatedPair& pair, cloud::PointCloud source, const cloud::PointCloud& tile,
               uint64_t seed, const Misalignment& range) {
@@ -45,8 +50,7 @@ void Misalign(SimulatedPair& pair, cloud::PointCloud source, const cloud::PointC
 }  // namespace
 
 SimulatedPair SimulatePaper(const cloud::PointCloud& tile, uint64_t seed, const PaperProtocol& p) {
-  if (tile.size() < 10)
-    throw std::invalid_argument("simulation needs a tile with at least 10 points");
+  CheckTile(tile);
   std::mt19937_64 rng(seed);
   SimulatedPair pair;
   pair.target = tile;
@@ -64,8 +68,7 @@ SimulatedPair SimulatePaper(const cloud::PointCloud& tile, uint64_t seed, const 
 
 SimulatedPair SimulateHetero(const cloud::PointCloud& tile, uint64_t seed,
                              const HeteroProtocol& p) {
-  if (tile.size() < 10)
-    throw std::invalid_argument("simulation needs a tile with at least 10 points");
+  CheckTile(tile);
   std::mt19937_64 rng(seed);
   SimulatedPair pair;
   pair.target = tile;
@@ -76,8 +79,7 @@ SimulatedPair SimulateHetero(const cloud::PointCloud& tile, uint64_t seed,
 
 SimulatedPair SimulateSurface(const cloud::PointCloud& tile, uint64_t seed,
                               const SurfaceProtocol& p) {
-  if (tile.size() < 10)
-    throw std::invalid_argument("simulation needs a tile with at least 10 points");
+  CheckTile(tile);
   std::mt19937_64 rng(seed);
   SimulatedPair pair;
   pair.target = tile;
