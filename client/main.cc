@@ -135,6 +135,9 @@ int main(int argc, char** argv) {
                   "robust-icp");
   reg->add_flag("--keep-ground", keep_ground, "Do not remove ground before solving");
   reg->add_flag("--force-crs", force_crs, "Accept a CRS on one side only");
+  double target_surface = 0;
+  reg->add_option("--target-surface", target_surface,
+                  "Solve against the target's highest point per cell of this size (m; 0: off)");
   reg->add_option("-o,--output", fused, "Write the fused cloud here (streamed back)");
   reg->add_option("--report", report, "Write the JSON report to this file");
   reg->add_flag("--json", as_json, "Print one JSON object (as lprnet register --json)");
@@ -168,6 +171,7 @@ int main(int argc, char** argv) {
     if (keep_ground) ro.settings.set_remove_ground(false);
     ro.settings.set_force_crs(force_crs);
     ro.settings.set_require_good(require_good);
+    ro.settings.set_target_surface_m(target_surface);
     ro.settings.set_accept(
         WireEnum<lprnet::v1::Verdict>("VERDICT_", accept, "--accept", lprnet::v1::Verdict_Parse));
     ro.model = model;
