@@ -123,6 +123,13 @@ TEST(Icp, ThePoseConstraintNamesWhatAPlaneLeavesFree) {
       ConstrainPose(corner, IcpTarget(corner, 30), Eigen::Matrix4d::Identity(), 0.5);
   EXPECT_GT(pinned.eigenvalues(0), 0.02);
   for (int k = 1; k < 6; ++k) EXPECT_GE(pinned.eigenvalues(k), pinned.eigenvalues(k - 1));
+  // Too far for any pair: nothing is pinned, and no direction is claimed.
+  Eigen::Matrix4d away = Eigen::Matrix4d::Identity();
+  away(2, 3) = 100;
+  const PoseConstraint none = ConstrainPose(corner, IcpTarget(corner, 30), away, 0.5);
+  EXPECT_EQ(none.pairs, 0u);
+  EXPECT_EQ(none.eigenvalues.norm(), 0.0);
+  EXPECT_EQ(none.weakest.norm(), 0.0);
 }
 
 }  // namespace

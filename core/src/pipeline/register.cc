@@ -7,7 +7,6 @@
 #include <cmath>
 #include <cstdio>
 #include <optional>
-#include <set>
 #include <stdexcept>
 #include <unordered_set>
 
@@ -90,6 +89,7 @@ std::vector<Eigen::Matrix4d> PeakMoves(const Eigen::Vector3d& pivot, double shif
 
 // A direction of se(3) (rotation x radius, translation) in words: its dominant part and axis.
 std::string DescribeDirection(const Eigen::Matrix<double, 6, 1>& v) {
+  if (!(v.norm() > 0)) return "undetermined (too few plane pairs)";
   const bool rotation = v.head<3>().norm() > v.tail<3>().norm();
   const Eigen::Vector3d a = (rotation ? v.head<3>() : v.tail<3>()).normalized();
   char text[96];
@@ -103,30 +103,25 @@ double FootprintOverlap(const cloud::PointCloud& source, const cloud::PointCloud
                         const Eigen::Matrix4d& t, double cell) {
   if (source.empty() || target.empty()) return 0;
   const Eigen::Vector3d origin = cloud::Centroid(target);
-  // Cells relative to the target's centroid: indices far inside 32 bits for any real footprint.
+  // Cells relative to the target's centroid (coordinates are bounded by CheckCoordinates).
   const auto cell_of = [&](const Eigen::Vector3d& p) {
     return std::make_pair(static_cast<int64_t>(std::floor((p.x() - origin.x()) / cell)),
                           static_cast<int64_t>(std::floor((p.y() - origin.y()) / cell)));
   };
-  const auto key = [](int64_t i, int64_t j) {
-    return static_cast<uint64_t>(i) << 32 ^ (static_cast<uint64_t>(j) & 0xffffffffULL);
-  };
-  std::unordered_set<uint64_t> occupied;
+  std::unordered_set<int64_t> covered, source_cells;  // covered: the target's cells grown by one
   for (const auto& p : target.xyz) {
     const auto [i, j] = cell_of(p);
-    occupied.insert(key(i, j));
+    for (int64_t di = -1; di <= 1; ++di)
+      for (int64_t dj = -1; dj <= 1; ++dj) covered.insert(cloud::PackCell(i + di, j + dj));
   }
-  std::set<std::pair<int64_t, int64_t>> source_cells;
   const Eigen::Matrix3d r = t.topLeftCorner<3, 3>();
   const Eigen::Vector3d tr = t.topRightCorner<3, 1>();
-  for (const auto& p : source.xyz) source_cells.insert(cell_of(r * p + tr));
-  std::size_t hit = 0;
-  for (const auto& [i, j] : source_cells) {
-    bool near = false;
-    for (int64_t di = -1; di <= 1 && !near; ++di)
-      for (int64_t dj = -1; dj <= 1 && !near; ++dj) near = occupied.count(key(i + di, j + dj)) > 0;
-    hit += near;
+  for (const auto& p : source.xyz) {
+    const auto [i, j] = cell_of(r * p + tr);
+    source_cells.insert(cloud::PackCell(i, j));
   }
+  std::size_t hit = 0;
+  for (int64_t key : source_cells) hit += covered.count(key);
   return static_cast<double>(hit) / static_cast<double>(source_cells.size());
 }
 
@@ -174,7 +169,7 @@ class Chain {
     r_.method = s_.method;
     Timed("unify", [&] { Unify(source, target); });
     if (s_.refuse_distant_footprints && !source.crs.Empty() && !target.crs.Empty() &&
-        FootprintsApart()) {
+        FootprintsApart(source.crs)) {
       r_.ms = MsSince(start);
       return std::move(r_);
     }
@@ -211,7 +206,6 @@ class Chain {
   void Unify(const cloud::PointCloud& source, const cloud::PointCloud& target) {
     source_.xyz = source.xyz;
     source_.crs = source.crs;
-    source_crs_ = source.crs;
     target_.xyz = target.xyz;
     target_.crs = target.crs;
     const preprocess::UnifyReport u = preprocess::UnifyCrs(source_, target_, s_.unify);
@@ -226,7 +220,7 @@ class Chain {
 
   // Both clouds carry a CRS, so coordinates are places: a gap wider than the clouds themselves
   // is not an offset any search should bridge (different sites, or a wrong CRS).
-  bool FootprintsApart() {
+  bool FootprintsApart(const cloud::Crs& given) {
     const cloud::Bounds a = source_.ComputeBounds(), b = target_.ComputeBounds();
     const double gx = std::max({0.0, a.min.x() - b.max.x(), b.min.x() - a.max.x()});
     const double gy = std::max({0.0, a.min.y() - b.max.y(), b.min.y() - a.max.y()});
@@ -246,10 +240,10 @@ class Chain {
     Quality& q = r_.quality;
     q.solved = false;
     q.inlier_distance_m = s_.quality.inlier_distance_m;
-    q.reasons.push_back(
-        "the footprints do not overlap: source " + box(a) + ", target " + box(b) + " in " +
-        Describe(target_.crs) + " (source given in " + Describe(source_crs_) + "), " + gap_text +
-        " apart, more than the clouds' extent (" + reach_text + ") that the coarse search reaches");
+    q.reasons.push_back("the footprints do not overlap: source " + box(a) + ", target " + box(b) +
+                        " in " + Describe(target_.crs) + " (source given in " + Describe(given) +
+                        "), " + gap_text + " apart, more than the clouds' extent (" + reach_text +
+                        ") that the coarse search reaches");
     Judge(q, s_.quality);
     return true;
   }
@@ -264,16 +258,14 @@ class Chain {
   }
 
   void Coarse() {
-    const cloud::PointCloud& sd = sd_;
-    const cloud::PointCloud& td = td_;
     solve::CoarseResult c;
     Timed("coarse", [&] {
       solve::CoarseSettings cs = s_.coarse_settings;
       cs.cancel = s_.cancel;
-      c = solve::CoarseAlign(sd, td, cs);
+      c = solve::CoarseAlign(sd_, td_, cs);
     });
     r_.coarse_score = c.score;
-    Timed("verify", [&] { Verify(sd, td, c); });
+    Timed("verify", [&] { Verify(sd_, td_, c); });
     cloud::TransformInPlace(source_, coarse_);
   }
 
@@ -512,7 +504,6 @@ class Chain {
   preprocess::UnitScale units_;
   cloud::PointCloud source_, target_, source_all_, target_all_;
   cloud::PointCloud sd_, td_;  // voxel samples of the unified clouds, before cropping
-  cloud::Crs source_crs_;
   Eigen::Matrix4d coarse_ = Eigen::Matrix4d::Identity();
   Eigen::Matrix4d learned_ = Eigen::Matrix4d::Identity();
   Eigen::Matrix4d start_ = Eigen::Matrix4d::Identity();
