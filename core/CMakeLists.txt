@@ -19,6 +19,9 @@ add_library(lprnet_io
   src/io/crs.cc
   src/io/formats.cc
   src/io/las.cc
+  src/io/laz.cc
+  src/io/laz_coder.cc
+  src/io/laz_items.cc
   src/io/pcd_reader.cc
   src/io/ply.cc
   src/io/xyz.cc)

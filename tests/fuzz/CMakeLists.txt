@@ -13,6 +13,9 @@ add_library(lprnet_fuzz_core STATIC
   ${LPRNET_CORE}/src/io/byte_io.cc
   ${LPRNET_CORE}/src/io/crs.cc
   ${LPRNET_CORE}/src/io/las.cc
+  ${LPRNET_CORE}/src/io/laz.cc
+  ${LPRNET_CORE}/src/io/laz_coder.cc
+  ${LPRNET_CORE}/src/io/laz_items.cc
   ${LPRNET_CORE}/src/io/pcd_reader.cc
   ${LPRNET_CORE}/src/io/ply.cc
   ${LPRNET_CORE}/src/io/xyz.cc

@@ -75,9 +75,7 @@ cloud::PointCloud ReadCloud(const std::string& path, const ReadOptions& options,
   }
   cloud::PointCloud c;
   switch (format) {
-    case Format::kLaz:
-      // A .laz name is refused before reading, with the same advice the LAS reader gives.
-      throw IoError("'" + path + "': " + LazAdvice());
+    case Format::kLaz:  // the reader tells LAS from LAZ by the header, whatever the name
     case Format::kLas: {
       LasReadOptions lo;
       lo.attributes = options.attributes;
@@ -114,7 +112,7 @@ cloud::PointCloud ReadCloud(const std::string& path, const ReadOptions& options,
 CloudSummary SummarizeCloud(const std::string& path) {
   CloudSummary s;
   s.format = FormatFromPath(path);
-  if (s.format != Format::kLas) {
+  if (s.format != Format::kLas && s.format != Format::kLaz) {
     cloud::PointCloud c = ReadCloud(path);
     s.points = c.size();
     s.bounds = c.ComputeBounds();
@@ -125,6 +123,7 @@ CloudSummary SummarizeCloud(const std::string& path) {
   LasReadOptions lo;
   lo.attributes = false;
   LasReader reader(path, lo);
+  s.format = reader.compressed() ? Format::kLaz : Format::kLas;
   s.las = reader.metadata();
   s.crs = reader.crs();
   cloud::PointCloud chunk;
@@ -138,25 +137,35 @@ CloudSummary SummarizeCloud(const std::string& path) {
 }
 
 void WriteCloud(const std::string& path, const cloud::PointCloud& cloud,
-                const LasMetadata* las_metadata) {
-  switch (FormatFromPath(path)) {
-    case Format::kLas: {
+                const LasMetadata* las_metadata, const WriteOptions& options) {
+  const Format format = FormatFromPath(path);
+  switch (format) {
+    case Format::kLas:
+    case Format::kLaz: {
       LasWriteOptions o;
+      o.compress = format == Format::kLaz;
       if (las_metadata) {
+        const LasHeader& hd = las_metadata->header;
         o.vlrs = las_metadata->vlrs;
-        o.file_source_id = las_metadata->header.file_source_id;
-        o.global_encoding = las_metadata->header.global_encoding;
+        o.file_source_id = hd.file_source_id;
+        o.global_encoding = hd.global_encoding;
         // Keep the source's point format when it still carries every attribute.
-        const int pf = las_metadata->header.point_format;
+        const int pf = hd.point_format;
         o.point_format = LasFormatCanStore(pf, cloud) ? pf : LasChoosePointFormat(cloud);
-        o.version_minor =
-            std::max<int>(las_metadata->header.version_minor, LasMinVersionMinor(o.point_format));
+        o.version_minor = std::max<int>(hd.version_minor, LasMinVersionMinor(o.point_format));
+        // The source's scale and offset keep unchanged records unchanged; points moved out of
+        // the offset's 32-bit reach get an offset at their centre.
+        o.scale = hd.scale;
+        o.offset = hd.offset;
+        o.auto_offset = !LasFits(cloud, o.scale, o.offset);
+      }
+      if (options.scale) {
+        o.scale = *options.scale;
+        o.auto_offset = !las_metadata || !LasFits(cloud, o.scale, o.offset);
       }
       WriteLas(path, cloud, o);
       return;
     }
-    case Format::kLaz:
-      throw IoError("'" + path + "': writing LAZ is not supported (no LAZ library); write .las");
     case Format::kPly:
       WritePly(path, cloud);
       return;

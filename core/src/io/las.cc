@@ -10,8 +10,10 @@
 #include <cstring>
 #include <ctime>
 #include <limits>
+#include <stdexcept>
 
 #include "byte_io.h"
+#include "laz.h"
 #include "lprnet/io/crs.h"
 #include "lprnet/io/error.h"
 
@@ -191,9 +193,9 @@ cloud::Crs CrsFromVlrs(const std::vector<LasVlr>& vlrs, bool resolve) {
 }  // namespace
 
 std::string LazAdvice() {
-  return "the file is LAZ-compressed; lprnet reads uncompressed LAS only (Debian has no LAZ "
-         "library). Decompress it first, e.g. `laszip -i in.laz -o out.las` (LAStools) or "
-         "`pdal translate in.laz out.las`";
+  return "lprnet reads LAZ with point-wise (formats 0-3) and layered (formats 6-8) LASzip "
+         "compressors; for anything else decompress it first, e.g. `laszip -i in.laz -o "
+         "out.las` (LAStools) or `pdal translate in.laz out.las`";
 }
 
 std::size_t LasMinRecordLength(int point_format) {
@@ -210,10 +212,22 @@ struct LasReader::Impl {
   Layout layout{};
   uint64_t next = 0;
   std::vector<uint8_t> buffer;
+  // LAZ: the chunks, the next one to decode, and decoded records not handed out yet.
+  bool compressed = false;
+  laz::LaszipVlr laz;
+  std::vector<laz::Chunk> chunks;
+  std::size_t next_chunk = 0;
+  std::vector<uint8_t> staged;
+  std::size_t staged_at = 0;
 
   [[noreturn]] void Fail(const std::string& why) const { throw IoError("'" + name + "': " + why); }
 
   void Parse();
+  void ParseLaz();
+  // Copies the next n records (n * record_length bytes) into dst.
+  void ReadRecords(std::size_t n, uint8_t* dst);
+  // Decodes the next chunks (as many as there are threads) into `staged`.
+  void DecodeBatch();
   // Attributes this file's points carry, and those a read with these options fills.
   uint32_t FileAttributes() const;
   uint32_t AttributeSet() const;
@@ -262,8 +276,10 @@ void LasReader::Impl::Parse() {
     hd.min[i] = Get<double>(h + 187 + 16 * i);
   }
 
-  if (raw_format & 0xC0) Fail(LazAdvice());
-  hd.point_format = raw_format;
+  // Bit 7 marks LASzip compression; bit 6 an older compression nobody writes any more.
+  if (raw_format & 0x40) Fail("the file uses a pre-LASzip compression (point format bit 6); " + LazAdvice());
+  compressed = (raw_format & 0x80) != 0;
+  hd.point_format = raw_format & 0x3F;
   if (hd.point_format > 10) {
     Fail("unsupported point data format " + std::to_string(hd.point_format) +
          " (formats 0-10 are supported)");
@@ -340,7 +356,7 @@ void LasReader::Impl::Parse() {
            ? hd.evlr_start
            : file_size) -
       hd.offset_to_points;
-  if (hd.point_count > point_bytes_available / hd.record_length) {
+  if (!compressed && hd.point_count > point_bytes_available / hd.record_length) {
     Fail("the header promises " + std::to_string(hd.point_count) + " points (" +
          std::to_string(hd.point_count) + " x " + std::to_string(hd.record_length) +
          " bytes) but the file holds only " + std::to_string(point_bytes_available) +
@@ -349,7 +365,8 @@ void LasReader::Impl::Parse() {
 
   if (hd.evlr_count) {
     pos = hd.evlr_start;
-    const uint64_t points_end = hd.offset_to_points + hd.point_count * hd.record_length;
+    const uint64_t points_end =
+        hd.offset_to_points + (compressed ? 0 : hd.point_count * hd.record_length);
     if (pos < points_end || pos > file_size) {
       Fail("EVLR offset " + std::to_string(pos) + " is outside the file's free space");
     }
@@ -375,10 +392,118 @@ void LasReader::Impl::Parse() {
       meta.vlrs.push_back(std::move(v));
     }
   }
-  for (const auto& v : meta.vlrs) {
-    if (v.user_id == "laszip encoded") Fail(LazAdvice());
-  }
+  if (compressed) ParseLaz();
   crs = CrsFromVlrs(meta.vlrs, options.resolve_crs);
+}
+
+void LasReader::Impl::ParseLaz() {
+  const LasHeader& hd = meta.header;
+  const LasVlr* vlr = nullptr;
+  for (const auto& v : meta.vlrs) {
+    if (v.user_id == "laszip encoded" && v.record_id == 22204) vlr = &v;
+  }
+  if (!vlr) Fail("the header marks the points LAZ-compressed but there is no LASzip VLR");
+  try {
+    laz = laz::ParseLaszipVlr(vlr->data);
+  } catch (const std::runtime_error& e) {
+    Fail(std::string(e.what()) + ". " + LazAdvice());
+  }
+  // The item list must describe exactly this point format's records.
+  const std::vector<laz::Item> expected =
+      laz::ItemsFor(hd.point_format, hd.record_length - layout.min_length);
+  bool same = expected.size() == laz.items.size();
+  for (std::size_t i = 0; same && i < expected.size(); ++i) {
+    same = expected[i].type == laz.items[i].type && expected[i].size == laz.items[i].size;
+  }
+  if (!same) {
+    Fail("the LASzip item list does not describe point format " +
+         std::to_string(hd.point_format) + " records of " + std::to_string(hd.record_length) +
+         " bytes");
+  }
+  const uint64_t file_size = source->size();
+  if (hd.point_count == 0) return;
+  if (hd.offset_to_points + 8 > file_size) Fail("LAZ point data ends before its chunk table offset");
+  uint8_t word[8];
+  source->Read(hd.offset_to_points, word, 8);
+  int64_t table = detail::Get<int64_t>(word);
+  if (table == -1) {  // written to a stream: the offset is the file's last 8 bytes
+    source->Read(file_size - 8, word, 8);
+    table = detail::Get<int64_t>(word);
+  }
+  const uint64_t first_chunk = hd.offset_to_points + 8;
+  if (table == static_cast<int64_t>(hd.offset_to_points)) {
+    Fail("the LAZ file has no chunk table (its writer was interrupted)");
+  }
+  if (table < static_cast<int64_t>(first_chunk) || static_cast<uint64_t>(table) + 8 > file_size) {
+    Fail("the LAZ chunk table offset " + std::to_string(table) + " lies outside the point data (" +
+         std::to_string(first_chunk) + "-" + std::to_string(file_size) + ")");
+  }
+  const uint64_t table_end =
+      hd.evlr_count && hd.evlr_start > static_cast<uint64_t>(table) && hd.evlr_start <= file_size
+          ? hd.evlr_start
+          : file_size;
+  std::vector<uint8_t> bytes(table_end - static_cast<uint64_t>(table));
+  source->Read(static_cast<uint64_t>(table), bytes.data(), bytes.size());
+  try {
+    chunks = laz::ParseChunkTable(bytes.data(), bytes.size(), first_chunk,
+                                  static_cast<uint64_t>(table), laz.chunk_size, hd.point_count);
+  } catch (const std::runtime_error& e) {
+    Fail(std::string("LAZ chunk table at byte ") + std::to_string(table) + ": " + e.what());
+  }
+  for (std::size_t i = 0; i < chunks.size(); ++i) {
+    if (chunks[i].points * hd.record_length > laz::kMaxChunkBytes) {
+      Fail("LAZ chunk " + std::to_string(i + 1) + " holds " + std::to_string(chunks[i].points) +
+           " points; lprnet decodes chunks of up to " +
+           std::to_string(laz::kMaxChunkBytes / hd.record_length) + " points of this format");
+    }
+  }
+}
+
+void LasReader::Impl::DecodeBatch() {
+  const std::size_t rl = meta.header.record_length;
+  const std::size_t count = std::min<std::size_t>(laz::DefaultThreads(), chunks.size() - next_chunk);
+  if (count == 0) Fail("LAZ data ends before the header's point count");
+  std::vector<std::vector<uint8_t>> packed(count);
+  std::vector<std::size_t> at(count + 1, 0);
+  for (std::size_t i = 0; i < count; ++i) {
+    const laz::Chunk& c = chunks[next_chunk + i];
+    packed[i].resize(c.bytes);
+    source->Read(c.offset, packed[i].data(), c.bytes);
+    at[i + 1] = at[i] + c.points * rl;
+  }
+  staged.resize(at[count]);
+  staged_at = 0;
+  laz::ParallelFor(count, laz::DefaultThreads(), [&](std::size_t i) {
+    const std::size_t k = next_chunk + i;
+    const laz::Chunk& c = chunks[k];
+    try {
+      laz::DecodeChunk(laz.items, packed[i].data(), packed[i].size(), c.points,
+                       staged.data() + at[i], rl);
+    } catch (const std::runtime_error& e) {
+      Fail("LAZ chunk " + std::to_string(k + 1) + " of " + std::to_string(chunks.size()) +
+           " (points " + std::to_string(c.first) + "-" + std::to_string(c.first + c.points - 1) +
+           ", " + std::to_string(c.bytes) + " bytes at byte offset " + std::to_string(c.offset) +
+           ") is corrupt: " + e.what());
+    }
+  });
+  next_chunk += count;
+}
+
+void LasReader::Impl::ReadRecords(std::size_t n, uint8_t* dst) {
+  const std::size_t rl = meta.header.record_length;
+  if (!compressed) {
+    source->Read(meta.header.offset_to_points + next * rl, dst, n * rl);
+    return;
+  }
+  std::size_t want = n * rl;
+  while (want) {
+    if (staged_at == staged.size()) DecodeBatch();
+    const std::size_t take = std::min(want, staged.size() - staged_at);
+    std::memcpy(dst, staged.data() + staged_at, take);
+    staged_at += take;
+    dst += take;
+    want -= take;
+  }
 }
 
 uint32_t LasReader::Impl::AttributeSet() const { return options.attributes ? FileAttributes() : 0; }
@@ -402,7 +527,7 @@ std::size_t LasReader::Impl::Decode(cloud::PointCloud& out, std::size_t at,
       static_cast<std::size_t>(std::min<uint64_t>(max_points, hd.point_count - next));
   const std::size_t rl = hd.record_length;
   buffer.resize(n * rl);
-  if (n) source->Read(hd.offset_to_points + next * rl, buffer.data(), n * rl);
+  if (n) ReadRecords(n, buffer.data());
   next += n;
 
   const uint8_t* b = buffer.data();
@@ -495,6 +620,16 @@ const LasMetadata& LasReader::metadata() const { return impl_->meta; }
 const cloud::Crs& LasReader::crs() const { return impl_->crs; }
 uint32_t LasReader::attributes() const { return impl_->FileAttributes(); }
 uint64_t LasReader::remaining() const { return impl_->meta.header.point_count - impl_->next; }
+bool LasReader::compressed() const { return impl_->compressed; }
+
+std::size_t LasReader::ReadRecords(std::vector<uint8_t>& out, std::size_t max_points) {
+  Impl& m = *impl_;
+  const auto n = static_cast<std::size_t>(std::min<uint64_t>(max_points, remaining()));
+  out.resize(n * m.meta.header.record_length);
+  if (n) m.ReadRecords(n, out.data());
+  m.next += n;
+  return n;
+}
 
 std::size_t LasReader::ReadChunk(cloud::PointCloud& out, std::size_t max_points) {
   return impl_->ReadChunk(out, max_points);
@@ -561,6 +696,20 @@ int LasChoosePointFormat(const cloud::PointCloud& c) {
     if (WhyFormatCannotStore(pf, c).empty()) return pf;
   }
   return 10;  // unreachable: format 10 stores every attribute PointCloud has
+}
+
+bool LasFits(const cloud::PointCloud& c, const std::array<double, 3>& scale,
+             const std::array<double, 3>& offset) {
+  const cloud::Bounds b = c.ComputeBounds();
+  if (b.Empty()) return true;
+  for (int k = 0; k < 3; ++k) {
+    const double lo = std::round((b.min[k] - offset[k]) / scale[k]);
+    const double hi = std::round((b.max[k] - offset[k]) / scale[k]);
+    if (!(lo >= std::numeric_limits<int32_t>::min() && hi <= std::numeric_limits<int32_t>::max())) {
+      return false;
+    }
+  }
+  return true;
 }
 
 void WriteLas(const std::string& path, const cloud::PointCloud& c, const LasWriteOptions& opt) {
@@ -637,6 +786,13 @@ void WriteLas(const std::string& path, const cloud::PointCloud& c, const LasWrit
       if (minor >= 4) global_encoding |= 0x10;
     }
   }
+  if (opt.compress) {
+    if (layout.wave >= 0) {
+      fail("LAZ with waveform packets (point formats 4, 5, 9, 10) is not supported; write .las");
+    }
+    vlrs.push_back({"laszip encoded", 22204, "lprnet LAZ (LASzip 3.4 compatible)",
+                    laz::LaszipVlrData(pf, extra, opt.laz_chunk_size), false});
+  }
   std::vector<const LasVlr*> regular, extended;
   for (const auto& v : vlrs) {
     const bool ext = v.extended || v.data.size() > 65535;
@@ -670,14 +826,12 @@ void WriteLas(const std::string& path, const cloud::PointCloud& c, const LasWrit
   std::array<int32_t, 3> qmax{std::numeric_limits<int32_t>::min(),
                               std::numeric_limits<int32_t>::min(),
                               std::numeric_limits<int32_t>::min()};
-  constexpr std::size_t kChunk = 1u << 16;
-  std::vector<uint8_t> buf;
-  for (std::size_t start = 0; start < count; start += kChunk) {
-    const std::size_t n = std::min<std::size_t>(kChunk, count - start);
-    buf.assign(n * rl, 0);
+  // Fills n records from point `start` into r0 and gathers the header's statistics.
+  auto fill = [&](std::size_t start, std::size_t n, uint8_t* r0) {
+    std::memset(r0, 0, n * rl);
     for (std::size_t j = 0; j < n; ++j) {
       const std::size_t i = start + j;
-      uint8_t* r = buf.data() + j * rl;
+      uint8_t* r = r0 + j * rl;
       for (int k = 0; k < 3; ++k) {
         const auto q = static_cast<int32_t>(std::llround((c.xyz[i][k] - offset[k]) / opt.scale[k]));
         qmin[k] = std::min(qmin[k], q);
@@ -715,10 +869,56 @@ void WriteLas(const std::string& path, const cloud::PointCloud& c, const LasWrit
       }
       if (extra) std::memcpy(r + layout.min_length, &c.extra_bytes[i * extra], extra);
     }
-    out.Write(buf.data(), buf.size());
+  };
+
+  uint64_t evlr_start = offset_to_points + count * rl;
+  if (!opt.compress) {
+    constexpr std::size_t kChunk = 1u << 16;
+    std::vector<uint8_t> buf;
+    for (std::size_t start = 0; start < count; start += kChunk) {
+      const std::size_t n = std::min<std::size_t>(kChunk, count - start);
+      buf.resize(n * rl);
+      fill(start, n, buf.data());
+      out.Write(buf.data(), buf.size());
+    }
+  } else {
+    // LAZ: an 8-byte pointer to the chunk table, the chunks (encoded a batch at a time on all
+    // cores, written in order), then the table.
+    const std::vector<laz::Item> items = laz::ItemsFor(pf, extra);
+    const std::size_t per_chunk = std::max<uint32_t>(1, opt.laz_chunk_size);
+    const unsigned threads = laz::DefaultThreads();
+    uint8_t word[8] = {};
+    out.Write(word, 8);
+    std::vector<laz::Chunk> chunks;
+    uint64_t at = offset_to_points + 8;
+    std::vector<std::vector<uint8_t>> records(threads), packed(threads);
+    for (std::size_t start = 0; start < count;) {
+      std::vector<std::size_t> first, size;
+      for (unsigned t = 0; t < threads && start < count; ++t) {
+        const std::size_t n = std::min<std::size_t>(per_chunk, count - start);
+        records[t].resize(n * rl);
+        fill(start, n, records[t].data());
+        first.push_back(start);
+        size.push_back(n);
+        start += n;
+      }
+      laz::ParallelFor(first.size(), threads, [&](std::size_t t) {
+        packed[t].clear();
+        laz::EncodeChunk(items, records[t].data(), size[t], rl, packed[t]);
+      });
+      for (std::size_t t = 0; t < first.size(); ++t) {
+        out.Write(packed[t].data(), packed[t].size());
+        chunks.push_back({at, packed[t].size(), first[t], size[t]});
+        at += packed[t].size();
+      }
+    }
+    Put<int64_t>(word, static_cast<int64_t>(at));
+    out.WriteAt(offset_to_points, word, 8);
+    const std::vector<uint8_t> table = laz::ChunkTableBytes(chunks, false);
+    out.Write(table.data(), table.size());
+    evlr_start = at + table.size();
   }
 
-  const uint64_t evlr_start = offset_to_points + count * rl;
   for (const LasVlr* v : extended) {
     uint8_t vh[kEvlrHeaderSize] = {};
     PutFixedString(vh + 2, 16, v->user_id);
@@ -745,7 +945,7 @@ void WriteLas(const std::string& path, const cloud::PointCloud& c, const LasWrit
   Put<uint16_t>(h + 94, header_size);
   Put<uint32_t>(h + 96, static_cast<uint32_t>(offset_to_points));
   Put<uint32_t>(h + 100, static_cast<uint32_t>(regular.size()));
-  h[104] = static_cast<uint8_t>(pf);
+  h[104] = static_cast<uint8_t>(pf | (opt.compress ? 0x80 : 0));
   Put<uint16_t>(h + 105, static_cast<uint16_t>(rl));
   // Legacy counts stay zero for formats 6-10 and for counts that do not fit, as 1.4 requires.
   const bool legacy_counts = pf <= 5 && count <= std::numeric_limits<uint32_t>::max();

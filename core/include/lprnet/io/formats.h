@@ -1,5 +1,5 @@
-// Reading and writing point clouds by file extension: LAS, PLY, PCD, XYZ/CSV text and GeoTIFF
-// DSM rasters (read only). LAZ is recognised and refused with advice.
+// Reading and writing point clouds by file extension: LAS, LAZ, PLY, PCD, XYZ/CSV text and
+// GeoTIFF DSM rasters (read only).
 #pragma once
 
 #include <array>
@@ -34,9 +34,16 @@ struct ReadOptions {
 cloud::PointCloud ReadCloud(const std::string& path, const ReadOptions& options = {},
                             LasMetadata* las_metadata = nullptr);
 
-/// Writes by extension, atomically; LAS output carries las_metadata's VLRs when given.
+/// How LAS / LAZ output quantises coordinates.
+struct WriteOptions {
+  /// Metres (CRS units) per integer step; unset: the source's scale, else millimetres.
+  std::optional<std::array<double, 3>> scale;
+};
+
+/// Writes by extension, atomically. LAS / LAZ output given las_metadata keeps its VLRs, point
+/// format, scale and offset, so records the pipeline did not change come out unchanged.
 void WriteCloud(const std::string& path, const cloud::PointCloud& cloud,
-                const LasMetadata* las_metadata = nullptr);
+                const LasMetadata* las_metadata = nullptr, const WriteOptions& options = {});
 
 /// What `lprnet info` reports about a file.
 struct CloudSummary {

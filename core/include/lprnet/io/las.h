@@ -1,5 +1,5 @@
-// ASPRS LAS 1.0-1.4 reader and writer (point formats 0-10, uncompressed), written here because
-// Debian ships no LAS library. LAZ is recognised and refused.
+// ASPRS LAS 1.0-1.4 reader and writer (point formats 0-10) and LAZ (LASzip-compressed LAS,
+// point formats 0-3 and 6-8), written here because Debian ships no LAS or LAZ library.
 #pragma once
 
 #include <array>
@@ -55,7 +55,7 @@ struct LasMetadata {
   std::vector<LasVlr> vlrs;  ///< VLRs then EVLRs, in file order.
 };
 
-/// Why LAZ is refused and how to decompress it (one sentence for error messages).
+/// Which LAZ files are read and how to decompress others (one sentence for error messages).
 std::string LazAdvice();
 
 /// Minimum record length of each point data format 0-10.
@@ -71,7 +71,7 @@ struct LasReadOptions {
 /// Streams the points of one LAS file chunk by chunk; the file is never held in memory twice.
 class LasReader {
  public:
-  /// Opens a file; throws IoError with the reason if it is not a readable uncompressed LAS.
+  /// Opens a file; throws IoError with the reason if it is not a readable LAS or LAZ file.
   explicit LasReader(const std::string& path, const LasReadOptions& options = {});
   /// Parses a LAS image held in memory (used by the fuzzer and tests); data must outlive this.
   LasReader(const uint8_t* data, std::size_t size, const LasReadOptions& options = {});
@@ -87,9 +87,14 @@ class LasReader {
   uint32_t attributes() const;
   /// Points not read yet.
   uint64_t remaining() const;
+  /// True for LAZ: the records are LASzip-compressed (decoded chunk by chunk, in parallel).
+  bool compressed() const;
   /// Replaces out's points with the next up to max_points points (attributes as in the file);
   /// returns how many were read, 0 at the end.
   std::size_t ReadChunk(cloud::PointCloud& out, std::size_t max_points);
+  /// Replaces out with the next up to max_points records exactly as stored (decompressed for
+  /// LAZ), record_length bytes each; returns how many, 0 at the end.
+  std::size_t ReadRecords(std::vector<uint8_t>& out, std::size_t max_points);
 
  private:
   friend cloud::PointCloud ReadLas(const std::string&, LasMetadata*, const LasReadOptions&);
@@ -112,6 +117,8 @@ struct LasWriteOptions {
   uint16_t global_encoding = 0;  ///< GPS-time / waveform bits; the WKT bit is managed here.
   std::vector<LasVlr> vlrs;      ///< Carried records; CRS records are replaced by cloud.crs.
   std::string software = "lprnet";
+  bool compress = false;            ///< LAZ: LASzip point-wise (formats 0-3) or layered (6-8).
+  uint32_t laz_chunk_size = 50000;  ///< Points per LAZ chunk (LASzip's default).
 };
 
 /// Chooses the smallest point format that carries every attribute present in the cloud.
@@ -123,7 +130,11 @@ bool LasFormatCanStore(int pf, const cloud::PointCloud& cloud);
 /// Oldest LAS 1.x minor version that defines point format pf.
 int LasMinVersionMinor(int pf);
 
-/// Writes atomically (temp file + rename); throws IoError if a value does not fit the format.
+/// True when every point quantises to 32-bit integers at this scale and offset.
+bool LasFits(const cloud::PointCloud& cloud, const std::array<double, 3>& scale,
+             const std::array<double, 3>& offset);
+
+/// Writes LAS or LAZ atomically (temp file + rename); throws IoError if a value does not fit.
 void WriteLas(const std::string& path, const cloud::PointCloud& cloud,
               const LasWriteOptions& options = {});
 
