@@ -10,11 +10,17 @@ PACKAGES=(
   libgrpc++-dev prometheus-cpp-dev libprotobuf-dev protobuf-compiler protobuf-compiler-grpc grpc-proto
   libspdlog-dev libcli11-dev nlohmann-json3-dev
   libgtest-dev libgmock-dev libbenchmark-dev
+  nodejs npm
 )
 SUDO=""
 if [ "$(id -u)" -ne 0 ]; then SUDO=sudo; fi
 $SUDO apt-get update
 DEBIAN_FRONTEND=noninteractive $SUDO apt-get install -y --no-install-recommends "${PACKAGES[@]}"
+
+# The tests' independent LAZ decoder (laz-perf's WASM build) from the npm registry.
+if [ ! -f .cache/lazperf/node_modules/laz-perf/package.json ]; then
+  npm install --prefix .cache/lazperf --no-audit --no-fund --loglevel=error laz-perf@0.0.7
+fi
 
 cmake -S . -B build -G Ninja -DCMAKE_BUILD_TYPE=Release
 cmake --build build -j2

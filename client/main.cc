@@ -184,7 +184,7 @@ int main(int argc, char** argv) {
     json j = json::parse(out.response.report_json());
     const auto& q = out.response.quality();
     if (out.fused_received) {
-      const bool las = lprnet::io::FormatFromPath(target) == lprnet::io::Format::kLas;
+      const bool las = lprnet::io::IsLasFamily(lprnet::io::FormatFromPath(target));
       lprnet::io::WriteCloud(fused, out.fused, las ? &target_meta : nullptr);
       j["output"] = fused;
     } else if (ro.fused) {

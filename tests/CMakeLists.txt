@@ -1,6 +1,9 @@
 # Tests that need real data read it from LPRNET_DATA_DIR (default: tests/data, kept in the
 # repository) and fail, never skip, when it is missing.
 set(LPRNET_DATA_DIR "${CMAKE_SOURCE_DIR}/tests/data" CACHE PATH "Real point clouds for tests")
+# The independent LAZ decoder the tests compare against (npm laz-perf@0.0.7, installed there by
+# setup.sh); the LAZ tests fail, never skip, without it.
+set(LPRNET_LAZPERF_DIR "${CMAKE_SOURCE_DIR}/.cache/lazperf" CACHE PATH "npm prefix of laz-perf")
 
 # Everything but the network: no torch is linked or loaded, so one process per test is cheap.
 add_executable(lprnet_core_tests
@@ -21,12 +24,17 @@ add_executable(lprnet_core_tests
   core/baseline_test.cc
   core/coarse_test.cc
   core/register_test.cc
-  core/quality_test.cc)
+  core/quality_test.cc
+  core/laz_test.cc)
 target_link_libraries(lprnet_core_tests PRIVATE lprnet::core GTest::gtest_main
                                                 nlohmann_json::nlohmann_json)
-target_include_directories(lprnet_core_tests PRIVATE ${CMAKE_CURRENT_SOURCE_DIR})
+# laz_test reaches the codec's internals (core/src/io) to forge broken chunk tables.
+target_include_directories(lprnet_core_tests PRIVATE ${CMAKE_CURRENT_SOURCE_DIR}
+                                                     ${CMAKE_SOURCE_DIR}/core/src)
 target_compile_definitions(lprnet_core_tests PRIVATE
   LPRNET_DATA_DIR="${LPRNET_DATA_DIR}"
+  LPRNET_SOURCE_DIR="${CMAKE_SOURCE_DIR}"
+  LPRNET_LAZPERF_DIR="${LPRNET_LAZPERF_DIR}"
   LPRNET_CLI="$<TARGET_FILE:lprnet>")
 add_dependencies(lprnet_core_tests lprnet lprnet_torch lprnet_modules_built)
 lprnet_set_warnings(lprnet_core_tests)

@@ -60,7 +60,8 @@ void AddIoCommands(CLI::App& app) {
     auto* cmd = app.add_subcommand("info", "Print format, point count, bounds and CRS of a file");
     auto path = std::make_shared<std::string>();
     auto as_json = std::make_shared<bool>(false);
-    cmd->add_option("FILE", *path, "Point cloud (las, ply, pcd, xyz/txt/csv, tif)")->required();
+    cmd->add_option("FILE", *path, "Point cloud (las, laz, ply, pcd, xyz/txt/csv, tif)")
+        ->required();
     cmd->add_flag("--json", *as_json, "Print one JSON object");
     cmd->callback([path, as_json] {
       const io::CloudSummary s = io::SummarizeCloud(*path);
@@ -78,9 +79,14 @@ void AddIoCommands(CLI::App& app) {
     auto every = std::make_shared<std::size_t>(1);
     auto crop = std::make_shared<std::string>();
     cmd->add_option("IN", *in, "Input file")->required();
-    cmd->add_option("OUT", *out, "Output file (.las .ply .pcd .xyz)")->required();
+    auto scale = std::make_shared<double>(0);
+    cmd->add_option("OUT", *out, "Output file (.las .laz .ply .pcd .xyz)")->required();
     cmd->add_option("--every", *every, "Keep every N-th point")->check(CLI::PositiveNumber);
     cmd->add_option("--crop", *crop, "Keep xmin,ymin,xmax,ymax (file coordinates)");
+    cmd->add_option("--scale", *scale,
+                    "LAS/LAZ output: units per integer step (default: the input's scale, "
+                    "else 0.001)")
+        ->check(CLI::PositiveNumber);
     cmd->callback([=] {
       io::ReadOptions options;
       options.every = *every;
@@ -88,8 +94,10 @@ void AddIoCommands(CLI::App& app) {
       io::FormatFromPath(*out);  // reject an unknown output type before reading
       io::LasMetadata meta;
       const cloud::PointCloud c = io::ReadCloud(*in, options, &meta);
-      const bool from_las = io::FormatFromPath(*in) == io::Format::kLas;
-      io::WriteCloud(*out, c, from_las ? &meta : nullptr);
+      const bool from_las = io::IsLasFamily(io::FormatFromPath(*in));
+      io::WriteOptions wo;
+      if (*scale > 0) wo.scale = std::array<double, 3>{*scale, *scale, *scale};
+      io::WriteCloud(*out, c, from_las ? &meta : nullptr, wo);
       std::fprintf(stderr, "wrote %zu points to %s\n", c.size(), out->c_str());
     });
   }

@@ -62,7 +62,7 @@ void AddFilterGround(CLI::App& app) {
     const double ms = clock.Ms();
     c.classification.resize(c.size());
     for (std::size_t i = 0; i < c.size(); ++i) c.classification[i] = r.ground[i] ? 2 : 1;
-    io::WriteCloud(*out, c, io::FormatFromPath(*in) == io::Format::kLas ? &meta : nullptr);
+    io::WriteCloud(*out, c, io::IsLasFamily(io::FormatFromPath(*in)) ? &meta : nullptr);
     const json j = {{"points", c.size()},
                     {"ground", r.ground_count},
                     {"iterations", r.iterations},

@@ -114,7 +114,7 @@ void AddRegisterCommand(CLI::App& app) {
     const pipeline::Verdict floor = pipeline::ParseVerdict(*accept);
     const bool accepted = pipeline::AtLeast(r.quality.verdict, floor);
     if (!fused->empty() && accepted && r.quality.solved) {
-      const bool las = io::FormatFromPath(*target) == io::Format::kLas;
+      const bool las = io::IsLasFamily(io::FormatFromPath(*target));
       io::WriteCloud(*fused, pipeline::Fuse(src, dst, r.transform, *s),
                      las ? &target_meta : nullptr);
       j["output"] = *fused;

@@ -2,6 +2,13 @@ add_executable(lprnet_io_bench io_bench.cc)
 target_link_libraries(lprnet_io_bench PRIVATE lprnet::core benchmark::benchmark)
 lprnet_set_warnings(lprnet_io_bench)
 
+add_executable(lprnet_laz_bench laz_bench.cc)
+target_link_libraries(lprnet_laz_bench PRIVATE lprnet::core)
+target_compile_definitions(lprnet_laz_bench PRIVATE LPRNET_DATA_DIR="${LPRNET_DATA_DIR}"
+                           LPRNET_SOURCE_DIR="${CMAKE_SOURCE_DIR}"
+                           LPRNET_LAZPERF_DIR="${LPRNET_LAZPERF_DIR}")
+lprnet_set_warnings(lprnet_laz_bench)
+
 add_executable(lprnet_csf_bench csf_bench.cc)
 target_link_libraries(lprnet_csf_bench PRIVATE lprnet::core)
 lprnet_set_warnings(lprnet_csf_bench)

@@ -48,14 +48,47 @@ TEST(Cli, InfoJsonContract) {
 
 TEST(Cli, InfoFailsWithOneLineReason) {
   lprnet::testing::TempDir dir;
-  for (const std::string& bad : {lprnet::testing::DataFile("cross_source/pc.laz"),
-                                 dir.File("missing.las"), dir.File("x.unknown")}) {
+  // A LAZ file cut short: its chunk table lies past the end.
+  std::vector<uint8_t> laz =
+      lprnet::testing::ReadBytes(lprnet::testing::DataFile("cross_source/pc.laz"));
+  laz.resize(laz.size() / 2);
+  lprnet::testing::WriteBytes(dir.File("cut.laz"), laz);
+  for (const std::string& bad :
+       {dir.File("cut.laz"), dir.File("missing.las"), dir.File("x.unknown")}) {
     const CliRun r = RunCli("info --json " + bad, dir);
     EXPECT_NE(r.code, 0) << bad;
     EXPECT_TRUE(r.out.empty());
     ASSERT_FALSE(r.err.empty());
     EXPECT_EQ(r.err.find('\n'), r.err.size() - 1) << "one line expected: " << r.err;
   }
+}
+
+TEST(Cli, LazInInfoAndConvert) {
+  lprnet::testing::TempDir dir;
+  CliRun r = RunCli("info --json " + lprnet::testing::DataFile("cross_source/pc.laz"), dir);
+  ASSERT_EQ(r.code, 0) << r.err;
+  auto j = nlohmann::json::parse(r.out);
+  EXPECT_EQ(j["format"], "laz");
+  EXPECT_EQ(j["points"].get<int>(), 222224);
+  EXPECT_EQ(j["crs"], "EPSG:32616");
+  // LAS -> LAZ -> LAS keeps the records, the scale and the offset.
+  const std::string las = lprnet::testing::DataFile("cross_source/pc.las");
+  r = RunCli("convert " + las + " " + dir.File("out.laz"), dir);
+  ASSERT_EQ(r.code, 0) << r.err;
+  r = RunCli("convert " + dir.File("out.laz") + " " + dir.File("back.las"), dir);
+  ASSERT_EQ(r.code, 0) << r.err;
+  lprnet::io::LasReader a(las), b(dir.File("back.las"));
+  std::vector<uint8_t> ra, rb;
+  a.ReadRecords(ra, 1u << 20);
+  b.ReadRecords(rb, 1u << 20);
+  EXPECT_TRUE(ra == rb);
+  EXPECT_EQ(a.metadata().header.scale, b.metadata().header.scale);
+  EXPECT_EQ(a.metadata().header.offset, b.metadata().header.offset);
+  r = RunCli("info --json " + dir.File("out.laz"), dir);
+  EXPECT_EQ(nlohmann::json::parse(r.out)["format"], "laz");
+  r = RunCli("convert " + las + " " + dir.File("mm.las") + " --scale 0.001", dir);
+  ASSERT_EQ(r.code, 0) << r.err;
+  EXPECT_EQ(lprnet::io::LasReader(dir.File("mm.las")).metadata().header.scale[0], 0.001);
 }
 
 TEST(Cli, ConvertThinsAndCrops) {

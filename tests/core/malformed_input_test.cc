@@ -143,13 +143,16 @@ TEST_F(Malformed, UnsupportedVersionAndFormat) {
   EXPECT_MESSAGE(Broken(b), "unsupported point data format 11");
 }
 
-TEST_F(Malformed, LazIsRefusedWithAdvice) {
+TEST_F(Malformed, CompressionBitsWithoutLaszipAreRefused) {
   auto b = ValidLas(dir_);
   b[104] |= 0x80;  // LASzip marks compressed point formats with bit 7
-  const std::string as_las = Broken(b);
-  EXPECT_MESSAGE(as_las, "broken.las': the file is LAZ-compressed");
-  EXPECT_MESSAGE(as_las, "pdal translate");
-  EXPECT_MESSAGE(Broken(ValidLas(dir_), "x.laz"), "LAZ-compressed");
+  EXPECT_MESSAGE(Broken(b),
+                 "broken.las': the header marks the points LAZ-compressed but there "
+                 "is no LASzip VLR");
+  b = ValidLas(dir_);
+  b[104] |= 0x40;
+  EXPECT_MESSAGE(Broken(b), "pre-LASzip compression");
+  EXPECT_MESSAGE(Broken(b), "pdal translate");
 }
 
 TEST_F(Malformed, UnknownExtension) {

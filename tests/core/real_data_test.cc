@@ -174,14 +174,5 @@ TEST(RealData, CrsAndUnits) {
   EXPECT_TRUE(SummarizeCloud(testing::DataFile("lidar/warsaw_small.las")).crs.Empty());
 }
 
-TEST(RealData, LazIsRefused) {
-  try {
-    ReadCloud(testing::DataFile("cross_source/pc.laz"));
-    FAIL() << "LAZ must be refused";
-  } catch (const IoError& e) {
-    EXPECT_NE(std::string(e.what()).find("LAZ-compressed"), std::string::npos);
-  }
-}
-
 }  // namespace
 }  // namespace lprnet::io

@@ -1,5 +1,5 @@
 # libFuzzer targets for the parsers, built on their own (-DLPRNET_FUZZ=ON with clang) so the
-# sanitiser flags never touch the main build. Seeds: tests/fuzz/corpus (LAS) and
+# sanitiser flags never touch the main build. Seeds: tests/fuzz/corpus (LAS), corpus_laz and
 # tests/fuzz/corpus_<target> for the others.
 if(NOT CMAKE_CXX_COMPILER_ID MATCHES "Clang")
   message(FATAL_ERROR "LPRNET_FUZZ needs clang (CXX=clang++)")
@@ -46,7 +46,7 @@ add_library(lprnet_fuzz_modules STATIC ${LPRNET_CORE}/src/io/raster.cc)
 target_compile_options(lprnet_fuzz_modules PRIVATE -g -O1 -fsanitize=fuzzer-no-link,address,undefined
                                                    -fno-sanitize-recover=undefined)
 target_link_libraries(lprnet_fuzz_modules PUBLIC lprnet_fuzz_core GDAL::GDAL)
-foreach(target las_fuzzer ply_fuzzer xyz_fuzzer transform_fuzzer chunk_fuzzer pcd_fuzzer
+foreach(target las_fuzzer laz_fuzzer ply_fuzzer xyz_fuzzer transform_fuzzer chunk_fuzzer pcd_fuzzer
                geotiff_fuzzer)
   add_executable(${target} ${target}.cc)
   target_compile_options(${target} PRIVATE ${LPRNET_FUZZ_FLAGS})

@@ -277,7 +277,8 @@ void LasReader::Impl::Parse() {
   }
 
   // Bit 7 marks LASzip compression; bit 6 an older compression nobody writes any more.
-  if (raw_format & 0x40) Fail("the file uses a pre-LASzip compression (point format bit 6); " + LazAdvice());
+  if (raw_format & 0x40)
+    Fail("the file uses a pre-LASzip compression (point format bit 6); " + LazAdvice());
   compressed = (raw_format & 0x80) != 0;
   hd.point_format = raw_format & 0x3F;
   if (hd.point_format > 10) {
@@ -416,13 +417,13 @@ void LasReader::Impl::ParseLaz() {
     same = expected[i].type == laz.items[i].type && expected[i].size == laz.items[i].size;
   }
   if (!same) {
-    Fail("the LASzip item list does not describe point format " +
-         std::to_string(hd.point_format) + " records of " + std::to_string(hd.record_length) +
-         " bytes");
+    Fail("the LASzip item list does not describe point format " + std::to_string(hd.point_format) +
+         " records of " + std::to_string(hd.record_length) + " bytes");
   }
   const uint64_t file_size = source->size();
   if (hd.point_count == 0) return;
-  if (hd.offset_to_points + 8 > file_size) Fail("LAZ point data ends before its chunk table offset");
+  if (hd.offset_to_points + 8 > file_size)
+    Fail("LAZ point data ends before its chunk table offset");
   uint8_t word[8];
   source->Read(hd.offset_to_points, word, 8);
   int64_t table = detail::Get<int64_t>(word);
@@ -461,7 +462,8 @@ void LasReader::Impl::ParseLaz() {
 
 void LasReader::Impl::DecodeBatch() {
   const std::size_t rl = meta.header.record_length;
-  const std::size_t count = std::min<std::size_t>(laz::DefaultThreads(), chunks.size() - next_chunk);
+  const std::size_t count =
+      std::min<std::size_t>(laz::DefaultThreads(), chunks.size() - next_chunk);
   if (count == 0) Fail("LAZ data ends before the header's point count");
   std::vector<std::vector<uint8_t>> packed(count);
   std::vector<std::size_t> at(count + 1, 0);
@@ -720,7 +722,11 @@ void WriteLas(const std::string& path, const cloud::PointCloud& c, const LasWrit
   const Layout layout = LayoutOf(pf);
   const uint64_t count = c.size();
   int minor = opt.version_minor;
-  if (minor < 0) minor = (pf <= 5 && count <= std::numeric_limits<uint32_t>::max()) ? 2 : 4;
+  if (minor < 0) {
+    minor = (pf <= 5 && count <= std::numeric_limits<uint32_t>::max())
+                ? std::max(2, LasMinVersionMinor(pf))
+                : 4;
+  }
   if (minor > 4) fail("LAS 1." + std::to_string(minor) + " does not exist");
   if (minor < LasMinVersionMinor(pf)) {
     fail("point format " + std::to_string(pf) + " needs LAS 1." +

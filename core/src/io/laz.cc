@@ -1,6 +1,7 @@
 #include "laz.h"
 
 #include <algorithm>
+#include <cstdlib>
 #include <cstring>
 #include <exception>
 #include <stdexcept>
@@ -26,7 +27,14 @@ void Append(std::vector<uint8_t>& out, T v) {
 
 }  // namespace
 
-unsigned DefaultThreads() { return std::max(1u, std::thread::hardware_concurrency()); }
+unsigned DefaultThreads() {
+  // LPRNET_LAZ_THREADS caps the codec's threads (benchmarks, shared machines).
+  if (const char* env = std::getenv("LPRNET_LAZ_THREADS")) {
+    const long n = std::strtol(env, nullptr, 10);
+    if (n >= 1) return static_cast<unsigned>(std::min<long>(n, 256));
+  }
+  return std::max(1u, std::thread::hardware_concurrency());
+}
 
 LaszipVlr ParseLaszipVlr(const std::vector<uint8_t>& d) {
   if (d.size() < 34) {
@@ -93,8 +101,8 @@ std::vector<Chunk> ParseChunkTable(const uint8_t* t, std::size_t size, uint64_t 
   const bool variable = chunk_size == kVariableChunks;
   // Every entry costs the coder at least a bit: more entries than bits is a corrupt table.
   if (count > 8 * (size - 8) + 64) {
-    throw std::runtime_error("the chunk table claims " + std::to_string(count) +
-                             " chunks in " + std::to_string(size) + " bytes");
+    throw std::runtime_error("the chunk table claims " + std::to_string(count) + " chunks in " +
+                             std::to_string(size) + " bytes");
   }
   std::vector<Chunk> chunks(count);
   if (count) {
@@ -105,7 +113,8 @@ std::vector<Chunk> ParseChunkTable(const uint8_t* t, std::size_t size, uint64_t 
       uint32_t last_points = 0, last_bytes = 0;
       for (uint32_t i = 0; i < count; ++i) {
         if (variable) {
-          last_points = static_cast<uint32_t>(ic.Decompress(d, static_cast<int32_t>(last_points), 0));
+          last_points =
+              static_cast<uint32_t>(ic.Decompress(d, static_cast<int32_t>(last_points), 0));
         }
         last_bytes = static_cast<uint32_t>(ic.Decompress(d, static_cast<int32_t>(last_bytes), 1));
         chunks[i].points = variable ? last_points : chunk_size;
@@ -123,10 +132,9 @@ std::vector<Chunk> ParseChunkTable(const uint8_t* t, std::size_t size, uint64_t 
     c.first = first;
     if (!variable && first + c.points > point_count) c.points = point_count - first;
     if (c.bytes == 0 || c.bytes > table_offset || at > table_offset - c.bytes) {
-      throw std::runtime_error("chunk " + std::to_string(i + 1) + " of " +
-                               std::to_string(count) + " (" + std::to_string(c.bytes) +
-                               " bytes at byte " + std::to_string(at) +
-                               ") runs past the chunk table at byte " +
+      throw std::runtime_error("chunk " + std::to_string(i + 1) + " of " + std::to_string(count) +
+                               " (" + std::to_string(c.bytes) + " bytes at byte " +
+                               std::to_string(at) + ") runs past the chunk table at byte " +
                                std::to_string(table_offset));
     }
     if (c.points == 0 && first < point_count) {
@@ -186,6 +194,5 @@ void ParallelFor(std::size_t n, unsigned threads, const std::function<void(std::
     if (e) std::rethrow_exception(e);
   }
 }
-
 
 }  // namespace lprnet::io::laz

@@ -40,7 +40,7 @@ std::vector<Chunk> ParseChunkTable(const uint8_t* table, std::size_t size, uint6
 /// The chunk table's bytes for chunks of these sizes (points per chunk for variable chunks).
 std::vector<uint8_t> ChunkTableBytes(const std::vector<Chunk>& chunks, bool variable);
 
-/// Threads the codec uses by default: the machine's cores (at least 1).
+/// Threads the codec uses: LPRNET_LAZ_THREADS when set, else the machine's cores.
 unsigned DefaultThreads();
 
 /// Runs job(i) for i in [0, n) on up to `threads` threads; the first exception is rethrown.

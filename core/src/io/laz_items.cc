@@ -104,31 +104,46 @@ class LazyModels {
 
 // Context tables of the format: [number of returns][return number].
 constexpr uint8_t kReturnMap[8][8] = {
-    {15, 14, 13, 12, 11, 10, 9, 8}, {14, 0, 1, 3, 6, 10, 10, 9},  {13, 1, 2, 4, 7, 11, 11, 10},
-    {12, 3, 4, 5, 8, 12, 12, 11},   {11, 6, 7, 8, 9, 13, 13, 12}, {10, 10, 11, 12, 13, 14, 14, 13},
+    {15, 14, 13, 12, 11, 10, 9, 8},  {14, 0, 1, 3, 6, 10, 10, 9},
+    {13, 1, 2, 4, 7, 11, 11, 10},    {12, 3, 4, 5, 8, 12, 12, 11},
+    {11, 6, 7, 8, 9, 13, 13, 12},    {10, 10, 11, 12, 13, 14, 14, 13},
     {9, 10, 11, 12, 13, 14, 15, 14}, {8, 9, 10, 11, 12, 13, 14, 15}};
-constexpr uint8_t kReturnLevel[8][8] = {
-    {0, 1, 2, 3, 4, 5, 6, 7}, {1, 0, 1, 2, 3, 4, 5, 6}, {2, 1, 0, 1, 2, 3, 4, 5},
-    {3, 2, 1, 0, 1, 2, 3, 4}, {4, 3, 2, 1, 0, 1, 2, 3}, {5, 4, 3, 2, 1, 0, 1, 2},
-    {6, 5, 4, 3, 2, 1, 0, 1}, {7, 6, 5, 4, 3, 2, 1, 0}};
-constexpr uint8_t kReturnMap6[16][16] = {
-    {0, 1, 2, 3, 4, 5, 3, 4, 4, 5, 5, 5, 5, 5, 5, 5}, {1, 0, 1, 3, 3, 3, 3, 3, 3, 3, 3, 3, 3, 3, 3, 3},
-    {2, 1, 2, 4, 4, 4, 4, 4, 4, 4, 4, 3, 3, 3, 3, 3}, {3, 3, 4, 5, 4, 4, 4, 4, 4, 4, 4, 4, 4, 4, 4, 4},
-    {4, 3, 4, 4, 5, 4, 4, 4, 4, 4, 4, 4, 4, 4, 4, 4}, {5, 3, 4, 4, 4, 5, 4, 4, 4, 4, 4, 4, 4, 4, 4, 4},
-    {3, 3, 4, 4, 4, 4, 5, 4, 4, 4, 4, 4, 4, 4, 4, 4}, {4, 3, 4, 4, 4, 4, 4, 5, 4, 4, 4, 4, 4, 4, 4, 4},
-    {4, 3, 4, 4, 4, 4, 4, 4, 5, 4, 4, 4, 4, 4, 4, 4}, {5, 3, 4, 4, 4, 4, 4, 4, 4, 5, 4, 4, 4, 4, 4, 4},
-    {5, 3, 4, 4, 4, 4, 4, 4, 4, 4, 5, 4, 4, 4, 4, 4}, {5, 3, 3, 4, 4, 4, 4, 4, 4, 4, 4, 5, 5, 4, 4, 4},
-    {5, 3, 3, 4, 4, 4, 4, 4, 4, 4, 4, 5, 5, 5, 4, 4}, {5, 3, 3, 4, 4, 4, 4, 4, 4, 4, 4, 4, 5, 5, 5, 4},
-    {5, 3, 3, 4, 4, 4, 4, 4, 4, 4, 4, 4, 4, 5, 5, 5}, {5, 3, 3, 4, 4, 4, 4, 4, 4, 4, 4, 4, 4, 4, 5, 5}};
-constexpr uint8_t kReturnLevel8[16][16] = {
-    {0, 1, 2, 3, 4, 5, 6, 7, 7, 7, 7, 7, 7, 7, 7, 7}, {1, 0, 1, 2, 3, 4, 5, 6, 7, 7, 7, 7, 7, 7, 7, 7},
-    {2, 1, 0, 1, 2, 3, 4, 5, 6, 7, 7, 7, 7, 7, 7, 7}, {3, 2, 1, 0, 1, 2, 3, 4, 5, 6, 7, 7, 7, 7, 7, 7},
-    {4, 3, 2, 1, 0, 1, 2, 3, 4, 5, 6, 7, 7, 7, 7, 7}, {5, 4, 3, 2, 1, 0, 1, 2, 3, 4, 5, 6, 7, 7, 7, 7},
-    {6, 5, 4, 3, 2, 1, 0, 1, 2, 3, 4, 5, 6, 7, 7, 7}, {7, 6, 5, 4, 3, 2, 1, 0, 1, 2, 3, 4, 5, 6, 7, 7},
-    {7, 7, 6, 5, 4, 3, 2, 1, 0, 1, 2, 3, 4, 5, 6, 7}, {7, 7, 7, 6, 5, 4, 3, 2, 1, 0, 1, 2, 3, 4, 5, 6},
-    {7, 7, 7, 7, 6, 5, 4, 3, 2, 1, 0, 1, 2, 3, 4, 5}, {7, 7, 7, 7, 7, 6, 5, 4, 3, 2, 1, 0, 1, 2, 3, 4},
-    {7, 7, 7, 7, 7, 7, 6, 5, 4, 3, 2, 1, 0, 1, 2, 3}, {7, 7, 7, 7, 7, 7, 7, 6, 5, 4, 3, 2, 1, 0, 1, 2},
-    {7, 7, 7, 7, 7, 7, 7, 7, 6, 5, 4, 3, 2, 1, 0, 1}, {7, 7, 7, 7, 7, 7, 7, 7, 7, 6, 5, 4, 3, 2, 1, 0}};
+constexpr uint8_t kReturnLevel[8][8] = {{0, 1, 2, 3, 4, 5, 6, 7}, {1, 0, 1, 2, 3, 4, 5, 6},
+                                        {2, 1, 0, 1, 2, 3, 4, 5}, {3, 2, 1, 0, 1, 2, 3, 4},
+                                        {4, 3, 2, 1, 0, 1, 2, 3}, {5, 4, 3, 2, 1, 0, 1, 2},
+                                        {6, 5, 4, 3, 2, 1, 0, 1}, {7, 6, 5, 4, 3, 2, 1, 0}};
+constexpr uint8_t kReturnMap6[16][16] = {{0, 1, 2, 3, 4, 5, 3, 4, 4, 5, 5, 5, 5, 5, 5, 5},
+                                         {1, 0, 1, 3, 3, 3, 3, 3, 3, 3, 3, 3, 3, 3, 3, 3},
+                                         {2, 1, 2, 4, 4, 4, 4, 4, 4, 4, 4, 3, 3, 3, 3, 3},
+                                         {3, 3, 4, 5, 4, 4, 4, 4, 4, 4, 4, 4, 4, 4, 4, 4},
+                                         {4, 3, 4, 4, 5, 4, 4, 4, 4, 4, 4, 4, 4, 4, 4, 4},
+                                         {5, 3, 4, 4, 4, 5, 4, 4, 4, 4, 4, 4, 4, 4, 4, 4},
+                                         {3, 3, 4, 4, 4, 4, 5, 4, 4, 4, 4, 4, 4, 4, 4, 4},
+                                         {4, 3, 4, 4, 4, 4, 4, 5, 4, 4, 4, 4, 4, 4, 4, 4},
+                                         {4, 3, 4, 4, 4, 4, 4, 4, 5, 4, 4, 4, 4, 4, 4, 4},
+                                         {5, 3, 4, 4, 4, 4, 4, 4, 4, 5, 4, 4, 4, 4, 4, 4},
+                                         {5, 3, 4, 4, 4, 4, 4, 4, 4, 4, 5, 4, 4, 4, 4, 4},
+                                         {5, 3, 3, 4, 4, 4, 4, 4, 4, 4, 4, 5, 5, 4, 4, 4},
+                                         {5, 3, 3, 4, 4, 4, 4, 4, 4, 4, 4, 5, 5, 5, 4, 4},
+                                         {5, 3, 3, 4, 4, 4, 4, 4, 4, 4, 4, 4, 5, 5, 5, 4},
+                                         {5, 3, 3, 4, 4, 4, 4, 4, 4, 4, 4, 4, 4, 5, 5, 5},
+                                         {5, 3, 3, 4, 4, 4, 4, 4, 4, 4, 4, 4, 4, 4, 5, 5}};
+constexpr uint8_t kReturnLevel8[16][16] = {{0, 1, 2, 3, 4, 5, 6, 7, 7, 7, 7, 7, 7, 7, 7, 7},
+                                           {1, 0, 1, 2, 3, 4, 5, 6, 7, 7, 7, 7, 7, 7, 7, 7},
+                                           {2, 1, 0, 1, 2, 3, 4, 5, 6, 7, 7, 7, 7, 7, 7, 7},
+                                           {3, 2, 1, 0, 1, 2, 3, 4, 5, 6, 7, 7, 7, 7, 7, 7},
+                                           {4, 3, 2, 1, 0, 1, 2, 3, 4, 5, 6, 7, 7, 7, 7, 7},
+                                           {5, 4, 3, 2, 1, 0, 1, 2, 3, 4, 5, 6, 7, 7, 7, 7},
+                                           {6, 5, 4, 3, 2, 1, 0, 1, 2, 3, 4, 5, 6, 7, 7, 7},
+                                           {7, 6, 5, 4, 3, 2, 1, 0, 1, 2, 3, 4, 5, 6, 7, 7},
+                                           {7, 7, 6, 5, 4, 3, 2, 1, 0, 1, 2, 3, 4, 5, 6, 7},
+                                           {7, 7, 7, 6, 5, 4, 3, 2, 1, 0, 1, 2, 3, 4, 5, 6},
+                                           {7, 7, 7, 7, 6, 5, 4, 3, 2, 1, 0, 1, 2, 3, 4, 5},
+                                           {7, 7, 7, 7, 7, 6, 5, 4, 3, 2, 1, 0, 1, 2, 3, 4},
+                                           {7, 7, 7, 7, 7, 7, 6, 5, 4, 3, 2, 1, 0, 1, 2, 3},
+                                           {7, 7, 7, 7, 7, 7, 7, 6, 5, 4, 3, 2, 1, 0, 1, 2},
+                                           {7, 7, 7, 7, 7, 7, 7, 7, 6, 5, 4, 3, 2, 1, 0, 1},
+                                           {7, 7, 7, 7, 7, 7, 7, 7, 7, 6, 5, 4, 3, 2, 1, 0}};
 
 [[noreturn]] void Corrupt(const std::string& why) { throw std::runtime_error(why); }
 
@@ -164,8 +179,8 @@ class GpsCoder {
       }
       const uint32_t multi = d.DecodeSymbol(multi_);
       if (multi == 1) {
-        time_[last_] += static_cast<uint64_t>(
-            static_cast<int64_t>(ic_.Decompress(d, diff_[last_], 1)));
+        time_[last_] +=
+            static_cast<uint64_t>(static_cast<int64_t>(ic_.Decompress(d, diff_[last_], 1)));
         extreme_[last_] = 0;
       } else if (multi < kMultiUnchanged || (v3_ && multi == kMultiUnchanged)) {
         int32_t step;
@@ -205,7 +220,7 @@ class GpsCoder {
       const auto d32 = static_cast<int32_t>(d64);
       const bool fits = d64 == d32;
       if (diff_[last_] == 0) {
-        if (t == time_[last_]) {  // only v2 gets here: v3 codes changed times only
+        if (!v3_ && t == time_[last_]) {  // v3 has no "unchanged" code: a 0 step is a step
           e.EncodeSymbol(zero_, 0);
           return;
         }
@@ -225,7 +240,7 @@ class GpsCoder {
         time_[last_] = t;
         return;
       }
-      if (t == time_[last_]) {
+      if (!v3_ && t == time_[last_]) {
         e.EncodeSymbol(multi_, kMultiUnchanged);
         return;
       }
@@ -295,8 +310,8 @@ class GpsCoder {
   }
   void NewSequence(Decoder& d) {
     next_ = (next_ + 1) & 3;
-    const auto high = static_cast<uint32_t>(
-        ic_.Decompress(d, static_cast<int32_t>(time_[last_] >> 32), 8));
+    const auto high =
+        static_cast<uint32_t>(ic_.Decompress(d, static_cast<int32_t>(time_[last_] >> 32), 8));
     time_[next_] = (static_cast<uint64_t>(high) << 32) | d.ReadInt();
     last_ = next_;
     diff_[last_] = 0;
@@ -328,10 +343,9 @@ class RgbCoder {
   explicit RgbCoder(bool decoder) : used_(128, decoder) {
     for (int i = 0; i < 6; ++i) diff_.emplace_back(256, decoder);
   }
-  void Init(const uint8_t* item) { std::memcpy(last_, item, 6); }
-  const uint16_t* last() const { return last_; }
 
-  void Read(Decoder& d, uint8_t* item) {
+  // `last` is the colour the prediction starts from; it receives the new one.
+  void Read(Decoder& d, uint8_t* item, uint16_t* last_) {
     uint16_t v[3];
     const uint32_t sym = d.DecodeSymbol(used_);
     v[0] = (sym & 1) ? Fold(d.DecodeSymbol(diff_[0]) + (last_[0] & 255)) : (last_[0] & 0xFF);
@@ -365,7 +379,7 @@ class RgbCoder {
   }
 
   // Returns whether the colour differs from the last one.
-  bool Write(Encoder& e, const uint8_t* item) {
+  bool Write(Encoder& e, const uint8_t* item, uint16_t* last_) {
     uint16_t v[3];
     std::memcpy(v, item, 6);
     auto lo = [](uint16_t x) { return x & 0xFF; };
@@ -405,34 +419,30 @@ class RgbCoder {
  private:
   SymbolModel used_;
   std::vector<SymbolModel> diff_;
-  uint16_t last_[3] = {0, 0, 0};
 };
 
 class NirCoder {
  public:
   explicit NirCoder(bool decoder) : used_(4, decoder), lo_(256, decoder), hi_(256, decoder) {}
-  void Init(const uint8_t* item) { last_ = Ld<uint16_t>(item); }
-  uint16_t last() const { return last_; }
-  void Read(Decoder& d, uint8_t* item) {
+  void Read(Decoder& d, uint8_t* item, uint16_t& last) {
     const uint32_t sym = d.DecodeSymbol(used_);
-    uint16_t v = (sym & 1) ? Fold(d.DecodeSymbol(lo_) + (last_ & 255)) : (last_ & 0xFF);
-    v |= (sym & 2) ? Fold(d.DecodeSymbol(hi_) + (last_ >> 8)) << 8 : (last_ & 0xFF00);
-    last_ = v;
+    uint16_t v = (sym & 1) ? Fold(d.DecodeSymbol(lo_) + (last & 255)) : (last & 0xFF);
+    v |= (sym & 2) ? Fold(d.DecodeSymbol(hi_) + (last >> 8)) << 8 : (last & 0xFF00);
+    last = v;
     St<uint16_t>(item, v);
   }
-  bool Write(Encoder& e, const uint8_t* item) {
+  bool Write(Encoder& e, const uint8_t* item, uint16_t& last) {
     const uint16_t v = Ld<uint16_t>(item);
-    const uint32_t sym = ((last_ & 0xFF) != (v & 0xFF)) | (((last_ >> 8) != (v >> 8)) << 1);
+    const uint32_t sym = ((last & 0xFF) != (v & 0xFF)) | (((last >> 8) != (v >> 8)) << 1);
     e.EncodeSymbol(used_, sym);
-    if (sym & 1) e.EncodeSymbol(lo_, Fold((v & 0xFF) - (last_ & 0xFF)));
-    if (sym & 2) e.EncodeSymbol(hi_, Fold((v >> 8) - (last_ >> 8)));
-    last_ = v;
+    if (sym & 1) e.EncodeSymbol(lo_, Fold((v & 0xFF) - (last & 0xFF)));
+    if (sym & 2) e.EncodeSymbol(hi_, Fold((v >> 8) - (last >> 8)));
+    last = v;
     return sym != 0;
   }
 
  private:
   SymbolModel used_, lo_, hi_;
-  uint16_t last_ = 0;
 };
 
 // ---- point-wise version 2 ----------------------------------------------------------------
@@ -465,8 +475,8 @@ class Point10Coder {
     const uint32_t m = kReturnMap[n][r], l = kReturnLevel[n][r];
     if (changed) {
       if (changed & 16) {
-        last_intensity_[m] = static_cast<uint16_t>(
-            ic_intensity_.Decompress(d, last_intensity_[m], m < 3 ? m : 3));
+        last_intensity_[m] =
+            static_cast<uint16_t>(ic_intensity_.Decompress(d, last_intensity_[m], m < 3 ? m : 3));
       }
       St<uint16_t>(last_ + 12, last_intensity_[m]);
       if (changed & 8) {
@@ -478,8 +488,8 @@ class Point10Coder {
       }
       if (changed & 2) last_[17] = static_cast<uint8_t>(d.DecodeSymbol(user_data_[last_[17]]));
       if (changed & 1) {
-        St<uint16_t>(last_ + 18, static_cast<uint16_t>(
-                                     ic_psid_.Decompress(d, Ld<uint16_t>(last_ + 18))));
+        St<uint16_t>(last_ + 18,
+                     static_cast<uint16_t>(ic_psid_.Decompress(d, Ld<uint16_t>(last_ + 18))));
       }
     }
     int32_t diff = ic_dx_.Decompress(d, dx_[m].Get(), n == 1);
@@ -590,13 +600,14 @@ struct PointwiseCoder {
   void Init(const uint8_t* r) {
     point.Init(r);
     if (layout.gps >= 0) gps.Init(Ld<uint64_t>(r + layout.gps));
-    if (layout.rgb >= 0) rgb.Init(r + layout.rgb);
+    if (layout.rgb >= 0) std::memcpy(rgb_last, r + layout.rgb, 6);
     if (layout.bytes >= 0) bytes.Init(r + layout.bytes);
   }
   PointwiseLayout layout;
   Point10Coder point;
   GpsCoder gps;
   RgbCoder rgb;
+  uint16_t rgb_last[3] = {0, 0, 0};
   BytesCoder bytes;
 };
 
@@ -614,7 +625,7 @@ void DecodePointwise(const std::vector<Item>& items, const uint8_t* data, std::s
     uint8_t* r = out + i * rl;
     c->point.Read(d, r);
     if (l.gps >= 0) St<uint64_t>(r + l.gps, c->gps.Read(d));
-    if (l.rgb >= 0) c->rgb.Read(d, r + l.rgb);
+    if (l.rgb >= 0) c->rgb.Read(d, r + l.rgb, c->rgb_last);
     if (l.bytes >= 0) c->bytes.Read(d, r + l.bytes);
   }
 }
@@ -630,7 +641,7 @@ void EncodePointwise(const std::vector<Item>& items, const uint8_t* records, std
     const uint8_t* r = records + i * rl;
     c->point.Write(e, r);
     if (l.gps >= 0) c->gps.Write(e, Ld<uint64_t>(r + l.gps));
-    if (l.rgb >= 0) c->rgb.Write(e, r + l.rgb);
+    if (l.rgb >= 0) c->rgb.Write(e, r + l.rgb, c->rgb_last);
     if (l.bytes >= 0) c->bytes.Write(e, r + l.bytes);
   }
   e.Done();
@@ -677,7 +688,8 @@ void Pack14(const P14& q, uint8_t* p) {
   St<int32_t>(p + 8, q.z);
   St<uint16_t>(p + 12, q.intensity);
   p[14] = static_cast<uint8_t>(q.r | (q.n << 4));
-  p[15] = static_cast<uint8_t>(q.class_flags | (q.channel << 4) | (q.scan_dir << 6) | (q.edge << 7));
+  p[15] =
+      static_cast<uint8_t>(q.class_flags | (q.channel << 4) | (q.scan_dir << 6) | (q.edge << 7));
   p[16] = q.cls;
   p[17] = q.user;
   St<int16_t>(p + 18, q.angle);
@@ -728,10 +740,18 @@ struct Channel14 {
 
 enum Layer14 { kXY, kZ, kClass, kFlags, kIntensity, kAngle, kUser, kPsid, kGps, kLayers14 };
 
-// Per-channel state of an item that follows POINT14 (RGB, NIR, extra bytes).
-template <typename Coder>
-struct PerChannel {
-  std::unique_ptr<Coder> c[4];
+// What an item after POINT14 (RGB, NIR, extra bytes) keeps per scanner channel: its models
+// and the values it predicts from.
+struct Extra14 {
+  Extra14(bool d, std::size_t nbytes) : rgb(d), nir(d), last_bytes(nbytes, 0) {
+    for (std::size_t i = 0; i < nbytes; ++i) bytes.emplace_back(256, d);
+  }
+  RgbCoder rgb;
+  uint16_t last_rgb[3] = {0, 0, 0};
+  NirCoder nir;
+  uint16_t last_nir = 0;
+  std::vector<SymbolModel> bytes;  // one model (and one layer) per byte
+  std::vector<uint8_t> last_bytes;
 };
 
 // Everything after POINT14 in a layered item list.
@@ -761,63 +781,43 @@ Extras14 ExtrasOf(const std::vector<Item>& items) {
   return x;
 }
 
-// One byte of BYTE14: a layer of its own.
-struct Byte14 {
-  explicit Byte14(bool d) : m(256, d) {}
-  SymbolModel m;
-  uint8_t last = 0;
-};
-
 struct LayeredState {
   LayeredState(bool d, const Extras14& x) : decoder(d), extras(x) {}
   bool decoder;
   Extras14 extras;
   std::unique_ptr<Channel14> ch[4];
   uint32_t cur = 0;
-  PerChannel<RgbCoder> rgb;
-  PerChannel<NirCoder> nir;
-  std::vector<std::unique_ptr<Byte14>> bytes[4];  // [channel][byte]
-  uint32_t extra_cur = 0;                          // the channel the extras last used
+  std::unique_ptr<Extra14> extra[4];
+  uint32_t extra_cur = 0;  // the channel the extras last used
 
   void Start(const uint8_t* r) {
     const P14 p = Unpack14(r);
     cur = extra_cur = p.channel;
     ch[cur] = std::make_unique<Channel14>(decoder, p);
-    if (extras.rgb >= 0) {
-      rgb.c[cur] = std::make_unique<RgbCoder>(decoder);
-      rgb.c[cur]->Init(r + extras.rgb);
-    }
-    if (extras.nir >= 0) {
-      nir.c[cur] = std::make_unique<NirCoder>(decoder);
-      nir.c[cur]->Init(r + extras.nir);
-    }
-    if (extras.bytes >= 0) StartBytes(cur, r + extras.bytes);
+    extra[cur] = std::make_unique<Extra14>(decoder, extras.nbytes);
+    CopyExtras(r, *extra[cur]);
   }
-  void StartBytes(uint32_t c, const uint8_t* from) {
-    for (std::size_t i = 0; i < extras.nbytes; ++i) {
-      bytes[c].push_back(std::make_unique<Byte14>(decoder));
-      bytes[c].back()->last = from[i];
-    }
+  void CopyExtras(const uint8_t* r, Extra14& to) const {
+    if (extras.rgb >= 0) std::memcpy(to.last_rgb, r + extras.rgb, 6);
+    if (extras.nir >= 0) to.last_nir = Ld<uint16_t>(r + extras.nir);
+    if (extras.bytes >= 0) std::memcpy(to.last_bytes.data(), r + extras.bytes, extras.nbytes);
   }
-  // The extras follow POINT14's channel; a new channel starts from the previous one's values.
-  void SwitchExtras() {
-    if (extra_cur == cur) return;
+  // The channel the extras use for a point: LASzip 3 hands them POINT14's channel only on the
+  // points where it changes and channel 0 on all others. A channel seen for the first time
+  // starts from the previous one's values; on a switch to a known channel this one point is
+  // predicted from (and updates) the previous channel's values. Odd, but it is the format.
+  Extra14& LastsFor(uint32_t ctx) {
     const uint32_t prev = extra_cur;
-    extra_cur = cur;
-    if (extras.rgb >= 0 && !rgb.c[cur]) {
-      rgb.c[cur] = std::make_unique<RgbCoder>(decoder);
-      rgb.c[cur]->Init(reinterpret_cast<const uint8_t*>(rgb.c[prev]->last()));
-    }
-    if (extras.nir >= 0 && !nir.c[cur]) {
-      nir.c[cur] = std::make_unique<NirCoder>(decoder);
-      const uint16_t v = nir.c[prev]->last();
-      nir.c[cur]->Init(reinterpret_cast<const uint8_t*>(&v));
-    }
-    if (extras.bytes >= 0 && bytes[cur].empty()) {
-      std::vector<uint8_t> from(extras.nbytes);
-      for (std::size_t i = 0; i < extras.nbytes; ++i) from[i] = bytes[prev][i]->last;
-      StartBytes(cur, from.data());
-    }
+    if (ctx == prev) return *extra[ctx];
+    extra_cur = ctx;
+    if (extra[ctx]) return *extra[prev];
+    extra[ctx] = std::make_unique<Extra14>(decoder, extras.nbytes);
+    Extra14& from = *extra[prev];
+    Extra14& to = *extra[ctx];
+    std::memcpy(to.last_rgb, from.last_rgb, 6);
+    to.last_nir = from.last_nir;
+    to.last_bytes = from.last_bytes;
+    return to;
   }
 };
 
@@ -861,11 +861,13 @@ void DecodeLayered(const std::vector<Item>& items, const uint8_t* data, std::siz
     uint8_t* rec = out + i * rl;
     Decoder& dxy = dec[kXY];
     Channel14* c = s.ch[s.cur].get();
+    bool switched = false;
     {
       const P14& l0 = c->last;
       const uint32_t lpr = (l0.r == 1 ? 1 : 0) + (l0.r >= l0.n ? 2 : 0) + (l0.gps_change ? 4 : 0);
       const uint32_t cv = dxy.DecodeSymbol(c->changed[lpr]);
       if (cv & 64) {
+        switched = true;
         const uint32_t next = (s.cur + dxy.DecodeSymbol(c->channel) + 1) % 4;
         if (!s.ch[next]) s.ch[next] = std::make_unique<Channel14>(true, c->last);
         s.cur = next;
@@ -923,7 +925,8 @@ void DecodeLayered(const std::vector<Item>& items, const uint8_t* data, std::siz
         last.intensity = li;
       }
       if (has[kAngle] && angle_change) {
-        last.angle = static_cast<int16_t>(c->ic_angle.Decompress(dec[kAngle], last.angle, gps_change));
+        last.angle =
+            static_cast<int16_t>(c->ic_angle.Decompress(dec[kAngle], last.angle, gps_change));
       }
       if (has[kUser]) {
         last.user = static_cast<uint8_t>(dec[kUser].DecodeSymbol(c->user_data[last.user / 4]));
@@ -935,29 +938,30 @@ void DecodeLayered(const std::vector<Item>& items, const uint8_t* data, std::siz
       Pack14(last, rec);
       last.gps_change = gps_change;
     }
-    if (x.layers()) s.SwitchExtras();
+    if (!x.layers()) continue;
+    const uint32_t ctx = switched ? s.cur : 0;
+    Extra14& lasts = s.LastsFor(ctx);
+    Extra14& models = *s.extra[ctx];
     if (x.rgb >= 0) {
-      RgbCoder& rgb = *s.rgb.c[s.cur];
       if (has[rgb_layer]) {
-        rgb.Read(dec[rgb_layer], rec + x.rgb);
+        models.rgb.Read(dec[rgb_layer], rec + x.rgb, lasts.last_rgb);
       } else {
-        std::memcpy(rec + x.rgb, rgb.last(), 6);
+        std::memcpy(rec + x.rgb, lasts.last_rgb, 6);
       }
     }
     if (x.nir >= 0) {
-      NirCoder& nir = *s.nir.c[s.cur];
       if (has[nir_layer]) {
-        nir.Read(dec[nir_layer], rec + x.nir);
+        models.nir.Read(dec[nir_layer], rec + x.nir, lasts.last_nir);
       } else {
-        St<uint16_t>(rec + x.nir, nir.last());
+        St<uint16_t>(rec + x.nir, lasts.last_nir);
       }
     }
     for (std::size_t b = 0; b < x.nbytes; ++b) {
-      Byte14& by = *s.bytes[s.cur][b];
+      uint8_t& last = lasts.last_bytes[b];
       if (has[byte_layer + b]) {
-        by.last = Fold(by.last + static_cast<int>(dec[byte_layer + b].DecodeSymbol(by.m)));
+        last = Fold(last + static_cast<int>(dec[byte_layer + b].DecodeSymbol(models.bytes[b])));
       }
-      rec[x.bytes + b] = by.last;
+      rec[x.bytes + b] = last;
     }
   }
 }
@@ -1005,7 +1009,8 @@ void EncodeLayered(const std::vector<Item>& items, const uint8_t* records, std::
         exy.EncodeSymbol(c->return_number[last_r], r);
       } else {
         const int diff = static_cast<int>(r) - static_cast<int>(last_r);
-        exy.EncodeSymbol(c->return_gps_same, static_cast<uint32_t>(diff > 1 ? diff - 2 : diff + 14));
+        exy.EncodeSymbol(c->return_gps_same,
+                         static_cast<uint32_t>(diff > 1 ? diff - 2 : diff + 14));
       }
     }
     const uint32_t m = kReturnMap6[nn][r], l = kReturnLevel8[nn][r];
@@ -1046,19 +1051,22 @@ void EncodeLayered(const std::vector<Item>& items, const uint8_t* records, std::
     c->last = p;
     c->last.gps_change = gps_change;
 
-    if (x.layers()) s.SwitchExtras();
-    if (x.rgb >= 0 && s.rgb.c[s.cur]->Write(enc[rgb_layer], rec + x.rgb)) {
+    if (!x.layers()) continue;
+    const uint32_t ctx = (cv & 64) ? s.cur : 0;
+    Extra14& lasts = s.LastsFor(ctx);
+    Extra14& models = *s.extra[ctx];
+    if (x.rgb >= 0 && models.rgb.Write(enc[rgb_layer], rec + x.rgb, lasts.last_rgb)) {
       changed[rgb_layer] = true;
     }
-    if (x.nir >= 0 && s.nir.c[s.cur]->Write(enc[nir_layer], rec + x.nir)) {
+    if (x.nir >= 0 && models.nir.Write(enc[nir_layer], rec + x.nir, lasts.last_nir)) {
       changed[nir_layer] = true;
     }
     for (std::size_t b = 0; b < x.nbytes; ++b) {
-      Byte14& by = *s.bytes[s.cur][b];
+      uint8_t& last = lasts.last_bytes[b];
       const uint8_t v = rec[x.bytes + b];
-      enc[byte_layer + b].EncodeSymbol(by.m, Fold(v - by.last));
-      if (v != by.last) changed[byte_layer + b] = true;
-      by.last = v;
+      enc[byte_layer + b].EncodeSymbol(models.bytes[b], Fold(v - last));
+      if (v != last) changed[byte_layer + b] = true;
+      last = v;
     }
   }
   const auto count = static_cast<uint32_t>(n);
@@ -1096,9 +1104,7 @@ std::vector<Item> ItemsFor(int pf, std::size_t extra) {
   return items;
 }
 
-bool Layered(const std::vector<Item>& items) {
-  return !items.empty() && items[0].type == kPoint14;
-}
+bool Layered(const std::vector<Item>& items) { return !items.empty() && items[0].type == kPoint14; }
 
 std::string WhyUnsupported(const std::vector<Item>& items) {
   if (items.empty()) return "the LASzip record lists no items";
@@ -1111,8 +1117,8 @@ std::string WhyUnsupported(const std::vector<Item>& items) {
   int last_rank = 0;
   for (std::size_t i = 0; i < items.size(); ++i) {
     const Item& it = items[i];
-    const std::string name = "item type " + std::to_string(it.type) + " version " +
-                             std::to_string(it.version);
+    const std::string name =
+        "item type " + std::to_string(it.type) + " version " + std::to_string(it.version);
     if (it.type == kWavePacket13 || it.type == kWavePacket14) {
       return "LAZ with waveform packets (point formats 4, 5, 9, 10) is not supported";
     }
@@ -1120,14 +1126,30 @@ std::string WhyUnsupported(const std::vector<Item>& items) {
     std::size_t size = 0;
     uint16_t version = layered ? 3 : 2;
     switch (it.type) {
-      case kPoint10: rank = 1, size = 20; break;
-      case kGpsTime11: rank = 2, size = 8; break;
-      case kRgb12: rank = 3, size = 6; break;
-      case kByte: rank = 5, size = it.size; break;
-      case kPoint14: rank = 1, size = 30; break;
-      case kRgb14: rank = 3, size = 6; break;
-      case kRgbNir14: rank = 3, size = 8; break;
-      case kByte14: rank = 5, size = it.size; break;
+      case kPoint10:
+        rank = 1, size = 20;
+        break;
+      case kGpsTime11:
+        rank = 2, size = 8;
+        break;
+      case kRgb12:
+        rank = 3, size = 6;
+        break;
+      case kByte:
+        rank = 5, size = it.size;
+        break;
+      case kPoint14:
+        rank = 1, size = 30;
+        break;
+      case kRgb14:
+        rank = 3, size = 6;
+        break;
+      case kRgbNir14:
+        rank = 3, size = 8;
+        break;
+      case kByte14:
+        rank = 5, size = it.size;
+        break;
       default:
         return "unknown LASzip " + name;
     }

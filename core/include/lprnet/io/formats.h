@@ -18,6 +18,8 @@ enum class Format { kLas, kLaz, kPly, kPcd, kXyz, kGeoTiff };
 
 /// Format from the file extension (case-insensitive); throws IoError for unknown extensions.
 Format FormatFromPath(const std::string& path);
+/// LAS or LAZ: formats whose metadata (VLRs, scale, offset, point format) output can keep.
+inline bool IsLasFamily(Format f) { return f == Format::kLas || f == Format::kLaz; }
 /// Lower-case name used in CLI output: "las", "laz", "ply", "pcd", "xyz", "geotiff".
 const char* FormatName(Format format);
 

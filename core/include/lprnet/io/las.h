@@ -109,7 +109,7 @@ cloud::PointCloud ReadLas(const std::string& path, LasMetadata* metadata = nullp
 /// Options for writing.
 struct LasWriteOptions {
   int point_format = -1;   ///< -1: the smallest format that carries the cloud's attributes.
-  int version_minor = -1;  ///< -1: 2 for formats 0-5 with < 2^32 points, else 4.
+  int version_minor = -1;  ///< -1: 2 (3 for formats 4-5) below 2^32 points, else 4.
   std::array<double, 3> scale{0.001, 0.001, 0.001};  ///< Millimetres by default.
   bool auto_offset = true;                           ///< Offset = rounded centre of the bounds.
   std::array<double, 3> offset{0, 0, 0};             ///< Used when auto_offset is false.
