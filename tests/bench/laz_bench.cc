@@ -2,6 +2,7 @@
 // points (tests/data/cross_source/pc.las tiled 45 times), point formats 3 and 7, one thread
 // and all cores. Prints a markdown table.
 // Run: build/tests/bench/lprnet_laz_bench [--points N] [--no-lazperf]
+#include <algorithm>
 #include <chrono>
 #include <cstdio>
 #include <cstdlib>
@@ -50,6 +51,18 @@ void SetThreads(unsigned t) { ::setenv("LPRNET_LAZ_THREADS", std::to_string(t).c
 
 double Rate(std::size_t n, double s) { return static_cast<double>(n) / s / 1e6; }
 
+// The faster of two runs of f (the first also pays first-touch page faults).
+template <typename F>
+double Best(F&& f) {
+  double best = 1e300;
+  for (int run = 0; run < 2; ++run) {
+    const auto t0 = Clock::now();
+    f();
+    best = std::min(best, Seconds(t0));
+  }
+  return best;
+}
+
 }  // namespace
 
 int main(int argc, char** argv) {
@@ -72,33 +85,28 @@ int main(int argc, char** argv) {
     const std::string las = (dir / ("bench.las")).string();
     const std::string laz = (dir / ("bench.laz")).string();
     lprnet::io::WriteLas(las, cloud, o);
-    auto t0 = Clock::now();
-    std::size_t got = lprnet::io::ReadLas(las).size();
-    double s = Seconds(t0);
+    std::size_t got = 0;
+    double s = Best([&] { got = lprnet::io::ReadLas(las).size(); });
     std::printf("| %d | LAS read | 1 | %.0f ms | %.1f | %.0f MB |\n", pf, 1e3 * s, Rate(got, s),
                 fs::file_size(las) / 1e6);
     o.compress = true;
     for (unsigned t : {1u, cores}) {
       SetThreads(t);
-      t0 = Clock::now();
-      lprnet::io::WriteLas(laz, cloud, o);
-      s = Seconds(t0);
+      s = Best([&] { lprnet::io::WriteLas(laz, cloud, o); });
       std::printf("| %d | LAZ encode (write) | %u | %.0f ms | %.1f | %.1f MB |\n", pf, t, 1e3 * s,
                   Rate(n, s), fs::file_size(laz) / 1e6);
     }
     for (unsigned t : {1u, cores}) {
       SetThreads(t);
-      lprnet::io::LasReader reader(laz);
-      std::vector<uint8_t> records;
-      t0 = Clock::now();
-      got = 0;
-      while (std::size_t k = reader.ReadRecords(records, 1u << 20)) got += k;
-      s = Seconds(t0);
+      s = Best([&] {
+        lprnet::io::LasReader reader(laz);
+        std::vector<uint8_t> records;
+        got = 0;
+        while (std::size_t k = reader.ReadRecords(records, 1u << 20)) got += k;
+      });
       std::printf("| %d | LAZ decode (records) | %u | %.0f ms | %.1f | |\n", pf, t, 1e3 * s,
                   Rate(got, s));
-      t0 = Clock::now();
-      got = lprnet::io::ReadLas(laz).size();
-      s = Seconds(t0);
+      s = Best([&] { got = lprnet::io::ReadLas(laz).size(); });
       std::printf("| %d | LAZ read (to points) | %u | %.0f ms | %.1f | |\n", pf, t, 1e3 * s,
                   Rate(got, s));
     }

@@ -288,6 +288,30 @@ TEST(Cli, RegisterContractWithTheEmbeddedModel) {
       0);
 }
 
+TEST(Cli, RegisterReadsAndWritesLaz) {
+  lprnet::testing::TempDir dir;
+  const std::string scene = dir.File("scene");
+  ASSERT_EQ(RunCli("scene --seed 4 --size 70 " + scene, dir).code, 0);
+  for (const char* name : {"photo", "lidar"}) {
+    const std::string las = scene + "/" + name + ".las";
+    ASSERT_EQ(RunCli("convert " + las + " " + scene + "/" + name + ".laz", dir).code, 0);
+  }
+  const CliRun las = RunCli(
+      "register --json --source " + scene + "/photo.las --target " + scene + "/lidar.las", dir);
+  const CliRun laz = RunCli("register --json --source " + scene + "/photo.laz --target " + scene +
+                                "/lidar.laz -o " + dir.File("fused.laz"),
+                            dir);
+  ASSERT_EQ(las.code, 0) << las.err;
+  ASSERT_EQ(laz.code, 0) << laz.err;
+  // The same records give the same registration, and the fused cloud comes out as LAZ.
+  EXPECT_EQ(nlohmann::json::parse(las.out)["transform"],
+            nlohmann::json::parse(laz.out)["transform"]);
+  lprnet::io::LasReader fused(dir.File("fused.laz"));
+  EXPECT_TRUE(fused.compressed());
+  EXPECT_EQ(fused.remaining(), lprnet::io::ReadCloud(scene + "/photo.las").size() +
+                                   lprnet::io::ReadCloud(scene + "/lidar.las").size());
+}
+
 // Clouds of two states (Oregon, Indiana): refused before solving, exit 3, nothing written.
 TEST(Cli, RegisterExitsThreeOnAFailedVerdictAndWithholdsTheOutput) {
   lprnet::testing::TempDir dir;
