@@ -7,17 +7,15 @@
 #include <stdexcept>
 #include <thread>
 
+#include "byte_io.h"
 #include "laz_coder.h"
 
 namespace lprnet::io::laz {
 namespace {
 
-template <typename T>
-T Ld(const uint8_t* p) {
-  T v;
-  std::memcpy(&v, p, sizeof(T));
-  return v;
-}
+using detail::Get;
+using detail::Put;
+
 template <typename T>
 void Append(std::vector<uint8_t>& out, T v) {
   uint8_t b[sizeof(T)];
@@ -42,14 +40,14 @@ LaszipVlr ParseLaszipVlr(const std::vector<uint8_t>& d) {
                              " bytes, fewer than its 34-byte header");
   }
   LaszipVlr v;
-  v.compressor = Ld<uint16_t>(d.data());
-  const uint16_t coder = Ld<uint16_t>(d.data() + 2);
-  v.chunk_size = Ld<uint32_t>(d.data() + 12);
-  const uint16_t n = Ld<uint16_t>(d.data() + 32);
+  v.compressor = Get<uint16_t>(d.data());
+  const uint16_t coder = Get<uint16_t>(d.data() + 2);
+  v.chunk_size = Get<uint32_t>(d.data() + 12);
+  const uint16_t n = Get<uint16_t>(d.data() + 32);
   if (d.size() < 34 + 6u * n) throw std::runtime_error("the LASzip VLR's item list is truncated");
   for (uint16_t i = 0; i < n; ++i) {
     const uint8_t* p = d.data() + 34 + 6 * i;
-    v.items.push_back({Ld<uint16_t>(p), Ld<uint16_t>(p + 2), Ld<uint16_t>(p + 4)});
+    v.items.push_back({Get<uint16_t>(p), Get<uint16_t>(p + 2), Get<uint16_t>(p + 4)});
   }
   if (coder != 0) throw std::runtime_error("LASzip coder " + std::to_string(coder) + " is unknown");
   if (v.compressor == 1) {
@@ -93,11 +91,11 @@ std::vector<Chunk> ParseChunkTable(const uint8_t* t, std::size_t size, uint64_t 
                                    uint64_t table_offset, uint32_t chunk_size,
                                    uint64_t point_count) {
   if (size < 8) throw std::runtime_error("the chunk table is truncated");
-  if (Ld<uint32_t>(t) != 0) {
-    throw std::runtime_error("chunk table version " + std::to_string(Ld<uint32_t>(t)) +
+  if (Get<uint32_t>(t) != 0) {
+    throw std::runtime_error("chunk table version " + std::to_string(Get<uint32_t>(t)) +
                              " is unknown");
   }
-  const uint32_t count = Ld<uint32_t>(t + 4);
+  const uint32_t count = Get<uint32_t>(t + 4);
   const bool variable = chunk_size == kVariableChunks;
   // Every entry costs the coder at least a bit: more entries than bits is a corrupt table.
   if (count > 8 * (size - 8) + 64) {

@@ -4,23 +4,16 @@
 #include <memory>
 #include <stdexcept>
 
+#include "byte_io.h"
 #include "laz_coder.h"
 
 namespace lprnet::io::laz {
 namespace {
 
-// ---- small helpers -------------------------------------------------------------------------
+using detail::Get;
+using detail::Put;
 
-template <typename T>
-T Ld(const uint8_t* p) {
-  T v;
-  std::memcpy(&v, p, sizeof(T));
-  return v;
-}
-template <typename T>
-void St(uint8_t* p, T v) {
-  std::memcpy(p, &v, sizeof(T));
-}
+// ---- small helpers -------------------------------------------------------------------------
 
 // Differences of bytes are coded modulo 256.
 inline uint8_t Fold(int v) { return static_cast<uint8_t>(v < 0 ? v + 256 : v > 255 ? v - 256 : v); }
@@ -429,10 +422,10 @@ class NirCoder {
     uint16_t v = (sym & 1) ? Fold(d.DecodeSymbol(lo_) + (last & 255)) : (last & 0xFF);
     v |= (sym & 2) ? Fold(d.DecodeSymbol(hi_) + (last >> 8)) << 8 : (last & 0xFF00);
     last = v;
-    St<uint16_t>(item, v);
+    Put<uint16_t>(item, v);
   }
   bool Write(Encoder& e, const uint8_t* item, uint16_t& last) {
-    const uint16_t v = Ld<uint16_t>(item);
+    const uint16_t v = Get<uint16_t>(item);
     const uint32_t sym = ((last & 0xFF) != (v & 0xFF)) | (((last >> 8) != (v >> 8)) << 1);
     e.EncodeSymbol(used_, sym);
     if (sym & 1) e.EncodeSymbol(lo_, Fold((v & 0xFF) - (last & 0xFF)));
@@ -478,7 +471,7 @@ class Point10Coder {
         last_intensity_[m] =
             static_cast<uint16_t>(ic_intensity_.Decompress(d, last_intensity_[m], m < 3 ? m : 3));
       }
-      St<uint16_t>(last_ + 12, last_intensity_[m]);
+      Put<uint16_t>(last_ + 12, last_intensity_[m]);
       if (changed & 8) {
         last_[15] = static_cast<uint8_t>(d.DecodeSymbol(classification_[last_[15]]));
       }
@@ -488,27 +481,27 @@ class Point10Coder {
       }
       if (changed & 2) last_[17] = static_cast<uint8_t>(d.DecodeSymbol(user_data_[last_[17]]));
       if (changed & 1) {
-        St<uint16_t>(last_ + 18,
-                     static_cast<uint16_t>(ic_psid_.Decompress(d, Ld<uint16_t>(last_ + 18))));
+        Put<uint16_t>(last_ + 18,
+                      static_cast<uint16_t>(ic_psid_.Decompress(d, Get<uint16_t>(last_ + 18))));
       }
     }
     int32_t diff = ic_dx_.Decompress(d, dx_[m].Get(), n == 1);
-    St<uint32_t>(last_, Ld<uint32_t>(last_) + static_cast<uint32_t>(diff));
+    Put<uint32_t>(last_, Get<uint32_t>(last_) + static_cast<uint32_t>(diff));
     dx_[m].Add(diff);
     diff = ic_dy_.Decompress(d, dy_[m].Get(), (n == 1) + EvenBelow(ic_dx_.k(), 20));
-    St<uint32_t>(last_ + 4, Ld<uint32_t>(last_ + 4) + static_cast<uint32_t>(diff));
+    Put<uint32_t>(last_ + 4, Get<uint32_t>(last_ + 4) + static_cast<uint32_t>(diff));
     dy_[m].Add(diff);
     const uint32_t kz = (ic_dx_.k() + ic_dy_.k()) / 2;
     last_height_[l] = ic_z_.Decompress(d, last_height_[l], (n == 1) + EvenBelow(kz, 18));
-    St<int32_t>(last_ + 8, last_height_[l]);
+    Put<int32_t>(last_ + 8, last_height_[l]);
     std::memcpy(item, last_, 20);
   }
 
   void Write(Encoder& e, const uint8_t* item) {
     const uint32_t r = item[14] & 7, n = (item[14] >> 3) & 7;
     const uint32_t m = kReturnMap[n][r], l = kReturnLevel[n][r];
-    const uint16_t intensity = Ld<uint16_t>(item + 12);
-    const uint16_t psid = Ld<uint16_t>(item + 18), last_psid = Ld<uint16_t>(last_ + 18);
+    const uint16_t intensity = Get<uint16_t>(item + 12);
+    const uint16_t psid = Get<uint16_t>(item + 18), last_psid = Get<uint16_t>(last_ + 18);
     const uint32_t changed = ((last_[14] != item[14]) << 5) |
                              ((last_intensity_[m] != intensity) << 4) |
                              ((last_[15] != item[15]) << 3) | ((last_[16] != item[16]) << 2) |
@@ -525,14 +518,14 @@ class Point10Coder {
     }
     if (changed & 2) e.EncodeSymbol(user_data_[last_[17]], item[17]);
     if (changed & 1) ic_psid_.Compress(e, last_psid, psid);
-    int32_t diff = static_cast<int32_t>(Ld<uint32_t>(item) - Ld<uint32_t>(last_));
+    int32_t diff = static_cast<int32_t>(Get<uint32_t>(item) - Get<uint32_t>(last_));
     ic_dx_.Compress(e, dx_[m].Get(), diff, n == 1);
     dx_[m].Add(diff);
-    diff = static_cast<int32_t>(Ld<uint32_t>(item + 4) - Ld<uint32_t>(last_ + 4));
+    diff = static_cast<int32_t>(Get<uint32_t>(item + 4) - Get<uint32_t>(last_ + 4));
     ic_dy_.Compress(e, dy_[m].Get(), diff, (n == 1) + EvenBelow(ic_dx_.k(), 20));
     dy_[m].Add(diff);
     const uint32_t kz = (ic_dx_.k() + ic_dy_.k()) / 2;
-    const int32_t z = Ld<int32_t>(item + 8);
+    const int32_t z = Get<int32_t>(item + 8);
     ic_z_.Compress(e, last_height_[l], z, (n == 1) + EvenBelow(kz, 18));
     last_height_[l] = z;
     std::memcpy(last_, item, 20);
@@ -599,7 +592,7 @@ struct PointwiseCoder {
       : layout(l), point(decoder), gps(decoder, false), rgb(decoder), bytes(decoder, l.nbytes) {}
   void Init(const uint8_t* r) {
     point.Init(r);
-    if (layout.gps >= 0) gps.Init(Ld<uint64_t>(r + layout.gps));
+    if (layout.gps >= 0) gps.Init(Get<uint64_t>(r + layout.gps));
     if (layout.rgb >= 0) std::memcpy(rgb_last, r + layout.rgb, 6);
     if (layout.bytes >= 0) bytes.Init(r + layout.bytes);
   }
@@ -624,7 +617,7 @@ void DecodePointwise(const std::vector<Item>& items, const uint8_t* data, std::s
   for (std::size_t i = 1; i < n; ++i) {
     uint8_t* r = out + i * rl;
     c->point.Read(d, r);
-    if (l.gps >= 0) St<uint64_t>(r + l.gps, c->gps.Read(d));
+    if (l.gps >= 0) Put<uint64_t>(r + l.gps, c->gps.Read(d));
     if (l.rgb >= 0) c->rgb.Read(d, r + l.rgb, c->rgb_last);
     if (l.bytes >= 0) c->bytes.Read(d, r + l.bytes);
   }
@@ -640,7 +633,7 @@ void EncodePointwise(const std::vector<Item>& items, const uint8_t* records, std
   for (std::size_t i = 1; i < n; ++i) {
     const uint8_t* r = records + i * rl;
     c->point.Write(e, r);
-    if (l.gps >= 0) c->gps.Write(e, Ld<uint64_t>(r + l.gps));
+    if (l.gps >= 0) c->gps.Write(e, Get<uint64_t>(r + l.gps));
     if (l.rgb >= 0) c->rgb.Write(e, r + l.rgb, c->rgb_last);
     if (l.bytes >= 0) c->bytes.Write(e, r + l.bytes);
   }
@@ -664,10 +657,10 @@ struct P14 {
 
 P14 Unpack14(const uint8_t* p) {
   P14 q;
-  q.x = Ld<int32_t>(p);
-  q.y = Ld<int32_t>(p + 4);
-  q.z = Ld<int32_t>(p + 8);
-  q.intensity = Ld<uint16_t>(p + 12);
+  q.x = Get<int32_t>(p);
+  q.y = Get<int32_t>(p + 4);
+  q.z = Get<int32_t>(p + 8);
+  q.intensity = Get<uint16_t>(p + 12);
   q.r = p[14] & 15;
   q.n = p[14] >> 4;
   q.class_flags = p[15] & 15;
@@ -676,25 +669,25 @@ P14 Unpack14(const uint8_t* p) {
   q.edge = p[15] >> 7;
   q.cls = p[16];
   q.user = p[17];
-  q.angle = Ld<int16_t>(p + 18);
-  q.psid = Ld<uint16_t>(p + 20);
-  q.gps = Ld<uint64_t>(p + 22);
+  q.angle = Get<int16_t>(p + 18);
+  q.psid = Get<uint16_t>(p + 20);
+  q.gps = Get<uint64_t>(p + 22);
   return q;
 }
 
 void Pack14(const P14& q, uint8_t* p) {
-  St<int32_t>(p, q.x);
-  St<int32_t>(p + 4, q.y);
-  St<int32_t>(p + 8, q.z);
-  St<uint16_t>(p + 12, q.intensity);
+  Put<int32_t>(p, q.x);
+  Put<int32_t>(p + 4, q.y);
+  Put<int32_t>(p + 8, q.z);
+  Put<uint16_t>(p + 12, q.intensity);
   p[14] = static_cast<uint8_t>(q.r | (q.n << 4));
   p[15] =
       static_cast<uint8_t>(q.class_flags | (q.channel << 4) | (q.scan_dir << 6) | (q.edge << 7));
   p[16] = q.cls;
   p[17] = q.user;
-  St<int16_t>(p + 18, q.angle);
-  St<uint16_t>(p + 20, q.psid);
-  St<uint64_t>(p + 22, q.gps);
+  Put<int16_t>(p + 18, q.angle);
+  Put<uint16_t>(p + 20, q.psid);
+  Put<uint64_t>(p + 22, q.gps);
 }
 
 // The models of one scanner channel; a channel's first point starts it from the last point of
@@ -799,7 +792,7 @@ struct LayeredState {
   }
   void CopyExtras(const uint8_t* r, Extra14& to) const {
     if (extras.rgb >= 0) std::memcpy(to.last_rgb, r + extras.rgb, 6);
-    if (extras.nir >= 0) to.last_nir = Ld<uint16_t>(r + extras.nir);
+    if (extras.nir >= 0) to.last_nir = Get<uint16_t>(r + extras.nir);
     if (extras.bytes >= 0) std::memcpy(to.last_bytes.data(), r + extras.bytes, extras.nbytes);
   }
   // The channel the extras use for a point: LASzip 3 hands them POINT14's channel only on the
@@ -828,7 +821,7 @@ void DecodeLayered(const std::vector<Item>& items, const uint8_t* data, std::siz
   LayeredState s(true, ExtrasOf(items));
   s.Start(out);
   std::size_t at = rl;
-  const uint32_t count = Ld<uint32_t>(data + at);
+  const uint32_t count = Get<uint32_t>(data + at);
   at += 4;
   if (count != n) {
     Corrupt("chunk says it holds " + std::to_string(count) + " points, the chunk table " +
@@ -838,7 +831,7 @@ void DecodeLayered(const std::vector<Item>& items, const uint8_t* data, std::siz
   const std::size_t layers = kLayers14 + x.layers();
   if (size - at < 4 * layers) Corrupt("chunk ends inside its layer sizes");
   std::vector<uint32_t> sizes(layers);
-  for (std::size_t i = 0; i < layers; ++i) sizes[i] = Ld<uint32_t>(data + at + 4 * i);
+  for (std::size_t i = 0; i < layers; ++i) sizes[i] = Get<uint32_t>(data + at + 4 * i);
   at += 4 * layers;
   std::vector<Decoder> dec(layers);
   std::vector<bool> has(layers, false);
@@ -953,7 +946,7 @@ void DecodeLayered(const std::vector<Item>& items, const uint8_t* data, std::siz
       if (has[nir_layer]) {
         models.nir.Read(dec[nir_layer], rec + x.nir, lasts.last_nir);
       } else {
-        St<uint16_t>(rec + x.nir, lasts.last_nir);
+        Put<uint16_t>(rec + x.nir, lasts.last_nir);
       }
     }
     for (std::size_t b = 0; b < x.nbytes; ++b) {
@@ -1071,11 +1064,11 @@ void EncodeLayered(const std::vector<Item>& items, const uint8_t* records, std::
   }
   const auto count = static_cast<uint32_t>(n);
   uint8_t word[4];
-  St<uint32_t>(word, count);
+  Put<uint32_t>(word, count);
   out.insert(out.end(), word, word + 4);
   for (std::size_t i = 0; i < layers; ++i) {
     if (changed[i]) enc[i].Done();
-    St<uint32_t>(word, changed[i] ? static_cast<uint32_t>(enc[i].bytes().size()) : 0u);
+    Put<uint32_t>(word, changed[i] ? static_cast<uint32_t>(enc[i].bytes().size()) : 0u);
     out.insert(out.end(), word, word + 4);
   }
   for (std::size_t i = 0; i < layers; ++i) {
