@@ -17,8 +17,9 @@ if [ "$(id -u)" -ne 0 ]; then SUDO=sudo; fi
 $SUDO apt-get update
 DEBIAN_FRONTEND=noninteractive $SUDO apt-get install -y --no-install-recommends "${PACKAGES[@]}"
 
-# The tests' independent LAZ decoder (laz-perf's WASM build) from the npm registry.
-if [ ! -f .cache/lazperf/node_modules/laz-perf/package.json ]; then
+# The tests' independent LAZ decoder (laz-perf's WASM build) from the npm registry; an image
+# build that runs no tests skips it with LPRNET_NO_TEST_ORACLES=1.
+if [ "${LPRNET_NO_TEST_ORACLES:-0}" != 1 ] && [ ! -f .cache/lazperf/node_modules/laz-perf/package.json ]; then
   npm install --prefix .cache/lazperf --no-audit --no-fund --loglevel=error laz-perf@0.0.7
 fi
 

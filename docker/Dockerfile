@@ -3,7 +3,7 @@
 FROM debian:12-slim AS build
 WORKDIR /src
 COPY . .
-RUN ./setup.sh && rm -rf /var/lib/apt/lists/*
+RUN LPRNET_NO_TEST_ORACLES=1 ./setup.sh && rm -rf /var/lib/apt/lists/*
 
 FROM debian:12-slim
 # Runtime libraries only (what `ldd` lists for the three binaries, by Debian package).
