@@ -9,6 +9,7 @@
 #include <cmath>
 #include <cstring>
 #include <ctime>
+#include <future>
 #include <limits>
 #include <stdexcept>
 
@@ -216,9 +217,12 @@ struct LasReader::Impl {
   bool compressed = false;
   laz::LaszipVlr laz;
   std::vector<laz::Chunk> chunks;
-  std::size_t next_chunk = 0;
   std::vector<uint8_t> staged;
   std::size_t staged_at = 0;
+  // The next batch decodes while this one is handed out (declared last: a batch in flight is
+  // waited for before anything it reads is destroyed).
+  std::size_t ahead_end = 0;
+  std::future<std::vector<uint8_t>> ahead;
 
   [[noreturn]] void Fail(const std::string& why) const { throw IoError("'" + name + "': " + why); }
 
@@ -226,12 +230,17 @@ struct LasReader::Impl {
   void ParseLaz();
   // Copies the next n records (n * record_length bytes) into dst.
   void ReadRecords(std::size_t n, uint8_t* dst);
-  // Decodes the next chunks (as many as there are threads) into `staged`.
+  // Makes the batch in flight `staged` and starts the next one.
   void DecodeBatch();
+  // Starts decoding the next chunks (one per thread) in the background.
+  void Launch();
+  // Decodes chunks [first, end) on all threads into one buffer of records.
+  std::vector<uint8_t> DecodeChunks(std::size_t first, std::size_t end) const;
   // Attributes this file's points carry, and those a read with these options fills.
   uint32_t FileAttributes() const;
   uint32_t AttributeSet() const;
-  // Decodes up to max_points next points into out[at..], which Allocate() has shaped.
+  // Decodes up to max_points next points into out[at..], which Allocate() has shaped; returns
+  // how many (LAZ stops at the end of a decoded batch).
   std::size_t Decode(cloud::PointCloud& out, std::size_t at, std::size_t max_points);
   std::size_t ReadChunk(cloud::PointCloud& out, std::size_t max_points);
 };
@@ -461,26 +470,38 @@ void LasReader::Impl::ParseLaz() {
 }
 
 void LasReader::Impl::DecodeBatch() {
+  if (!ahead.valid()) Launch();
+  staged = ahead.get();  // rethrows a corrupt chunk's IoError
+  staged_at = 0;
+  if (ahead_end < chunks.size()) Launch();
+}
+
+void LasReader::Impl::Launch() {
+  const std::size_t first = ahead_end;
+  const std::size_t end = std::min<std::size_t>(chunks.size(), first + laz::DefaultThreads());
+  if (first == end) Fail("LAZ data ends before the header's point count");
+  ahead_end = end;
+  ahead = std::async(std::launch::async, [this, first, end] { return DecodeChunks(first, end); });
+}
+
+std::vector<uint8_t> LasReader::Impl::DecodeChunks(std::size_t first, std::size_t end) const {
   const std::size_t rl = meta.header.record_length;
-  const std::size_t count =
-      std::min<std::size_t>(laz::DefaultThreads(), chunks.size() - next_chunk);
-  if (count == 0) Fail("LAZ data ends before the header's point count");
+  const std::size_t count = end - first;
   std::vector<std::vector<uint8_t>> packed(count);
   std::vector<std::size_t> at(count + 1, 0);
   for (std::size_t i = 0; i < count; ++i) {
-    const laz::Chunk& c = chunks[next_chunk + i];
+    const laz::Chunk& c = chunks[first + i];
     packed[i].resize(c.bytes);
     source->Read(c.offset, packed[i].data(), c.bytes);
     at[i + 1] = at[i] + c.points * rl;
   }
-  staged.resize(at[count]);
-  staged_at = 0;
+  std::vector<uint8_t> records(at[count]);
   laz::ParallelFor(count, laz::DefaultThreads(), [&](std::size_t i) {
-    const std::size_t k = next_chunk + i;
+    const std::size_t k = first + i;
     const laz::Chunk& c = chunks[k];
     try {
       laz::DecodeChunk(laz.items, packed[i].data(), packed[i].size(), c.points,
-                       staged.data() + at[i], rl);
+                       records.data() + at[i], rl);
     } catch (const std::runtime_error& e) {
       Fail("LAZ chunk " + std::to_string(k + 1) + " of " + std::to_string(chunks.size()) +
            " (points " + std::to_string(c.first) + "-" + std::to_string(c.first + c.points - 1) +
@@ -488,7 +509,7 @@ void LasReader::Impl::DecodeBatch() {
            ") is corrupt: " + e.what());
     }
   });
-  next_chunk += count;
+  return records;
 }
 
 void LasReader::Impl::ReadRecords(std::size_t n, uint8_t* dst) {
@@ -525,14 +546,22 @@ uint32_t LasReader::Impl::FileAttributes() const {
 std::size_t LasReader::Impl::Decode(cloud::PointCloud& out, std::size_t at,
                                     std::size_t max_points) {
   const LasHeader& hd = meta.header;
-  const std::size_t n =
-      static_cast<std::size_t>(std::min<uint64_t>(max_points, hd.point_count - next));
+  std::size_t n = static_cast<std::size_t>(std::min<uint64_t>(max_points, hd.point_count - next));
   const std::size_t rl = hd.record_length;
-  buffer.resize(n * rl);
-  if (n) ReadRecords(n, buffer.data());
+  const uint8_t* b = nullptr;
+  if (compressed && n) {
+    // Straight from the decoded batch: up to its end (the caller asks again for the rest).
+    if (staged_at == staged.size()) DecodeBatch();
+    n = std::min(n, (staged.size() - staged_at) / rl);
+    b = staged.data() + staged_at;
+    staged_at += n * rl;
+  } else {
+    buffer.resize(n * rl);
+    if (n) ReadRecords(n, buffer.data());
+    b = buffer.data();
+  }
   next += n;
 
-  const uint8_t* b = buffer.data();
   const double sx = hd.scale[0], sy = hd.scale[1], sz = hd.scale[2];
   const double ox = hd.offset[0], oy = hd.offset[1], oz = hd.offset[2];
   Eigen::Vector3d* xyz = out.xyz.data() + at;
@@ -597,7 +626,8 @@ std::size_t LasReader::Impl::ReadChunk(cloud::PointCloud& out, std::size_t max_p
     out.Allocate(n, AttributeSet(), meta.header.record_length - layout.min_length);
   }
   out.crs = crs;
-  return Decode(out, 0, n);
+  for (std::size_t done = 0; done < n;) done += Decode(out, done, n - done);
+  return n;
 }
 
 LasReader::LasReader(const std::string& path, const LasReadOptions& options)

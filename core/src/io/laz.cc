@@ -135,7 +135,7 @@ std::vector<Chunk> ParseChunkTable(const uint8_t* t, std::size_t size, uint64_t 
                                std::to_string(at) + ") runs past the chunk table at byte " +
                                std::to_string(table_offset));
     }
-    if (c.points == 0 && first < point_count) {
+    if (c.points == 0) {
       throw std::runtime_error("chunk " + std::to_string(i + 1) + " holds no points");
     }
     at += c.bytes;
