@@ -152,12 +152,12 @@ TEST(Quality, DistantGeoreferencedCloudsAreRefusedBeforeSolving) {
   EXPECT_TRUE(Register(a, b, s).quality.solved);
 }
 
-QualityRun MakeRun(bool negative, bool strict, double inliers, double margin) {
+QualityRun MakeRun(bool negative, bool strict, double rmse, double margin) {
   QualityRun r;
   r.negative = negative;
   r.strict = r.loose = strict;
   r.quality = Solid();
-  r.quality.inliers_after = inliers;
+  r.quality.inlier_rmse_m = rmse;
   r.quality.coarse_margin = margin;
   return r;
 }
@@ -165,9 +165,9 @@ QualityRun MakeRun(bool negative, bool strict, double inliers, double margin) {
 TEST(Quality, CalibrationKeepsNegativesOutAndCentresTheBounds) {
   std::vector<QualityRun> runs;
   for (int i = 0; i < 10; ++i) {
-    runs.push_back(MakeRun(false, true, 0.9 + 0.01 * i, 0.5 + 0.02 * i));  // strict successes
-    runs.push_back(MakeRun(true, false, 0.3 + 0.02 * i, 0.5));             // negatives: few inliers
-    runs.push_back(MakeRun(true, false, 0.95, 0.01 * i));                  // ... or no margin
+    runs.push_back(MakeRun(false, true, 0.15 + 0.005 * i, 0.5 + 0.02 * i));  // strict successes
+    runs.push_back(MakeRun(true, false, 0.32 + 0.005 * i, 0.5));  // negatives: loose residuals
+    runs.push_back(MakeRun(true, false, 0.18, 0.01 * i));         // ... or no margin
   }
   const QualitySettings s = CalibrateQuality(runs, QualitySettings{});
   int good_strict = 0, good_bad = 0;
@@ -179,10 +179,13 @@ TEST(Quality, CalibrationKeepsNegativesOutAndCentresTheBounds) {
   EXPECT_EQ(good_bad, 0);
   EXPECT_EQ(good_strict, 10);
   // Each bound away from both classes, not at the first value that separates them.
-  EXPECT_GT(s.good_inliers, 0.55);
-  EXPECT_LE(s.good_inliers, 0.9);
+  EXPECT_GT(s.good_rmse_m, 0.21);
+  EXPECT_LT(s.good_rmse_m, 0.3);
   EXPECT_GT(s.good_margin, 0.12);
   EXPECT_LE(s.good_margin, 0.5);
+  // The design values stay as given.
+  EXPECT_EQ(s.good_inliers, QualitySettings{}.good_inliers);
+  EXPECT_EQ(s.good_overlap, QualitySettings{}.good_overlap);
 }
 
 }  // namespace

@@ -31,9 +31,11 @@ std::vector<double> Steps(double from, double to, double step) {
 
 // good_overlap is not among them: every simulated pair covers its whole tile, so the pairs say
 // nothing about it; it stays the stated design value (half the source's footprint covered).
+// Nor is good_inliers: searched, it traded against the other bounds and settled at 0.25 to keep
+// a few noisy surface successes good, which let held-out misses (26-40 % inliers) and a mirrored
+// source through; it is the design value "most of the source within the inlier distance".
 const std::vector<Bound>& Bounds() {
   static const std::vector<Bound> bounds = {
-      {"good_inliers", &QualitySettings::good_inliers, Steps(0.2, 0.9, 0.05)},
       {"good_rmse_m", &QualitySettings::good_rmse_m, Steps(0.15, 0.45, 0.025)},
       {"good_constraint",
        &QualitySettings::good_constraint,
@@ -182,6 +184,7 @@ nlohmann::json QualityBenchJson(const QualityBenchResult& r) {
   using nlohmann::json;
   const auto settings = [](const QualitySettings& s) {
     json j = {{"inlier_distance_m", s.inlier_distance_m},
+              {"good_inliers", s.good_inliers},
               {"good_overlap", s.good_overlap},
               {"failed_inliers", s.failed_inliers},
               {"failed_overlap", s.failed_overlap}};

@@ -21,7 +21,9 @@ bool AtLeast(Verdict verdict, Verdict floor);
 struct QualitySettings {
   double inlier_distance_m = 0.5;  ///< A source point within this of the target is an inlier.
   double footprint_cell_m = 2.0;   ///< Grid of the footprints whose overlap is measured.
-  double good_inliers = 0.25;
+  /// A design value: most of the source within the inlier distance. Searched (down to 0.25)
+  /// it let misses and a mirrored source through that a majority rule stops.
+  double good_inliers = 0.5;
   double good_overlap = 0.5;  ///< A design value: the simulated pairs cannot calibrate it.
   double good_rmse_m = 0.4;
   double good_constraint = 1e-4;
