@@ -18,6 +18,7 @@
 #include <thread>
 
 #include "lprnet/client/client.h"
+#include "lprnet/io/las.h"
 #include "lprnet/sim/scene.h"
 #include "server/server_process.h"
 
@@ -75,6 +76,17 @@ TEST(ServerProcess, ClientRegisterJsonIsTheCliRegisterJson) {
   const auto remote = nlohmann::json::parse(
       Output(std::string(LPRNET_CLIENT) + " --server " + s.address + " register" + pair));
   const auto local = nlohmann::json::parse(Output(std::string(LPRNET_CLI) + " register" + pair));
+  // The client uploads LAZ as it uploads LAS (the same records, so the same answer) and writes
+  // the fused cloud it receives as LAZ.
+  for (const char* name : {"photo", "lidar"}) {
+    Output(std::string(LPRNET_CLI) + " convert " + dir + "/" + name + ".las " + dir + "/" + name +
+           ".laz 2>/dev/null");
+  }
+  const auto remote_laz = nlohmann::json::parse(
+      Output(std::string(LPRNET_CLIENT) + " --server " + s.address + " register --source " + dir +
+             "/photo.laz --target " + dir + "/lidar.laz --json -o " + dir + "/fused.laz"));
+  EXPECT_EQ(remote_laz["transform"], remote["transform"]);
+  EXPECT_TRUE(lprnet::io::LasReader(dir + "/fused.laz").compressed());
   kill(s.pid, SIGTERM);
   s.WaitExit(std::chrono::seconds(20));
   std::filesystem::remove_all(dir);
