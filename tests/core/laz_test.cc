@@ -155,6 +155,32 @@ TEST(Laz, LaszipsPcLazDecodesToPcLasRecords) {
   EXPECT_TRUE(LazPerfRecords(laz, dir.File("lazperf.bin")) == expected);
 }
 
+// Every real survey in tests/data (formats 2, 3 and LAS 1.4 format 7), and pc.las carried into
+// the layered formats 7 and 8: written as LAZ, laz-perf decodes the original records. (Real
+// GPS sequences found a wrong model size that the mixed cases passed by luck.)
+TEST(Laz, RealSurveysRoundTripThroughLazPerf) {
+  testing::TempDir dir;
+  for (const char* name :
+       {"lidar/autzen-bmx-2010.las", "lidar/autzen-bmx-2023.las", "lidar/autzen_trim.las",
+        "lidar/warsaw_small.las", "lidar/Haus29_ID04_FWF_V13_amp.las", "cross_source/pc.las"}) {
+    LasMetadata meta;
+    const std::string las = testing::DataFile(name);
+    const PointCloud c = ReadCloud(las, {}, &meta);
+    WriteCloud(dir.File("real.laz"), c, &meta);
+    const std::vector<uint8_t> expected = Records(las);
+    EXPECT_TRUE(LazPerfRecords(dir.File("real.laz"), dir.File("real.bin")) == expected) << name;
+    EXPECT_TRUE(Records(dir.File("real.laz")) == expected) << name;
+  }
+  const PointCloud pc = ReadLas(testing::DataFile("cross_source/pc.las"));
+  for (int pf : {7, 8}) {
+    WriteLas(dir.File("ref.las"), pc, Options(pf, false, 50000));
+    WriteLas(dir.File("pc.laz"), pc, Options(pf, true, 50000));
+    EXPECT_TRUE(LazPerfRecords(dir.File("pc.laz"), dir.File("pc.bin")) ==
+                Records(dir.File("ref.las")))
+        << "pc.las as format " << pf;
+  }
+}
+
 TEST(Laz, EveryReaderEntryPointTakesLaz) {
   const PointCloud a = ReadCloud(testing::DataFile("cross_source/pc.laz"));
   const PointCloud b = ReadCloud(testing::DataFile("cross_source/pc.las"));

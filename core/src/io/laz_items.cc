@@ -142,15 +142,21 @@ constexpr uint8_t kReturnLevel8[16][16] = {{0, 1, 2, 3, 4, 5, 6, 7, 7, 7, 7, 7, 
 
 // ---- GPS time (GPSTIME11 v2 and the gps layer of POINT14 v3) ---------------------------------
 
+// v2 codes 511 "unchanged", 512 "new sequence", 513-515 "switch"; v3 has no "unchanged" (it
+// codes changed times only), so "new sequence" is 511, "switch" 512-514, 515 symbols in all.
 constexpr int32_t kMulti = 500, kMultiMinus = -10;
-constexpr uint32_t kMultiUnchanged = 511, kMultiFull = 512, kMultiTotal = 516;
+constexpr uint32_t kMultiUnchanged = 511;
 
 // Up to four interleaved time sequences, each predicted by its last integer step (times are
 // compared as 64-bit patterns, so a step is an integer difference of doubles' bits).
 class GpsCoder {
  public:
   GpsCoder(bool decoder, bool v3)
-      : v3_(v3), multi_(kMultiTotal, decoder), zero_(v3 ? 5 : 6, decoder), ic_(decoder, 32, 9) {}
+      : v3_(v3),
+        full_(v3 ? 511 : 512),
+        multi_(v3 ? 515 : 516, decoder),
+        zero_(v3 ? 5 : 6, decoder),
+        ic_(decoder, 32, 9) {}
   void Init(uint64_t t) { time_[0] = t; }
 
   uint64_t Read(Decoder& d) {
@@ -175,7 +181,7 @@ class GpsCoder {
         time_[last_] +=
             static_cast<uint64_t>(static_cast<int64_t>(ic_.Decompress(d, diff_[last_], 1)));
         extreme_[last_] = 0;
-      } else if (multi < kMultiUnchanged || (v3_ && multi == kMultiUnchanged)) {
+      } else if (multi < (v3_ ? full_ : kMultiUnchanged)) {
         int32_t step;
         if (multi == 0) {
           step = ic_.Decompress(d, 0, 7);
@@ -196,10 +202,10 @@ class GpsCoder {
           }
         }
         time_[last_] += static_cast<uint64_t>(static_cast<int64_t>(step));
-      } else if (multi == kMultiFull) {
+      } else if (multi == full_) {
         NewSequence(d);
-      } else if (multi > kMultiFull) {
-        last_ = (last_ + multi - kMultiFull) & 3;
+      } else if (multi > full_) {
+        last_ = (last_ + multi - full_) & 3;
         continue;
       }
       return time_[last_];
@@ -239,11 +245,11 @@ class GpsCoder {
       }
       if (!fits) {
         if (const uint32_t i = OtherSequence(t)) {
-          e.EncodeSymbol(multi_, kMultiFull + i);
+          e.EncodeSymbol(multi_, full_ + i);
           last_ = (last_ + i) & 3;
           continue;
         }
-        e.EncodeSymbol(multi_, kMultiFull);
+        e.EncodeSymbol(multi_, full_);
         WriteNewSequence(e, t);
         time_[last_] = t;
         return;
@@ -320,6 +326,7 @@ class GpsCoder {
   }
 
   bool v3_;
+  uint32_t full_;  // the "new sequence" code
   SymbolModel multi_, zero_;
   IntegerCoder ic_;
   uint32_t last_ = 0, next_ = 0;
