@@ -242,6 +242,36 @@ std::string OpenAndReadAll(const std::vector<uint8_t>& bytes) {
   return "";
 }
 
+// Variable chunks (COPC and LASzip's -chunk_size 0 write them): the VLR says 0xFFFFFFFF and the
+// table carries each chunk's point count. The same chunks, so the same records.
+TEST(Laz, VariableChunkTablesAreRead) {
+  testing::TempDir dir;
+  for (int pf : {3, 7}) {
+    const PointCloud c = Mixed(pf, 2500, 0);
+    WriteLas(dir.File("fixed.laz"), c, Options(pf, true, 1000));
+    std::vector<uint8_t> bytes = testing::ReadBytes(dir.File("fixed.laz"));
+    const std::vector<uint8_t> expected = Records(dir.File("fixed.laz"));
+    LasReader reader(bytes.data(), bytes.size());
+    const uint64_t points = reader.metadata().header.offset_to_points;
+    uint64_t table = 0;
+    std::memcpy(&table, bytes.data() + points, 8);
+    const std::vector<laz::Chunk> chunks = laz::ParseChunkTable(
+        bytes.data() + table, bytes.size() - table, points + 8, table, 1000, 2500);
+    ASSERT_EQ(chunks.size(), 3u);
+    const std::vector<uint8_t> vlr = laz::LaszipVlrData(pf, 0, 1000);
+    auto at = std::search(bytes.begin(), bytes.end(), vlr.begin(), vlr.end());
+    ASSERT_NE(at, bytes.end());
+    const uint32_t variable = laz::kVariableChunks;
+    std::memcpy(&*(at + 12), &variable, 4);
+    const std::vector<uint8_t> forged = laz::ChunkTableBytes(chunks, true);
+    bytes.resize(table);
+    bytes.insert(bytes.end(), forged.begin(), forged.end());
+    testing::WriteBytes(dir.File("variable.laz"), bytes);
+    EXPECT_TRUE(Records(dir.File("variable.laz")) == expected) << pf;
+    EXPECT_TRUE(LazPerfRecords(dir.File("variable.laz"), dir.File("v.bin")) == expected) << pf;
+  }
+}
+
 TEST(Laz, TruncatedFileIsRefusedAtOpen) {
   testing::TempDir dir;
   std::vector<uint8_t> bytes = ManyChunks(dir, 4);
