@@ -298,6 +298,11 @@ TEST(Laz, ShortChunkIsNamedWithItsByteOffset) {
   bytes.insert(bytes.end(), forged.begin(), forged.end());
   const std::string why = OpenAndReadAll(bytes);
   EXPECT_NE(why.find("LAZ chunk 2 of 3"), std::string::npos) << why;
+  // Reading on after the error repeats it instead of handing out chunk 3's points.
+  LasReader broken(bytes.data(), bytes.size());
+  std::vector<uint8_t> records;
+  EXPECT_THROW(broken.ReadRecords(records, 3000), IoError);
+  EXPECT_THROW(broken.ReadRecords(records, 1000), IoError);
   EXPECT_NE(why.find("byte offset " + std::to_string(chunks[1].offset)), std::string::npos) << why;
   EXPECT_NE(why.find("ends before"), std::string::npos) << why;
 }

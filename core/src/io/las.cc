@@ -221,6 +221,7 @@ struct LasReader::Impl {
   std::size_t staged_at = 0;
   // The next batch decodes while this one is handed out (declared last: a batch in flight is
   // waited for before anything it reads is destroyed).
+  std::string broken;  // the error of a corrupt chunk, repeated by every later read
   std::size_t ahead_end = 0;
   std::future<std::vector<uint8_t>> ahead;
 
@@ -470,8 +471,16 @@ void LasReader::Impl::ParseLaz() {
 }
 
 void LasReader::Impl::DecodeBatch() {
+  // A corrupt chunk stops the reader for good: reading on would hand out later records as if
+  // they followed.
+  if (!broken.empty()) throw IoError(broken);
   if (!ahead.valid()) Launch();
-  staged = ahead.get();  // rethrows a corrupt chunk's IoError
+  try {
+    staged = ahead.get();  // rethrows a corrupt chunk's IoError
+  } catch (const IoError& e) {
+    broken = e.what();
+    throw;
+  }
   staged_at = 0;
   if (ahead_end < chunks.size()) Launch();
 }
