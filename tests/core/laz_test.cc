@@ -272,6 +272,33 @@ TEST(Laz, VariableChunkTablesAreRead) {
   }
 }
 
+// A few kilobytes may not claim hundreds of millions of points (the reader would allocate
+// them): a table promising more points than any coder packs into its bytes is refused.
+TEST(Laz, ImplausiblyDenseChunksAreRefusedAtOpen) {
+  testing::TempDir dir;
+  WriteLas(dir.File("f.laz"), Mixed(3, 2500, 0), Options(3, true, 1000));
+  std::vector<uint8_t> bytes = testing::ReadBytes(dir.File("f.laz"));
+  LasReader reader(bytes.data(), bytes.size());
+  const uint64_t points = reader.metadata().header.offset_to_points;
+  uint64_t table = 0;
+  std::memcpy(&table, bytes.data() + points, 8);
+  std::vector<laz::Chunk> chunks = laz::ParseChunkTable(bytes.data() + table, bytes.size() - table,
+                                                        points + 8, table, 1000, 2500);
+  const std::vector<uint8_t> vlr = laz::LaszipVlrData(3, 0, 1000);
+  auto at = std::search(bytes.begin(), bytes.end(), vlr.begin(), vlr.end());
+  ASSERT_NE(at, bytes.end());
+  const uint32_t variable = laz::kVariableChunks;
+  std::memcpy(&*(at + 12), &variable, 4);
+  chunks[0].points = 200'000'000;
+  const uint32_t total = 200'000'000 + 1500;
+  std::memcpy(bytes.data() + 107, &total, 4);  // the legacy point count of LAS 1.2
+  const std::vector<uint8_t> forged = laz::ChunkTableBytes(chunks, true);
+  bytes.resize(table);
+  bytes.insert(bytes.end(), forged.begin(), forged.end());
+  const std::string why = OpenAndReadAll(bytes);
+  EXPECT_NE(why.find("LAZ chunk 1 claims 200000000 points in"), std::string::npos) << why;
+}
+
 TEST(Laz, TruncatedFileIsRefusedAtOpen) {
   testing::TempDir dir;
   std::vector<uint8_t> bytes = ManyChunks(dir, 4);

@@ -462,6 +462,12 @@ void LasReader::Impl::ParseLaz() {
     Fail(std::string("LAZ chunk table at byte ") + std::to_string(table) + ": " + e.what());
   }
   for (std::size_t i = 0; i < chunks.size(); ++i) {
+    // A chunk stores its first record raw, and no coder packs points tighter than this.
+    if (chunks[i].bytes < hd.record_length ||
+        chunks[i].points > chunks[i].bytes * laz::kMaxPointsPerByte) {
+      Fail("LAZ chunk " + std::to_string(i + 1) + " claims " + std::to_string(chunks[i].points) +
+           " points in " + std::to_string(chunks[i].bytes) + " bytes");
+    }
     if (chunks[i].points * hd.record_length > laz::kMaxChunkBytes) {
       Fail("LAZ chunk " + std::to_string(i + 1) + " holds " + std::to_string(chunks[i].points) +
            " points; lprnet decodes chunks of up to " +
@@ -486,8 +492,14 @@ void LasReader::Impl::DecodeBatch() {
 }
 
 void LasReader::Impl::Launch() {
+  // One chunk a thread, and no more decoded bytes in flight than one largest chunk holds.
   const std::size_t first = ahead_end;
-  const std::size_t end = std::min<std::size_t>(chunks.size(), first + laz::DefaultThreads());
+  const uint64_t rl = meta.header.record_length;
+  std::size_t end = first;
+  for (uint64_t bytes = 0; end < chunks.size() && end - first < laz::DefaultThreads(); ++end) {
+    bytes += chunks[end].points * rl;
+    if (end > first && bytes > laz::kMaxChunkBytes) break;
+  }
   if (first == end) Fail("LAZ data ends before the header's point count");
   ahead_end = end;
   ahead = std::async(std::launch::async, [this, first, end] { return DecodeChunks(first, end); });

@@ -49,5 +49,9 @@ void ParallelFor(std::size_t n, unsigned threads, const std::function<void(std::
 /// Largest decoded chunk lprnet accepts (points x record length): LASzip writes 50 000 points
 /// a chunk (3.4 MB at 67 bytes), so only a corrupt or exotic file reaches it.
 inline constexpr uint64_t kMaxChunkBytes = uint64_t{64} << 20;
+/// Most points a compressed byte can hold: the coder spends at least ~0.008 bits on a point
+/// (all models saturated on one symbol), about 1 000 points a byte; 4x that margin. Bounds
+/// what a small corrupt file can make the reader allocate.
+inline constexpr uint64_t kMaxPointsPerByte = 4096;
 
 }  // namespace lprnet::io::laz
