@@ -32,11 +32,6 @@ Eigen::Matrix4d RandomMisalignment(uint64_t seed, const Eigen::Vector3d& pivot,
 
 namespace {
 
-void CheckTile(const cloud::PointCloud& tile) {
-  if (tile.size() < 10)
-    throw std::invalid_argument("simulation needs a tile with at least 10 points");
-}
-
 // Moves the source by a random misalignment pivoting on the tile's centroid; gt undoes it.
 void Misalign(SimulatedPair& pair, cloud::PointCloud source, const cloud::PointCloud& tile,
               uint64_t seed, const Misalignment& range) {
@@ -47,44 +42,48 @@ void Misalign(SimulatedPair& pair, cloud::PointCloud source, const cloud::PointC
   pair.gt = m.inverse();
 }
 
-}  // namespace
-
-SimulatedPair SimulatePaper(const cloud::PointCloud& tile, uint64_t seed, const PaperProtocol& p) {
-  CheckTile(tile);
+// Every protocol: the tile is the target; make(rng, pair) draws the source, which is then
+// misaligned.
+template <typename Make>
+SimulatedPair Simulate(const cloud::PointCloud& tile, uint64_t seed, const Misalignment& range,
+                       Make make) {
+  if (tile.size() < 10)
+    throw std::invalid_argument("simulation needs a tile with at least 10 points");
   std::mt19937_64 rng(seed);
   SimulatedPair pair;
   pair.target = tile;
-  cloud::PointCloud source = tile;
-  std::normal_distribution<double> noise(0.0, p.noise_sigma_m);
-  for (auto& q : source.xyz) q += Eigen::Vector3d(noise(rng), noise(rng), noise(rng));
-  const double fraction =
-      std::uniform_real_distribution<double>(p.min_occlusion, p.max_occlusion)(rng);
-  pair.source_index.resize(tile.size());
-  for (std::size_t i = 0; i < tile.size(); ++i) pair.source_index[i] = i;
-  pair.occlusion = detail::OccludeDiscs(source, fraction, rng, &pair.source_index);
-  Misalign(pair, std::move(source), tile, seed, p.misalignment);
+  Misalign(pair, make(rng, pair), tile, seed, range);
   return pair;
+}
+
+}  // namespace
+
+SimulatedPair SimulatePaper(const cloud::PointCloud& tile, uint64_t seed, const PaperProtocol& p) {
+  return Simulate(tile, seed, p.misalignment, [&](std::mt19937_64& rng, SimulatedPair& pair) {
+    cloud::PointCloud source = tile;
+    std::normal_distribution<double> noise(0.0, p.noise_sigma_m);
+    for (auto& q : source.xyz) q += Eigen::Vector3d(noise(rng), noise(rng), noise(rng));
+    const double fraction =
+        std::uniform_real_distribution<double>(p.min_occlusion, p.max_occlusion)(rng);
+    pair.source_index.resize(tile.size());
+    for (std::size_t i = 0; i < tile.size(); ++i) pair.source_index[i] = i;
+    pair.occlusion = detail::OccludeDiscs(source, fraction, rng, &pair.source_index);
+    return source;
+  });
 }
 
 SimulatedPair SimulateHetero(const cloud::PointCloud& tile, uint64_t seed,
                              const HeteroProtocol& p) {
-  CheckTile(tile);
-  std::mt19937_64 rng(seed);
-  SimulatedPair pair;
-  pair.target = tile;
-  Misalign(pair, detail::PhotogrammetryLike(tile, p, rng, &pair.occlusion, &pair.source_index),
-           tile, seed, p.misalignment);
-  return pair;
+  return Simulate(tile, seed, p.misalignment, [&](std::mt19937_64& rng, SimulatedPair& pair) {
+    return detail::PhotogrammetryLike(tile, p, rng, &pair.occlusion, &pair.source_index);
+  });
 }
 
 SimulatedPair SimulateSurface(const cloud::PointCloud& tile, uint64_t seed,
                               const SurfaceProtocol& p) {
-  CheckTile(tile);
-  std::mt19937_64 rng(seed);
-  SimulatedPair pair;
-  pair.target = tile;
-  Misalign(pair, detail::SurfaceModel(tile, p, rng), tile, seed, p.misalignment);
-  return pair;
+  return Simulate(tile, seed, p.misalignment, [&](std::mt19937_64& rng, SimulatedPair&) {
+    return detail::SurfaceModel(tile, p, rng);
+  });
 }
 
 const std::vector<std::string>& NegativeKinds() {
