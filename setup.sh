@@ -10,12 +10,18 @@ PACKAGES=(
   libgrpc++-dev prometheus-cpp-dev libprotobuf-dev protobuf-compiler protobuf-compiler-grpc grpc-proto
   libspdlog-dev libcli11-dev nlohmann-json3-dev
   libgtest-dev libgmock-dev libbenchmark-dev
-  nodejs npm
+  nodejs
 )
 SUDO=""
 if [ "$(id -u)" -ne 0 ]; then SUDO=sudo; fi
 $SUDO apt-get update
 DEBIAN_FRONTEND=noninteractive $SUDO apt-get install -y --no-install-recommends "${PACKAGES[@]}"
+
+# Debian's nodejs comes without npm; a nodejs from elsewhere (NodeSource) bundles it and conflicts
+# with Debian's npm package, so npm is installed only when no npm is there yet.
+if [ "${LPRNET_NO_TEST_ORACLES:-0}" != 1 ] && ! command -v npm >/dev/null; then
+  DEBIAN_FRONTEND=noninteractive $SUDO apt-get install -y --no-install-recommends npm
+fi
 
 # The tests' independent LAZ decoder (laz-perf's WASM build) from the npm registry; an image
 # build that runs no tests skips it with LPRNET_NO_TEST_ORACLES=1.
