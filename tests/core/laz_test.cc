@@ -37,7 +37,35 @@ std::vector<uint8_t> LazPerfRecords(const std::string& laz, const std::string& s
 }
 
 bool HasGps(int pf) { return pf == 1 || pf >= 3; }
-bool HasRgb(int pf) { return pf == 2 || pf == 3 || pf == 7 || pf == 8; }
+bool HasRgb(int pf) { return pf == 2 || pf == 3 || pf == 5 || pf == 7 || pf == 8 || pf == 10; }
+bool HasWave(int pf) { return pf == 4 || pf == 5 || pf == 9 || pf == 10; }
+
+// A wave packet record (descriptor, offset, size, return point, x/y/z) as a digitiser writes
+// them: packets back to back or repeated, with now and then a 32-bit or 64-bit jump.
+template <typename U>
+void AddWavePacket(PointCloud& c, std::size_t i, bool noisy, U& u) {
+  uint8_t w[cloud::kWaveformBytes];
+  const std::size_t prev = c.waveform.size();
+  uint64_t offset = 60;
+  uint32_t size = 256;
+  if (prev) {
+    std::memcpy(&offset, &c.waveform[prev - 28], 8);
+    std::memcpy(&size, &c.waveform[prev - 20], 4);
+  }
+  const int kind = noisy ? u(0, 3) : (i % 7 == 0 ? 0 : 1);
+  if (kind == 1) offset += size;
+  if (kind == 2) offset += static_cast<uint64_t>(static_cast<int64_t>(u(-(1 << 30), 1 << 30)));
+  if (kind == 3) offset = (static_cast<uint64_t>(u(1, 1 << 20)) << 32) | u(0, 1 << 30);
+  size = noisy ? static_cast<uint32_t>(u(0, 1 << 30)) : 256u + 8u * (i % 3);
+  w[0] = static_cast<uint8_t>(noisy ? u(0, 255) : 1 + (i / 1000) % 2);
+  const float f[4] = {static_cast<float>(noisy ? u(-100000, 100000) : 1000 + (i % 40) * 5),
+                      static_cast<float>(i % 11) * 1e-6f, -static_cast<float>(i % 13) * 1e-6f,
+                      noisy ? static_cast<float>(u(-1000, 1000)) : 3.5e-5f};
+  std::memcpy(w + 1, &offset, 8);
+  std::memcpy(w + 9, &size, 4);
+  std::memcpy(w + 13, f, 16);
+  c.waveform.insert(c.waveform.end(), w, w + sizeof w);
+}
 
 // Points of the real survey pc.las carried into point format pf, plus a stretch of random
 // values: smooth runs exercise the predictors, random ones every escape code (for formats 6-8
@@ -89,7 +117,9 @@ PointCloud Mixed(int pf, std::size_t n, std::size_t extra) {
       }
       c.rgb.push_back(rgb);
     }
-    if (pf == 8) c.nir.push_back(noisy ? static_cast<uint16_t>(u(0, 65535)) : real.intensity[k]);
+    if (HasWave(pf)) AddWavePacket(c, i, noisy, u);
+    if (pf == 8 || pf == 10)
+      c.nir.push_back(noisy ? static_cast<uint16_t>(u(0, 65535)) : real.intensity[k]);
     for (std::size_t b = 0; b < extra; ++b) {
       c.extra_bytes.push_back(static_cast<uint8_t>(noisy ? u(0, 255) : (i / 50 + b) & 0xFF));
     }
@@ -349,17 +379,73 @@ TEST(Laz, BrokenLayerSizesAreNamed) {
   EXPECT_NE(why.find("runs past the end of the chunk"), std::string::npos) << why;
 }
 
+// Wave packet formats: laz-perf has no wave packet support, so these check lprnet against
+// itself (the items follow LASzip's WAVEPACKET13 v1 / WAVEPACKET14 v3 description) and that
+// the chunk stays small where packets follow one another.
+class LazWave : public ::testing::TestWithParam<Case> {};
+
+TEST_P(LazWave, LprnetDecodesTheRecordsItCompressed) {
+  const Case k = GetParam();
+  testing::TempDir dir;
+  const PointCloud c = Mixed(k.pf, k.points, k.extra);
+  WriteLas(dir.File("ref.las"), c, Options(k.pf, false, k.chunk));
+  WriteLas(dir.File("out.laz"), c, Options(k.pf, true, k.chunk));
+  const std::vector<uint8_t> expected = Records(dir.File("ref.las"));
+  ASSERT_EQ(expected.size(), k.points * (LasMinRecordLength(k.pf) + k.extra));
+  EXPECT_TRUE(Records(dir.File("out.laz")) == expected) << "lprnet's own decoding differs";
+  const PointCloud back = ReadLas(dir.File("out.laz"));
+  EXPECT_TRUE(back.waveform == c.waveform);
+}
+
+INSTANTIATE_TEST_SUITE_P(Formats, LazWave,
+                         ::testing::Values(Case{4, 0, 1, 50000}, Case{4, 0, 7000, 1000},
+                                           Case{5, 2, 3000, 50000}, Case{9, 0, 7000, 1000},
+                                           Case{9, 3, 2, 50000}, Case{10, 0, 7000, 1000},
+                                           Case{10, 1, 3000, 50000}),
+                         [](const ::testing::TestParamInfo<Case>& i) {
+                           return "pf" + std::to_string(i.param.pf) + "_extra" +
+                                  std::to_string(i.param.extra) + "_n" +
+                                  std::to_string(i.param.points) + "_chunk" +
+                                  std::to_string(i.param.chunk);
+                         });
+
+TEST(Laz, BackToBackWavePacketsCompressToAFewBitsEach) {
+  testing::TempDir dir;
+  for (int pf : {4, 9}) {
+    PointCloud c = Mixed(pf == 4 ? 1 : 6, 1000, 0);
+    c.waveform.clear();
+    for (std::size_t i = 0; i < c.size(); ++i) {
+      uint8_t w[cloud::kWaveformBytes] = {1};
+      const uint64_t offset = 60 + 256 * i;
+      const uint32_t size = 256;
+      std::memcpy(w + 1, &offset, 8);
+      std::memcpy(w + 9, &size, 4);
+      c.waveform.insert(c.waveform.end(), w, w + sizeof w);
+    }
+    WriteLas(dir.File("a.laz"), c, Options(pf, true, 50000));
+    WriteLas(
+        dir.File("b.laz"),
+        [&] {
+          PointCloud d = c;
+          d.waveform.clear();
+          return d;
+        }(),
+        Options(pf == 4 ? 1 : 6, true, 50000));
+    const auto with = testing::ReadBytes(dir.File("a.laz")).size();
+    const auto without = testing::ReadBytes(dir.File("b.laz")).size();
+    EXPECT_LT(with, without + 1000 * 1) << "point format " << pf;  // < 8 bits a packet
+    EXPECT_TRUE(ReadLas(dir.File("a.laz")).waveform == c.waveform);
+    // One packet repeated: the layered format then stores no wave layer at all.
+    for (std::size_t i = 1; i < c.size(); ++i) {
+      std::memcpy(&c.waveform[i * cloud::kWaveformBytes], c.waveform.data(), cloud::kWaveformBytes);
+    }
+    WriteLas(dir.File("c.laz"), c, Options(pf, true, 50000));
+    EXPECT_TRUE(ReadLas(dir.File("c.laz")).waveform == c.waveform);
+  }
+}
+
 TEST(Laz, UnsupportedVariantsSayWhat) {
   testing::TempDir dir;
-  // Waveform formats cannot be written compressed.
-  PointCloud w = Mixed(1, 10, 0);
-  w.waveform.assign(10 * cloud::kWaveformBytes, 0);
-  try {
-    WriteLas(dir.File("w.laz"), w, Options(4, true, 1000));
-    ADD_FAILURE() << "waveform LAZ was written";
-  } catch (const IoError& e) {
-    EXPECT_NE(std::string(e.what()).find("waveform"), std::string::npos) << e.what();
-  }
   // A file whose VLR names the legacy version-1 compressor.
   const PointCloud c = Mixed(3, 100, 0);
   WriteLas(dir.File("v1.laz"), c, Options(3, true, 1000));

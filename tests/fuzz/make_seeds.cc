@@ -1,5 +1,5 @@
 // Writes the fuzzers' seed corpora with lprnet's own writer: three points in each LAS point
-// format 0-10, and seven points in LAZ (formats 0-3, 6-8; chunks of two points)
+// format 0-10, and seven points in LAZ (every format; chunks of two points)
 // (`lprnet_fuzz_seeds tests/fuzz/corpus tests/fuzz/corpus_laz`).
 #include <string>
 #include "lprnet/io/las.h"
@@ -35,12 +35,15 @@ int main(int argc, char** argv) {
     lprnet::io::WriteLas(std::string(argv[1]) + "/pf" + std::to_string(pf) + ".las", c, o);
   }
   if (argc < 3) return 0;
-  for (int pf : {0, 1, 2, 3, 6, 7, 8}) {
+  for (int pf = 0; pf <= 10; ++pf) {
     lprnet::io::LasWriteOptions o;
     o.point_format = pf;
     o.compress = true;
     o.laz_chunk_size = 2;
-    lprnet::io::WriteLas(std::string(argv[2]) + "/pf" + std::to_string(pf) + ".laz", Seed(pf, 7),
-                         o);
+    lprnet::cloud::PointCloud c = Seed(pf, 7);
+    for (std::size_t i = 0; i < c.waveform.size(); ++i) {  // packets that change
+      c.waveform[i] = static_cast<uint8_t>(i / 29 + i % 29);
+    }
+    lprnet::io::WriteLas(std::string(argv[2]) + "/pf" + std::to_string(pf) + ".laz", c, o);
   }
 }

@@ -844,9 +844,6 @@ void WriteLas(const std::string& path, const cloud::PointCloud& c, const LasWrit
     }
   }
   if (opt.compress) {
-    if (layout.wave >= 0) {
-      fail("LAZ with waveform packets (point formats 4, 5, 9, 10) is not supported; write .las");
-    }
     vlrs.push_back({"laszip encoded", 22204, "lprnet LAZ (LASzip 3.4 compatible)",
                     laz::LaszipVlrData(pf, extra, opt.laz_chunk_size), false});
   }

@@ -445,6 +445,80 @@ class NirCoder {
   SymbolModel used_, lo_, hi_;
 };
 
+// WAVEPACKET13 v1 / WAVEPACKET14 v3 (29 bytes: descriptor index, then offset, size, return
+// point and x/y/z of LAS 1.3's wave packet record). The offset is predicted as "same as the
+// last", "right after the last packet" or a 32-bit step; the floats are coded as their bits.
+// The state a context owns (models, last offset step) is here; the last record it predicts
+// from is passed in, because LASzip 3 predicts across contexts on a switch (see LastsFor).
+class WaveCoder {
+ public:
+  static constexpr std::size_t kSize = 29;
+  explicit WaveCoder(bool decoder)
+      : index_(256, decoder),
+        ic_offset_(decoder, 32),
+        ic_size_(decoder, 32),
+        ic_return_(decoder, 32),
+        ic_xyz_(decoder, 32, 3) {
+    for (int i = 0; i < 4; ++i) offset_.emplace_back(4, decoder);
+  }
+  void Read(Decoder& d, uint8_t* item, uint8_t* last) {
+    item[0] = static_cast<uint8_t>(d.DecodeSymbol(index_));
+    const uint64_t last_offset = Get<uint64_t>(last + 1);
+    const uint32_t last_size = Get<uint32_t>(last + 9);
+    sym_ = d.DecodeSymbol(offset_[sym_]);
+    uint64_t offset = last_offset;
+    if (sym_ == 1) {
+      offset = last_offset + last_size;
+    } else if (sym_ == 2) {
+      diff_ = ic_offset_.Decompress(d, diff_);
+      offset = last_offset + static_cast<uint64_t>(static_cast<int64_t>(diff_));
+    } else if (sym_ == 3) {
+      const uint64_t low = d.ReadInt();
+      offset = (static_cast<uint64_t>(d.ReadInt()) << 32) | low;
+    }
+    Put<uint64_t>(item + 1, offset);
+    Put<int32_t>(item + 9, ic_size_.Decompress(d, Get<int32_t>(last + 9)));
+    Put<int32_t>(item + 13, ic_return_.Decompress(d, Get<int32_t>(last + 13)));
+    for (uint32_t c = 0; c < 3; ++c) {
+      Put<int32_t>(item + 17 + 4 * c, ic_xyz_.Decompress(d, Get<int32_t>(last + 17 + 4 * c), c));
+    }
+    std::memcpy(last, item, kSize);
+  }
+  // Returns whether the item differs from last.
+  bool Write(Encoder& e, const uint8_t* item, uint8_t* last) {
+    const bool changed = std::memcmp(item, last, kSize) != 0;
+    e.EncodeSymbol(index_, item[0]);
+    const auto step64 = static_cast<int64_t>(Get<uint64_t>(item + 1) - Get<uint64_t>(last + 1));
+    const auto step32 = static_cast<int32_t>(step64);
+    uint32_t sym = 3;
+    if (step64 == step32) sym = step32 == 0 ? 0 : step32 == Get<int32_t>(last + 9) ? 1 : 2;
+    e.EncodeSymbol(offset_[sym_], sym);
+    sym_ = sym;
+    if (sym == 2) {
+      ic_offset_.Compress(e, diff_, step32);
+      diff_ = step32;
+    } else if (sym == 3) {
+      const uint64_t offset = Get<uint64_t>(item + 1);
+      e.WriteInt(static_cast<uint32_t>(offset));
+      e.WriteInt(static_cast<uint32_t>(offset >> 32));
+    }
+    ic_size_.Compress(e, Get<int32_t>(last + 9), Get<int32_t>(item + 9));
+    ic_return_.Compress(e, Get<int32_t>(last + 13), Get<int32_t>(item + 13));
+    for (uint32_t c = 0; c < 3; ++c) {
+      ic_xyz_.Compress(e, Get<int32_t>(last + 17 + 4 * c), Get<int32_t>(item + 17 + 4 * c), c);
+    }
+    std::memcpy(last, item, kSize);
+    return changed;
+  }
+
+ private:
+  SymbolModel index_;
+  std::vector<SymbolModel> offset_;  // by the last offset symbol
+  uint32_t sym_ = 0;
+  int32_t diff_ = 0;
+  IntegerCoder ic_offset_, ic_size_, ic_return_, ic_xyz_;
+};
+
 // ---- point-wise version 2 ----------------------------------------------------------------
 
 // POINT10: x/y as steps predicted by the median of the last five steps of the same return
@@ -575,7 +649,7 @@ class BytesCoder {
 
 // The record layout of a point-wise item list: point10 [gps] [rgb] [bytes].
 struct PointwiseLayout {
-  int gps = -1, rgb = -1, bytes = -1;
+  int gps = -1, rgb = -1, wave = -1, bytes = -1;
   std::size_t nbytes = 0;
 };
 
@@ -585,6 +659,7 @@ PointwiseLayout PointwiseOf(const std::vector<Item>& items) {
   for (const Item& it : items) {
     if (it.type == kGpsTime11) p.gps = at;
     if (it.type == kRgb12) p.rgb = at;
+    if (it.type == kWavePacket13) p.wave = at;
     if (it.type == kByte) {
       p.bytes = at;
       p.nbytes = it.size;
@@ -596,11 +671,17 @@ PointwiseLayout PointwiseOf(const std::vector<Item>& items) {
 
 struct PointwiseCoder {
   PointwiseCoder(bool decoder, const PointwiseLayout& l)
-      : layout(l), point(decoder), gps(decoder, false), rgb(decoder), bytes(decoder, l.nbytes) {}
+      : layout(l),
+        point(decoder),
+        gps(decoder, false),
+        rgb(decoder),
+        wave(decoder),
+        bytes(decoder, l.nbytes) {}
   void Init(const uint8_t* r) {
     point.Init(r);
     if (layout.gps >= 0) gps.Init(Get<uint64_t>(r + layout.gps));
     if (layout.rgb >= 0) std::memcpy(rgb_last, r + layout.rgb, 6);
+    if (layout.wave >= 0) std::memcpy(wave_last, r + layout.wave, WaveCoder::kSize);
     if (layout.bytes >= 0) bytes.Init(r + layout.bytes);
   }
   PointwiseLayout layout;
@@ -608,6 +689,8 @@ struct PointwiseCoder {
   GpsCoder gps;
   RgbCoder rgb;
   uint16_t rgb_last[3] = {0, 0, 0};
+  WaveCoder wave;
+  uint8_t wave_last[WaveCoder::kSize] = {};
   BytesCoder bytes;
 };
 
@@ -626,6 +709,7 @@ void DecodePointwise(const std::vector<Item>& items, const uint8_t* data, std::s
     c->point.Read(d, r);
     if (l.gps >= 0) Put<uint64_t>(r + l.gps, c->gps.Read(d));
     if (l.rgb >= 0) c->rgb.Read(d, r + l.rgb, c->rgb_last);
+    if (l.wave >= 0) c->wave.Read(d, r + l.wave, c->wave_last);
     if (l.bytes >= 0) c->bytes.Read(d, r + l.bytes);
   }
 }
@@ -642,6 +726,7 @@ void EncodePointwise(const std::vector<Item>& items, const uint8_t* records, std
     c->point.Write(e, r);
     if (l.gps >= 0) c->gps.Write(e, Get<uint64_t>(r + l.gps));
     if (l.rgb >= 0) c->rgb.Write(e, r + l.rgb, c->rgb_last);
+    if (l.wave >= 0) c->wave.Write(e, r + l.wave, c->wave_last);
     if (l.bytes >= 0) c->bytes.Write(e, r + l.bytes);
   }
   e.Done();
@@ -743,24 +828,29 @@ enum Layer14 { kXY, kZ, kClass, kFlags, kIntensity, kAngle, kUser, kPsid, kGps, 
 // What an item after POINT14 (RGB, NIR, extra bytes) keeps per scanner channel: its models
 // and the values it predicts from.
 struct Extra14 {
-  Extra14(bool d, std::size_t nbytes) : rgb(d), nir(d), last_bytes(nbytes, 0) {
+  Extra14(bool d, std::size_t nbytes) : rgb(d), nir(d), wave(d), last_bytes(nbytes, 0) {
     for (std::size_t i = 0; i < nbytes; ++i) bytes.emplace_back(256, d);
   }
   RgbCoder rgb;
   uint16_t last_rgb[3] = {0, 0, 0};
   NirCoder nir;
   uint16_t last_nir = 0;
+  WaveCoder wave;
+  uint8_t last_wave[WaveCoder::kSize] = {};
   std::vector<SymbolModel> bytes;  // one model (and one layer) per byte
   std::vector<uint8_t> last_bytes;
 };
 
 // Everything after POINT14 in a layered item list.
 struct Extras14 {
-  int rgb = -1, nir = -1, bytes = -1;  // offsets in the record
+  int rgb = -1, nir = -1, wave = -1, bytes = -1;  // offsets in the record
   std::size_t nbytes = 0;
-  std::size_t layers() const {
-    return (rgb >= 0 ? 1 : 0) + (nir >= 0 ? 1 : 0) + (bytes >= 0 ? nbytes : 0);
-  }
+  // Layers in item order: rgb, nir, wave packet, one per extra byte.
+  std::size_t rgb_layer() const { return kLayers14; }
+  std::size_t nir_layer() const { return rgb_layer() + (rgb >= 0 ? 1 : 0); }
+  std::size_t wave_layer() const { return nir_layer() + (nir >= 0 ? 1 : 0); }
+  std::size_t byte_layer() const { return wave_layer() + (wave >= 0 ? 1 : 0); }
+  std::size_t layers() const { return byte_layer() - kLayers14 + (bytes >= 0 ? nbytes : 0); }
 };
 
 Extras14 ExtrasOf(const std::vector<Item>& items) {
@@ -772,6 +862,7 @@ Extras14 ExtrasOf(const std::vector<Item>& items) {
       x.rgb = at;
       x.nir = at + 6;
     }
+    if (it.type == kWavePacket14) x.wave = at;
     if (it.type == kByte14) {
       x.bytes = at;
       x.nbytes = it.size;
@@ -800,6 +891,7 @@ struct LayeredState {
   void CopyExtras(const uint8_t* r, Extra14& to) const {
     if (extras.rgb >= 0) std::memcpy(to.last_rgb, r + extras.rgb, 6);
     if (extras.nir >= 0) to.last_nir = Get<uint16_t>(r + extras.nir);
+    if (extras.wave >= 0) std::memcpy(to.last_wave, r + extras.wave, WaveCoder::kSize);
     if (extras.bytes >= 0) std::memcpy(to.last_bytes.data(), r + extras.bytes, extras.nbytes);
   }
   // The channel the extras use for a point: LASzip 3 hands them POINT14's channel only on the
@@ -816,6 +908,7 @@ struct LayeredState {
     Extra14& to = *extra[ctx];
     std::memcpy(to.last_rgb, from.last_rgb, 6);
     to.last_nir = from.last_nir;
+    std::memcpy(to.last_wave, from.last_wave, WaveCoder::kSize);
     to.last_bytes = from.last_bytes;
     return to;
   }
@@ -854,8 +947,8 @@ void DecodeLayered(const std::vector<Item>& items, const uint8_t* data, std::siz
     at += sizes[i];
   }
   if (n > 1 && !has[kXY]) Corrupt("chunk has no coordinate layer");
-  const std::size_t rgb_layer = kLayers14, nir_layer = kLayers14 + (x.rgb >= 0 ? 1 : 0);
-  const std::size_t byte_layer = nir_layer + (x.nir >= 0 ? 1 : 0);
+  const std::size_t rgb_layer = x.rgb_layer(), nir_layer = x.nir_layer();
+  const std::size_t wave_layer = x.wave_layer(), byte_layer = x.byte_layer();
 
   for (std::size_t i = 1; i < n; ++i) {
     uint8_t* rec = out + i * rl;
@@ -956,6 +1049,13 @@ void DecodeLayered(const std::vector<Item>& items, const uint8_t* data, std::siz
         Put<uint16_t>(rec + x.nir, lasts.last_nir);
       }
     }
+    if (x.wave >= 0) {
+      if (has[wave_layer]) {
+        models.wave.Read(dec[wave_layer], rec + x.wave, lasts.last_wave);
+      } else {
+        std::memcpy(rec + x.wave, lasts.last_wave, WaveCoder::kSize);
+      }
+    }
     for (std::size_t b = 0; b < x.nbytes; ++b) {
       uint8_t& last = lasts.last_bytes[b];
       if (has[byte_layer + b]) {
@@ -976,8 +1076,8 @@ void EncodeLayered(const std::vector<Item>& items, const uint8_t* records, std::
   std::vector<Encoder> enc(layers);
   std::vector<bool> changed(layers, false);
   changed[kXY] = changed[kZ] = true;  // always written
-  const std::size_t rgb_layer = kLayers14, nir_layer = kLayers14 + (x.rgb >= 0 ? 1 : 0);
-  const std::size_t byte_layer = nir_layer + (x.nir >= 0 ? 1 : 0);
+  const std::size_t rgb_layer = x.rgb_layer(), nir_layer = x.nir_layer();
+  const std::size_t wave_layer = x.wave_layer(), byte_layer = x.byte_layer();
 
   for (std::size_t i = 1; i < n; ++i) {
     const uint8_t* rec = records + i * rl;
@@ -1061,12 +1161,15 @@ void EncodeLayered(const std::vector<Item>& items, const uint8_t* records, std::
     if (x.nir >= 0 && models.nir.Write(enc[nir_layer], rec + x.nir, lasts.last_nir)) {
       changed[nir_layer] = true;
     }
+    if (x.wave >= 0 && models.wave.Write(enc[wave_layer], rec + x.wave, lasts.last_wave)) {
+      changed[wave_layer] = true;
+    }
     for (std::size_t b = 0; b < x.nbytes; ++b) {
-      uint8_t& last = lasts.last_bytes[b];
+      uint8_t& prev = lasts.last_bytes[b];
       const uint8_t v = rec[x.bytes + b];
-      enc[byte_layer + b].EncodeSymbol(models.bytes[b], Fold(v - last));
-      if (v != last) changed[byte_layer + b] = true;
-      last = v;
+      enc[byte_layer + b].EncodeSymbol(models.bytes[b], Fold(v - prev));
+      if (v != prev) changed[byte_layer + b] = true;
+      prev = v;
     }
   }
   const auto count = static_cast<uint32_t>(n);
@@ -1096,7 +1199,7 @@ std::vector<Item> ItemsFor(int pf, std::size_t extra) {
     if (extra) items.push_back({kByte, x, 2});
   } else {
     items.push_back({kPoint14, 30, 3});
-    if (pf == 7 || pf == 10) items.push_back({kRgb14, 6, 3});
+    if (pf == 7) items.push_back({kRgb14, 6, 3});
     if (pf == 8 || pf == 10) items.push_back({kRgbNir14, 8, 3});
     if (pf == 9 || pf == 10) items.push_back({kWavePacket14, 29, 3});
     if (extra) items.push_back({kByte14, x, 3});
@@ -1119,9 +1222,6 @@ std::string WhyUnsupported(const std::vector<Item>& items) {
     const Item& it = items[i];
     const std::string name =
         "item type " + std::to_string(it.type) + " version " + std::to_string(it.version);
-    if (it.type == kWavePacket13 || it.type == kWavePacket14) {
-      return "LAZ with waveform packets (point formats 4, 5, 9, 10) is not supported";
-    }
     int rank = 0;
     std::size_t size = 0;
     uint16_t version = layered ? 3 : 2;
@@ -1135,6 +1235,9 @@ std::string WhyUnsupported(const std::vector<Item>& items) {
       case kRgb12:
         rank = 3, size = 6;
         break;
+      case kWavePacket13:
+        rank = 4, size = 29, version = 1;  // LASzip has no later version of this item
+        break;
       case kByte:
         rank = 5, size = it.size;
         break;
@@ -1146,6 +1249,9 @@ std::string WhyUnsupported(const std::vector<Item>& items) {
         break;
       case kRgbNir14:
         rank = 3, size = 8;
+        break;
+      case kWavePacket14:
+        rank = 4, size = 29;
         break;
       case kByte14:
         rank = 5, size = it.size;

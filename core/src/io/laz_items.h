@@ -1,5 +1,6 @@
 // LASzip's per-item point compressors (internal): point-wise version 2 (POINT10, GPSTIME11,
-// RGB12, BYTE) and layered version 3 (POINT14, RGB14, RGBNIR14, BYTE14). A chunk is
+// RGB12, BYTE; WAVEPACKET13 has only version 1) and layered version 3 (POINT14, RGB14,
+// RGBNIR14, WAVEPACKET14, BYTE14). A chunk is
 // self-contained: its first record is stored raw and every model starts fresh, which is what
 // lets chunks decode in parallel.
 #pragma once
