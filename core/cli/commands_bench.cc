@@ -39,7 +39,8 @@ void AddBenchCommand(CLI::App& app) {
   cmd->add_option("--scene-size", o->scene_size_m, "Edge of the generated scenes (scene, m)")
       ->capture_default_str();
   cmd->add_option("--methods", *methods,
-                  "Comma-separated: default, default+surface, default+learned, paper, "
+                  "Comma-separated: start (not registered), default, default+surface, "
+                  "default+learned, paper, "
                   "lprnet-alone, our-icp, fmr, "
                   "pointnetlk, icp, icp-plane, gicp, ndt, fpfh-ransac, robust-icp")
       ->capture_default_str();

@@ -375,6 +375,28 @@ TEST(Cli, BenchJsonSchemaIsStable) {
   EXPECT_NE(RunCli("bench --protocol nope --out " + dir.File("d"), dir).code, 0);
 }
 
+// `start` scores the pairs as simulated: the misalignment the registered rows must reduce.
+TEST(Cli, BenchStartScoresTheMisalignmentItself) {
+  lprnet::testing::TempDir dir;
+  const std::string data = lprnet::testing::DataDir().string();
+  const CliRun r =
+      RunCli("bench --protocol paper --pairs 2 --seed 1000 --methods start,default --out " +
+                 dir.File("b") + " --data " + data + " --json",
+             dir);
+  ASSERT_EQ(r.code, 0) << r.err;
+  const auto j = nlohmann::json::parse(r.out);
+  ASSERT_EQ(j["runs"].size(), 4u);
+  for (int k = 0; k < 2; ++k) {
+    const auto& start = j["runs"][2 * k];
+    const auto& registered = j["runs"][2 * k + 1];
+    ASSERT_EQ(start["method"], "start");
+    EXPECT_EQ(start["ms"].get<double>(), 0.0);
+    EXPECT_GT(start["rre_deg"].get<double>() + start["rte_m"].get<double>(), 0.2);
+    EXPECT_LT(registered["rre_deg"].get<double>(), start["rre_deg"].get<double>());
+    EXPECT_LT(registered["rte_m"].get<double>(), start["rte_m"].get<double>());
+  }
+}
+
 // The verdict's calibration bench: every kind of pair per seed, halves, the bounds it chose.
 TEST(Cli, QualityBenchCalibratesOnOneHalfAndReportsTheOther) {
   lprnet::testing::TempDir dir;

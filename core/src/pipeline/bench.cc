@@ -51,27 +51,18 @@ std::vector<cloud::PointCloud> BenchClouds(const std::string& data_dir) {
 }
 
 const std::vector<std::string>& BenchMethods() {
-  static const std::vector<std::string> names = {"default",
-                                                 "default+surface",
-                                                 "default+learned",
-                                                 "paper",
-                                                 "lprnet-alone",
-                                                 "our-icp",
-                                                 "fmr",
-                                                 "pointnetlk",
-                                                 "icp",
-                                                 "icp-plane",
-                                                 "gicp",
-                                                 "ndt",
-                                                 "fpfh-ransac",
-                                                 "robust-icp"};
+  static const std::vector<std::string> names = {
+      "start",      "default",      "default+surface", "default+learned",
+      "paper",      "lprnet-alone", "our-icp",         "fmr",
+      "pointnetlk", "icp",          "icp-plane",       "gicp",
+      "ndt",        "fpfh-ransac",  "robust-icp"};
   return names;
 }
 
 RegisterSettings MethodSettings(const std::string& m) {
   RegisterSettings s;
-  if (m == "default") return s;
-  if (m == "default+surface") {  // the target's upper surface (0.5 m cells)
+  if (m == "default" || m == "start") return s;  // start: not registered (bench only)
+  if (m == "default+surface") {                  // the target's upper surface (0.5 m cells)
     s.target_surface_m = 0.5;
     return s;
   }
@@ -129,14 +120,16 @@ BenchResult RunCross(const BenchOptions& o,
     RegisterResult r;
     CrossRow& row = out.cross.emplace_back();
     row.method = o.methods[m];
-    try {
-      RegisterSettings rs = MethodSettings(o.methods[m]);
-      rs.cancel = o.cancel;
-      r = Register(src, dst, rs, solvers[m].get());
-    } catch (const Cancelled&) {
-      throw;
-    } catch (const std::exception& e) {
-      row.error = e.what();  // reported as the delivered pose (identity)
+    if (o.methods[m] != "start") {  // start: the clouds as delivered
+      try {
+        RegisterSettings rs = MethodSettings(o.methods[m]);
+        rs.cancel = o.cancel;
+        r = Register(src, dst, rs, solvers[m].get());
+      } catch (const Cancelled&) {
+        throw;
+      } catch (const std::exception& e) {
+        row.error = e.what();  // reported as the delivered pose (identity)
+      }
     }
     cloud::PointCloud moved = src;
     cloud::TransformInPlace(moved, r.transform);
@@ -219,16 +212,19 @@ BenchResult RunBench(const BenchOptions& o) {
       run.seed = seed;
       run.method = o.methods[m];
       Eigen::Matrix4d est = Eigen::Matrix4d::Identity();
-      try {
-        RegisterSettings rs = MethodSettings(o.methods[m]);
-        rs.cancel = o.cancel;
-        const RegisterResult r = Register(p.source, p.target, rs, solvers[m].get());
-        est = o.methods[m] == "lprnet-alone" ? r.transform_learned : r.transform;
-        run.ms = r.ms;
-      } catch (const Cancelled&) {
-        throw;
-      } catch (const std::exception& e) {
-        run.error = e.what();  // a failure counts as the identity, never as a skip
+      // "start" scores the misalignment as simulated: what every method starts from.
+      if (o.methods[m] != "start") {
+        try {
+          RegisterSettings rs = MethodSettings(o.methods[m]);
+          rs.cancel = o.cancel;
+          const RegisterResult r = Register(p.source, p.target, rs, solvers[m].get());
+          est = o.methods[m] == "lprnet-alone" ? r.transform_learned : r.transform;
+          run.ms = r.ms;
+        } catch (const Cancelled&) {
+          throw;
+        } catch (const std::exception& e) {
+          run.error = e.what();  // a failure counts as the identity, never as a skip
+        }
       }
       run.rre_deg = eval::RotationErrorDeg(est, p.gt);
       run.rte_m = eval::TranslationErrorM(est, p.gt, pivot);

@@ -53,6 +53,23 @@ std::vector<Eigen::VectorXd> Features(const model::Model& m,
   return mean;
 }
 
+// Anchored patches whose members stay the same points while they move (centres fixed): the
+// Jacobian's perturbations then change every patch's content smoothly, where regrouping would
+// swap members in and out at the KNN boundary and make finite differences noisy.
+patch::PatchSet MoveMembers(const patch::PatchSet& p, const Eigen::Matrix4f& m) {
+  patch::PatchSet out = p;
+  const Eigen::Matrix3f r = m.topLeftCorner<3, 3>();
+  const Eigen::Vector3f t = m.topRightCorner<3, 1>();
+  for (std::size_t i = 0; i < p.groups; ++i) {
+    const Eigen::Vector3f shift = r * p.centres[i] + t - p.centres[i];
+    for (std::size_t j = 0; j < p.group_size; ++j) {
+      Eigen::Vector3f& q = out.relative[i * p.group_size + j];
+      q = r * q + shift;
+    }
+  }
+  return out;
+}
+
 }  // namespace
 
 IclkResult RegisterIclk(const model::Model& model, const cloud::PointCloud& source,
@@ -73,9 +90,10 @@ IclkResult RegisterIclk(const model::Model& model, const cloud::PointCloud& sour
   // (one grouping: `subsamples` applies to own-centre models only).
   const bool anchored = model.config().centres == "anchored";
   std::vector<patch::PatchSet> target_sets, source_sets;
-  patch::PatchSet anchor;
+  patch::PatchSet anchor, fixed;
   if (anchored) {
     anchor = patch::Group(target_points, g);
+    fixed = patch::GroupAround(target_points, anchor.centres, g);
   } else {
     target_sets = Groupings(target_points, g, s.subsamples, s.seed);
     source_sets = Groupings(source_points, g, s.subsamples, s.seed + 1);
@@ -89,7 +107,12 @@ IclkResult RegisterIclk(const model::Model& model, const cloud::PointCloud& sour
     return out;
   };
   auto target_features = [&](const std::vector<Eigen::Matrix4f>& motions) {
-    return anchored ? regrouped(target_points, motions) : Features(model, target_sets, motions);
+    if (!anchored) return Features(model, target_sets, motions);
+    std::vector<patch::PatchSet> sets;
+    for (const auto& m : motions) sets.push_back(MoveMembers(fixed, m));
+    std::vector<Eigen::VectorXd> out;
+    for (const auto& f : model.CompareFeatures(sets)) out.push_back(f.cast<double>());
+    return out;
   };
   auto source_features = [&](const std::vector<Eigen::Matrix4f>& motions) {
     return anchored ? regrouped(source_points, motions) : Features(model, source_sets, motions);
