@@ -138,6 +138,10 @@ int main(int argc, char** argv) {
   double target_surface = 0;
   reg->add_option("--target-surface", target_surface,
                   "Solve against the target's highest point per cell of this size (m; 0: off)");
+  std::string surface_match;
+  reg->add_option("--surface-match", surface_match,
+                  "auto | on | off: match heights against the target's DSM after ICP (auto: "
+                  "for sources without intensity or multiple returns)");
   reg->add_option("-o,--output", fused, "Write the fused cloud here (streamed back)");
   reg->add_option("--report", report, "Write the JSON report to this file");
   reg->add_flag("--json", as_json, "Print one JSON object (as lprnet register --json)");
@@ -172,6 +176,9 @@ int main(int argc, char** argv) {
     ro.settings.set_force_crs(force_crs);
     ro.settings.set_require_good(require_good);
     ro.settings.set_target_surface_m(target_surface);
+    if (!surface_match.empty())
+      ro.settings.set_surface_match(WireEnum<lprnet::v1::SurfaceMatch>(
+          "SURFACE_MATCH_", surface_match, "--surface-match", lprnet::v1::SurfaceMatch_Parse));
     ro.settings.set_accept(
         WireEnum<lprnet::v1::Verdict>("VERDICT_", accept, "--accept", lprnet::v1::Verdict_Parse));
     ro.model = model;

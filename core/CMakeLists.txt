@@ -54,7 +54,7 @@ lprnet_set_warnings(lprnet_patch)
 # The classical solvers: SE(3), ICP, the coarse search; the baselines through the PCL module.
 # Torch-free and PCL-free.
 add_library(lprnet_solve src/solve/se3.cc src/solve/icp.cc src/solve/coarse.cc
-                         src/solve/baseline_names.cc)
+                         src/solve/surface.cc src/solve/baseline_names.cc)
 add_library(lprnet::solve ALIAS lprnet_solve)
 target_link_libraries(lprnet_solve PUBLIC lprnet_cloud PRIVATE lprnet_modules nanoflann::nanoflann)
 lprnet_set_warnings(lprnet_solve)

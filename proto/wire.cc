@@ -23,7 +23,8 @@ void AppendRaw(std::string& out, const T* values, std::size_t n) {
 uint32_t ChunkAttributes(const v1::PointChunk& c) {
   return (c.intensity().empty() ? 0u : cloud::kAttrIntensity) |
          (c.classification().empty() ? 0u : cloud::kAttrClassification) |
-         (c.rgb().empty() ? 0u : cloud::kAttrRgb);
+         (c.rgb().empty() ? 0u : cloud::kAttrRgb) |
+         (c.number_of_returns().empty() ? 0u : cloud::kAttrNumberOfReturns);
 }
 
 }  // namespace
@@ -94,6 +95,10 @@ bool EncodeCloud(const cloud::PointCloud& c, v1::Role role, uint32_t index,
     if (!c.classification.empty())
       AppendRaw(*chunk.mutable_classification(), c.classification.data() + begin, end - begin);
     if (!c.rgb.empty()) AppendRaw(*chunk.mutable_rgb(), c.rgb[begin].data(), 3 * (end - begin));
+    if (!c.number_of_returns.empty()) {
+      AppendRaw(*chunk.mutable_number_of_returns(), c.number_of_returns.data() + begin,
+                end - begin);
+    }
     if (!emit(chunk)) return false;
   }
   return true;
@@ -131,6 +136,9 @@ void CloudAssembler::Grow(std::size_t n) {
   if (attributes_ & cloud::kAttrClassification)
     std::copy_n(cloud_.classification.begin(), count_, bigger.classification.begin());
   if (attributes_ & cloud::kAttrRgb) std::copy_n(cloud_.rgb.begin(), count_, bigger.rgb.begin());
+  if (attributes_ & cloud::kAttrNumberOfReturns) {
+    std::copy_n(cloud_.number_of_returns.begin(), count_, bigger.number_of_returns.begin());
+  }
   cloud_ = std::move(bigger);
 }
 
@@ -139,6 +147,7 @@ void CloudAssembler::Resize(std::size_t n) {
   if (attributes_ & cloud::kAttrIntensity) cloud_.intensity.resize(n);
   if (attributes_ & cloud::kAttrClassification) cloud_.classification.resize(n);
   if (attributes_ & cloud::kAttrRgb) cloud_.rgb.resize(n);
+  if (attributes_ & cloud::kAttrNumberOfReturns) cloud_.number_of_returns.resize(n);
 }
 
 std::string CloudAssembler::Add(const v1::PointChunk& c) {
@@ -163,7 +172,8 @@ std::string CloudAssembler::Add(const v1::PointChunk& c) {
   }
   if ((!c.intensity().empty() && c.intensity().size() != 2 * n) ||
       (!c.classification().empty() && c.classification().size() != n) ||
-      (!c.rgb().empty() && c.rgb().size() != 6 * n)) {
+      (!c.rgb().empty() && c.rgb().size() != 6 * n) ||
+      (!c.number_of_returns().empty() && c.number_of_returns().size() != n)) {
     return who + ": an attribute's length does not match its " + std::to_string(n) + " points";
   }
   if (count_ + n > max_points_) {
@@ -202,6 +212,9 @@ std::string CloudAssembler::Add(const v1::PointChunk& c) {
   }
   if (bits & cloud::kAttrRgb) {
     std::memcpy(cloud_.rgb[first].data(), c.rgb().data(), 6 * n);
+  }
+  if (bits & cloud::kAttrNumberOfReturns) {
+    std::memcpy(cloud_.number_of_returns.data() + first, c.number_of_returns().data(), n);
   }
   count_ += n;
   ++next_sequence_;

@@ -21,6 +21,7 @@ add_executable(lprnet_core_tests
   core/patch_test.cc
   core/se3_test.cc
   core/icp_test.cc
+  core/surface_test.cc
   core/baseline_test.cc
   core/coarse_test.cc
   core/register_test.cc

@@ -40,6 +40,7 @@ void AddBenchCommand(CLI::App& app) {
       ->capture_default_str();
   cmd->add_option("--methods", *methods,
                   "Comma-separated: start (not registered), default, default+surface, "
+                  "default+dsm (heights matched always), default-dsm (never), "
                   "default+learned, paper, "
                   "lprnet-alone, our-icp, fmr, "
                   "pointnetlk, icp, icp-plane, gicp, ndt, fpfh-ransac, robust-icp")

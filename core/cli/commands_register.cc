@@ -73,6 +73,12 @@ void AddRegisterCommand(CLI::App& app) {
                   "size (m; 0: off), for surface-model sources")
       ->check(CLI::Range(0.0, 10.0))
       ->capture_default_str();
+  auto surface_match = std::make_shared<std::string>("auto");
+  cmd->add_option("--surface-match", *surface_match,
+                  "After ICP, match the source's heights against the target's DSM: auto (for "
+                  "sources without intensity or multiple returns, i.e. surface models), on, off")
+      ->check(CLI::IsMember({"auto", "on", "off"}))
+      ->capture_default_str();
   cmd->add_option("-o,--output", *fused, "Write the fused cloud (registered source + target)");
   cmd->add_option("--report", *report, "Write the JSON report to this file");
   cmd->add_option("--source-crs", s->unify.source_crs, "Override the source CRS");
@@ -89,6 +95,7 @@ void AddRegisterCommand(CLI::App& app) {
     s->method = pipeline::ParseMethod(*method);
     s->coarse = pipeline::ParseCoarseMode(*coarse);
     s->icp.metric = pipeline::ParseIcpMetric(*metric);
+    s->surface_match = pipeline::ParseSurfaceMatch(*surface_match);
     if (*refine && *no_refine)
       throw std::invalid_argument("--refine and --no-refine exclude each other");
     s->refine = !*no_refine;

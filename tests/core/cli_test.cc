@@ -2,6 +2,7 @@
 #include <gtest/gtest.h>
 
 #include <array>
+#include <cmath>
 #include <cstdio>
 #include <nlohmann/json.hpp>
 
@@ -394,6 +395,10 @@ TEST(Cli, BenchStartScoresTheMisalignmentItself) {
     EXPECT_GT(start["rre_deg"].get<double>() + start["rte_m"].get<double>(), 0.2);
     EXPECT_LT(registered["rre_deg"].get<double>(), start["rre_deg"].get<double>());
     EXPECT_LT(registered["rte_m"].get<double>(), start["rte_m"].get<double>());
+    for (const auto* run : {&start, &registered}) {
+      const double h = (*run)["rte_horizontal_m"], v = (*run)["rte_vertical_m"];
+      EXPECT_NEAR(std::hypot(h, v), (*run)["rte_m"].get<double>(), 1e-9);
+    }
   }
 }
 

@@ -149,6 +149,28 @@ TEST(Service, RegisterEqualsTheInProcessCoreAndFusesEveryPoint) {
   for (std::size_t i = 0; i < back.size(); ++i)
     worst = std::max(worst, (back.xyz[i] - scene.lidar.xyz[i]).cwiseAbs().maxCoeff());
   EXPECT_LT(worst, 1e-4);
+  // The scene's photogrammetry has no LiDAR signature: its heights were matched, on both sides.
+  EXPECT_TRUE(local.surface_matched);
+  EXPECT_EQ(remote.response.surface_matched(), local.surface_matched);
+  EXPECT_EQ(j["surface_matched"], true);
+}
+
+// The returns per point travel (they tell LiDAR from a surface model), and a LiDAR source's
+// heights are not matched against the target's DSM unless asked.
+TEST(Service, ReturnsTravelAndALidarSourceIsNotSurfaceMatched) {
+  cloud::PointCloud c = SmallScene().lidar;
+  c.number_of_returns.assign(c.size(), 1);
+  for (std::size_t i = 0; i < c.size(); i += 3) c.number_of_returns[i] = 2;
+  EXPECT_EQ(OverTheWire(c).number_of_returns, c.number_of_returns);
+  TempDir dir;
+  Server server(Options(dir));
+  client::Client cl(Address(server));
+  cloud::PointCloud source = SmallScene().photo;
+  source.number_of_returns.assign(source.size(), 2);
+  EXPECT_FALSE(cl.Register(source, SmallScene().lidar, {}).response.surface_matched());
+  client::RegisterOptions on;
+  on.settings.set_surface_match(v1::SURFACE_MATCH_ON);
+  EXPECT_TRUE(cl.Register(source, SmallScene().lidar, on).response.surface_matched());
 }
 
 // A valid request is answered OK whatever its verdict, unless the client asks for good only;

@@ -52,10 +52,10 @@ std::vector<cloud::PointCloud> BenchClouds(const std::string& data_dir) {
 
 const std::vector<std::string>& BenchMethods() {
   static const std::vector<std::string> names = {
-      "start",      "default",      "default+surface", "default+learned",
-      "paper",      "lprnet-alone", "our-icp",         "fmr",
-      "pointnetlk", "icp",          "icp-plane",       "gicp",
-      "ndt",        "fpfh-ransac",  "robust-icp"};
+      "start",           "default",   "default+surface", "default+dsm", "default-dsm",
+      "default+learned", "paper",     "lprnet-alone",    "our-icp",     "fmr",
+      "pointnetlk",      "icp",       "icp-plane",       "gicp",        "ndt",
+      "fpfh-ransac",     "robust-icp"};
   return names;
 }
 
@@ -66,10 +66,20 @@ RegisterSettings MethodSettings(const std::string& m) {
     s.target_surface_m = 0.5;
     return s;
   }
+  if (m == "default+dsm") {  // heights matched against the target's DSM after ICP
+    s.surface_match = SurfaceMatch::kOn;
+    return s;
+  }
+  if (m == "default-dsm") {  // never
+    s.surface_match = SurfaceMatch::kOff;
+    return s;
+  }
   if (m == "default+learned") {
     s.learned = true;
     return s;
   }
+  // The comparison chains below are the published ones: no height matching.
+  s.surface_match = SurfaceMatch::kOff;
   s.coarse = CoarseMode::kOff;
   s.refine_with_ground = false;
   if (m == "our-icp") return s;
@@ -228,6 +238,10 @@ BenchResult RunBench(const BenchOptions& o) {
       }
       run.rre_deg = eval::RotationErrorDeg(est, p.gt);
       run.rte_m = eval::TranslationErrorM(est, p.gt, pivot);
+      const Eigen::Vector3d off =
+          (est - p.gt).topLeftCorner<3, 3>() * pivot + (est - p.gt).topRightCorner<3, 1>();
+      run.rte_horizontal_m = off.head<2>().norm();
+      run.rte_vertical_m = std::abs(off.z());
       Acc& a = acc[m];
       a.rre.push_back(run.rre_deg);
       a.rte.push_back(run.rte_m);

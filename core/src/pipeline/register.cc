@@ -44,6 +44,11 @@ const Names<solve::IcpMetric>& MetricNames() {
                                                 {solve::IcpMetric::kPoint, "point"}};
   return names;
 }
+const Names<SurfaceMatch>& SurfaceMatchNames() {
+  static const Names<SurfaceMatch> names = {
+      {SurfaceMatch::kAuto, "auto"}, {SurfaceMatch::kOn, "on"}, {SurfaceMatch::kOff, "off"}};
+  return names;
+}
 
 template <class E>
 E Parse(const Names<E>& names, const std::string& name, const char* what) {
@@ -185,6 +190,8 @@ class Chain {
     if (baseline_) Timed(MethodName(s_.method), [&] { Baseline(); });
     if (s_.refine && (!baseline_ || *baseline_ == solve::Baseline::kFpfhRansac))
       Timed("refine", [&] { Refine(); });
+    if (s_.refine && !baseline_ && MatchesHeights(source))
+      Timed("surface_match", [&] { MatchHeights(); });
     Finish();
     Timed("quality", [&] { Assess(); });
     r_.ms = MsSince(start);
@@ -434,6 +441,27 @@ class Chain {
     converged_ = out.converged;
   }
 
+  // Heights against the target's DSM, ground included (it is part of both surfaces).
+  // kAuto: a surface model (no LiDAR attributes) that is dense enough for its heights to
+  // resolve edges; sparse sources stay with ICP's planes (measured, docs/BENCHMARKS.md).
+  bool MatchesHeights(const cloud::PointCloud& given) const {
+    if (s_.surface_match != SurfaceMatch::kAuto) return s_.surface_match == SurfaceMatch::kOn;
+    const cloud::PointCloud& src = source_all_.empty() ? source_ : source_all_;
+    return LooksLikeSurfaceModel(given) &&
+           solve::PointsPerSquareMetre(src) >= s_.surface.min_density;
+  }
+
+  void MatchHeights() {
+    const bool all = !source_all_.empty();
+    solve::SurfaceMatchSettings ss = s_.surface;
+    ss.cancel = s_.cancel;
+    const solve::SurfaceMatchResult m = solve::MatchSurface(
+        all ? source_all_ : source_, all ? target_all_ : target_, final_ ? *final_ : start_, ss);
+    r_.iterations += m.iterations;
+    r_.surface_matched = true;
+    final_ = m.transform;
+  }
+
   // The figures of the verdict, on the points the last ICP fitted (the ground too when the
   // fine gates used it) and, for the overlap, the whole unified clouds.
   void Assess() {
@@ -521,6 +549,18 @@ solve::IcpMetric ParseIcpMetric(const std::string& name) {
   return Parse(MetricNames(), name, "icp_metric");
 }
 const char* IcpMetricName(solve::IcpMetric m) { return NameOf(MetricNames(), m); }
+SurfaceMatch ParseSurfaceMatch(const std::string& name) {
+  return Parse(SurfaceMatchNames(), name, "surface_match");
+}
+const char* SurfaceMatchName(SurfaceMatch m) { return NameOf(SurfaceMatchNames(), m); }
+
+bool LooksLikeSurfaceModel(const cloud::PointCloud& source) {
+  const bool intensity = std::any_of(source.intensity.begin(), source.intensity.end(),
+                                     [](uint16_t v) { return v != 0; });
+  const bool returns = std::any_of(source.number_of_returns.begin(), source.number_of_returns.end(),
+                                   [](uint8_t n) { return n > 1; });
+  return !intensity && !returns;
+}
 bool IsLearnedVariant(Method m) { return m == Method::kFmr || m == Method::kPointNetLk; }
 
 solve::IcpSettings VerifySettings::Quick(const solve::IcpSettings& icp) const {

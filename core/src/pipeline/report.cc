@@ -207,6 +207,7 @@ json RegisterJson(const RegisterResult& r) {
           {"ground_source", r.ground_source},
           {"ground_target", r.ground_target},
           {"ground_kept", r.ground_kept},
+          {"surface_matched", r.surface_matched},
           {"tiles", tiles},
           {"quality", QualityJson(r.quality)},
           {"stage_ms", stages},
@@ -226,8 +227,14 @@ json BenchJson(const BenchResult& r) {
                     {"median_ms", m.median_ms}});
   }
   for (const auto& x : r.runs) {
-    json run = {{"pair", x.pair},       {"seed", x.seed},   {"method", x.method},
-                {"rre_deg", x.rre_deg}, {"rte_m", x.rte_m}, {"ms", x.ms}};
+    json run = {{"pair", x.pair},
+                {"seed", x.seed},
+                {"method", x.method},
+                {"rre_deg", x.rre_deg},
+                {"rte_m", x.rte_m},
+                {"rte_horizontal_m", x.rte_horizontal_m},
+                {"rte_vertical_m", x.rte_vertical_m},
+                {"ms", x.ms}};
     if (!x.error.empty()) run["error"] = x.error;
     runs.push_back(run);
   }

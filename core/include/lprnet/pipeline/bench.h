@@ -38,6 +38,9 @@ struct BenchRun {
   uint64_t seed = 0;
   std::string method;
   double rre_deg = 0, rte_m = 0, ms = 0;
+  /// The translation error at the source's centroid split into its horizontal and vertical
+  /// parts (where a registration goes wrong: sliding on a surface or sitting above it).
+  double rte_horizontal_m = 0, rte_vertical_m = 0;
   std::string error;  ///< Non-empty: it failed and counts as the identity.
 };
 

@@ -21,6 +21,7 @@
 #include "lprnet/solve/coarse.h"
 #include "lprnet/solve/icp.h"
 #include "lprnet/solve/learned.h"
+#include "lprnet/solve/surface.h"
 
 namespace lprnet::pipeline {
 
@@ -40,6 +41,9 @@ enum class Method {
 };
 /// The coarse stage: kAuto searches and verifies the start, kOff keeps the delivered pose.
 enum class CoarseMode { kAuto, kOff };
+/// Matching heights against the target's DSM after ICP (solve/surface.h): kAuto does it when
+/// the source looks like a surface model (LooksLikeSurfaceModel).
+enum class SurfaceMatch { kAuto, kOn, kOff };
 
 /// Names on the command line and the wire ("lprnet", "icp-plane", "auto", "plane" ...); the
 /// parsers throw std::invalid_argument listing the accepted names.
@@ -49,6 +53,11 @@ CoarseMode ParseCoarseMode(const std::string& name);
 const char* CoarseModeName(CoarseMode mode);
 solve::IcpMetric ParseIcpMetric(const std::string& name);
 const char* IcpMetricName(solve::IcpMetric metric);
+SurfaceMatch ParseSurfaceMatch(const std::string& name);
+const char* SurfaceMatchName(SurfaceMatch mode);
+/// A source without LiDAR's signature: no intensity and no point with several returns
+/// (photogrammetric clouds carry colour, not returns; attributes that are absent count as such).
+bool LooksLikeSurfaceModel(const cloud::PointCloud& source);
 /// The method runs the learned solve (and so needs a LearnedSolver).
 bool IsLearnedVariant(Method method);
 
@@ -101,6 +110,10 @@ struct RegisterSettings {
   bool refine_with_ground = true;
   std::vector<double> ground_gates_m = {1.0, 0.5, 0.3};
   solve::IcpSettings icp;
+  /// After ICP, match the source's heights against the target's DSM (kAuto: for surface-model
+  /// sources). Point-to-plane ICP pulls a blurred surface model sideways; heights do not.
+  SurfaceMatch surface_match = SurfaceMatch::kAuto;
+  solve::SurfaceMatchSettings surface;
   solve::BaselineSettings baseline;
   QualitySettings quality;
   /// Georeferenced clouds (both with a CRS) whose footprints lie farther apart than their own
@@ -158,7 +171,8 @@ struct RegisterResult {
   /// the solved points); otherwise refinement starts from the coarse stage's pose.
   bool learned_accepted = false;
   std::size_t ground_source = 0, ground_target = 0;
-  bool ground_kept = false;  ///< Ground removal would have left too few points; it was skipped.
+  bool ground_kept = false;      ///< Ground removal would have left too few points; it was skipped.
+  bool surface_matched = false;  ///< Heights were matched against the target's DSM after ICP.
   std::vector<TileResult> tiles;
   Quality quality;  ///< The verdict; when !quality.solved the figures above were not measured.
   double ms = 0;

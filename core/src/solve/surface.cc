@@ -1,0 +1,161 @@
+#include "lprnet/solve/surface.h"
+
+#include <Eigen/Cholesky>
+#include <Eigen/Geometry>
+#include <algorithm>
+#include <cmath>
+#include <stdexcept>
+#include <vector>
+
+#include "lprnet/cloud/raster.h"
+#include "lprnet/cloud/transform.h"
+#include "lprnet/solve/se3.h"
+
+namespace lprnet::solve {
+namespace {
+
+// Fills empty cells from their filled neighbours (a few passes: gaps between LiDAR strips, not
+// whole missing areas), then smooths with 3 x 3 means; NaN stays where nothing is near.
+void FillAndSmooth(cloud::MaxZGrid& g, int fill_passes, int smooth_passes) {
+  const int w = g.width, h = g.height;
+  auto pass = [&](bool only_empty) {
+    std::vector<double> out = g.z;
+    for (int r = 0; r < h; ++r) {
+      for (int c = 0; c < w; ++c) {
+        const double here = g.z[static_cast<std::size_t>(r) * w + c];
+        if (only_empty != std::isnan(here)) continue;
+        double sum = 0;
+        int n = 0;
+        for (int dr = -1; dr <= 1; ++dr) {
+          for (int dc = -1; dc <= 1; ++dc) {
+            const int rr = r + dr, cc = c + dc;
+            if (rr < 0 || rr >= h || cc < 0 || cc >= w) continue;
+            const double v = g.z[static_cast<std::size_t>(rr) * w + cc];
+            if (!std::isnan(v)) sum += v, ++n;
+          }
+        }
+        if (n > 0) out[static_cast<std::size_t>(r) * w + c] = sum / n;
+      }
+    }
+    g.z.swap(out);
+  };
+  for (int i = 0; i < fill_passes; ++i) pass(true);
+  for (int i = 0; i < smooth_passes; ++i) pass(false);
+}
+
+// Bilinear height and its gradient at (x, y); false off the grid or next to an empty cell.
+bool Sample(const cloud::MaxZGrid& g, double x, double y, double* z, Eigen::Vector2d* grad) {
+  const double fx = (x - g.x0) / g.cell - 0.5, fy = (y - g.y0) / g.cell - 0.5;
+  const double cx = std::floor(fx), cy = std::floor(fy);
+  if (!(cx >= 0 && cy >= 0 && cx + 1 < g.width && cy + 1 < g.height)) return false;
+  const auto c = static_cast<std::size_t>(cx), r = static_cast<std::size_t>(cy);
+  const auto w = static_cast<std::size_t>(g.width);
+  const double z00 = g.z[r * w + c], z10 = g.z[r * w + c + 1];
+  const double z01 = g.z[(r + 1) * w + c], z11 = g.z[(r + 1) * w + c + 1];
+  if (std::isnan(z00) || std::isnan(z10) || std::isnan(z01) || std::isnan(z11)) return false;
+  const double a = fx - cx, b = fy - cy;
+  *z = (1 - a) * (1 - b) * z00 + a * (1 - b) * z10 + (1 - a) * b * z01 + a * b * z11;
+  grad->x() = ((1 - b) * (z10 - z00) + b * (z11 - z01)) / g.cell;
+  grad->y() = ((1 - a) * (z01 - z00) + a * (z11 - z10)) / g.cell;
+  return true;
+}
+
+// Gauss-Newton on one DSM: updates d (centred frame) in place.
+void MatchLevel(const std::vector<Eigen::Vector3d>& dst, const std::vector<Eigen::Vector3d>& q,
+                double cell, double gate, double reach, const SurfaceMatchSettings& s,
+                Eigen::Matrix4d& d, SurfaceMatchResult& out) {
+  Eigen::Vector2d lo(1e300, 1e300), hi(-1e300, -1e300);
+  for (const auto& p : dst) {
+    lo = lo.cwiseMin(p.head<2>());
+    hi = hi.cwiseMax(p.head<2>());
+  }
+  cloud::MaxZGrid dsm = cloud::GridFrame(lo.x(), lo.y(), hi.x() + cell, hi.y() + cell, cell);
+  cloud::RasterizeMaxZ(dst, &dsm);
+  FillAndSmooth(dsm, 2, s.smooth_passes);
+  out.converged = false;
+  for (int it = 0; it < s.iterations; ++it) {
+    if (s.cancel && s.cancel->load()) break;
+    Eigen::Matrix<double, 6, 6> h = Eigen::Matrix<double, 6, 6>::Zero();
+    Eigen::Matrix<double, 6, 1> b = Eigen::Matrix<double, 6, 1>::Zero();
+    const Eigen::Matrix3d r = d.topLeftCorner<3, 3>();
+    const Eigen::Vector3d t = d.topRightCorner<3, 1>();
+    double sq = 0;
+    std::size_t used = 0;
+    for (const auto& p0 : q) {
+      const Eigen::Vector3d p = r * p0 + t;
+      double z;
+      Eigen::Vector2d grad;
+      if (!Sample(dsm, p.x(), p.y(), &z, &grad)) continue;
+      const double res = p.z() - z;
+      if (std::abs(res) > gate) continue;
+      // d(res) = g . (w x p + v) with g = (-dz/dx, -dz/dy, 1): the row is (p x g, g).
+      const Eigen::Vector3d g(-grad.x(), -grad.y(), 1.0);
+      Eigen::Matrix<double, 6, 1> row;
+      row << p.cross(g), g;
+      const double wgt = std::abs(res) <= s.huber_m ? 1.0 : s.huber_m / std::abs(res);
+      h.noalias() += wgt * row * row.transpose();
+      b.noalias() += wgt * res * row;
+      sq += res * res;
+      ++used;
+    }
+    out.used = used;
+    out.rmse_m = used ? std::sqrt(sq / static_cast<double>(used)) : 0.0;
+    if (used < 6) break;
+    // Damped: a flat field leaves the horizontal directions free, and they should stay put.
+    h.diagonal().array() += 1e-6 * h.trace() + 1e-9;
+    const Twist xi = h.ldlt().solve(-b);
+    d = Exp(xi) * d;
+    ++out.iterations;
+    if (xi.tail<3>().norm() + xi.head<3>().norm() * reach < s.min_update_m) {
+      out.converged = true;
+      break;
+    }
+  }
+}
+
+}  // namespace
+
+double PointsPerSquareMetre(const cloud::PointCloud& c) {
+  std::vector<int64_t> keys;
+  keys.reserve(c.size());
+  for (const auto& p : c.xyz)
+    keys.push_back(cloud::PackCell(static_cast<int64_t>(std::floor(p.x())),
+                                   static_cast<int64_t>(std::floor(p.y()))));
+  std::sort(keys.begin(), keys.end());
+  const auto cells = std::unique(keys.begin(), keys.end()) - keys.begin();
+  return cells ? static_cast<double>(c.size()) / static_cast<double>(cells) : 0.0;
+}
+
+SurfaceMatchResult MatchSurface(const cloud::PointCloud& source, const cloud::PointCloud& target,
+                                const Eigen::Matrix4d& initial, const SurfaceMatchSettings& s) {
+  if (target.empty()) throw std::invalid_argument("surface matching needs a target");
+  SurfaceMatchResult out;
+  out.transform = initial;
+  if (source.empty()) return out;
+  // Centred on the target: georeferenced coordinates lose nothing in the products below.
+  const Eigen::Vector3d c = cloud::Centroid(target);
+  std::vector<Eigen::Vector3d> dst;
+  dst.reserve(target.size());
+  for (const auto& p : target.xyz) dst.push_back(p - c);
+  const std::size_t stride =
+      std::max<std::size_t>(1, source.size() / std::max<std::size_t>(1, s.max_points));
+  const Eigen::Matrix3d r0 = initial.topLeftCorner<3, 3>();
+  const Eigen::Vector3d t0 = initial.topRightCorner<3, 1>();
+  std::vector<Eigen::Vector3d> q;  // the source at `initial`, centred
+  for (std::size_t i = 0; i < source.size(); i += stride) q.push_back(r0 * source.xyz[i] + t0 - c);
+  double reach = 0;
+  for (const auto& p : q) reach = std::max(reach, p.head<2>().norm());
+  // Coarse levels first (cells and gates doubled per level): wider gates reach starts a metre
+  // or so off, finer cells then resolve edges.
+  Eigen::Matrix4d d = Eigen::Matrix4d::Identity();  // the refinement, centred frame
+  for (int l = std::max(1, s.levels) - 1; l >= 0; --l) {
+    MatchLevel(dst, q, s.cell_m * (1 << l), s.gate_m * (1 << l), reach, s, d, out);
+  }
+  Eigen::Matrix4d to = Eigen::Matrix4d::Identity(), from = Eigen::Matrix4d::Identity();
+  to.topRightCorner<3, 1>() = c;
+  from.topRightCorner<3, 1>() = -c;
+  out.transform = to * d * from * initial;
+  return out;
+}
+
+}  // namespace lprnet::solve

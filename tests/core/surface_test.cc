@@ -1,0 +1,127 @@
+// Surface matching (heights against the target's DSM) and when the chain uses it.
+#include <gtest/gtest.h>
+
+#include <Eigen/LU>
+#include <cmath>
+#include <random>
+
+#include "lprnet/cloud/transform.h"
+#include "lprnet/eval/metrics.h"
+#include "lprnet/pipeline/register.h"
+#include "lprnet/sim/scene.h"
+#include "lprnet/solve/surface.h"
+
+namespace lprnet::solve {
+namespace {
+
+constexpr double kE = 500000, kN = 5400000;  // UTM-sized coordinates
+
+// Height of a block scene: ground with a gentle slope and a few flat roofs.
+double Height(double x, double y) {
+  double z = 100 + 0.02 * x - 0.01 * y;
+  const double roofs[4][5] = {
+      {10, 10, 22, 18, 8}, {35, 8, 48, 20, 12}, {12, 32, 20, 45, 6}, {30, 30, 45, 44, 9}};
+  for (const auto& r : roofs) {
+    if (x >= r[0] && x <= r[2] && y >= r[1] && y <= r[3]) z = 100 + r[4];
+  }
+  return z;
+}
+
+// LiDAR: the surface at 8 points / m^2 plus the walls under roof edges.
+cloud::PointCloud Lidar(std::mt19937_64& rng) {
+  std::uniform_real_distribution<double> u(0, 56);
+  std::normal_distribution<double> n(0, 0.03);
+  cloud::PointCloud c;
+  for (int i = 0; i < 56 * 56 * 8; ++i) {
+    const double x = u(rng), y = u(rng);
+    c.xyz.emplace_back(kE + x, kN + y, Height(x, y) + n(rng));
+  }
+  return c;
+}
+
+// A surface model: new samples of the surface blurred over 1.5 m, height noise 0.15 m.
+cloud::PointCloud SurfaceModel(std::mt19937_64& rng) {
+  std::uniform_real_distribution<double> u(2, 54);
+  std::normal_distribution<double> n(0, 0.15);
+  cloud::PointCloud c;
+  for (int i = 0; i < 52 * 52 * 5; ++i) {
+    const double x = u(rng), y = u(rng);
+    double z = 0;
+    for (int dx = -1; dx <= 1; ++dx)
+      for (int dy = -1; dy <= 1; ++dy) z += Height(x + 0.5 * dx, y + 0.5 * dy) / 9;
+    c.xyz.emplace_back(kE + x, kN + y, z + n(rng));
+  }
+  return c;
+}
+
+TEST(Surface, HeightsRecoverAKnownMotionOfABlurredSurfaceModel) {
+  std::mt19937_64 rng(5);
+  const cloud::PointCloud target = Lidar(rng);
+  cloud::PointCloud source = SurfaceModel(rng);
+  const Eigen::Vector3d pivot(kE + 28, kN + 28, 105);
+  const Eigen::Matrix4d motion =
+      cloud::RigidAboutPivot(Eigen::Vector3d::UnitZ(), 0.6 * M_PI / 180, pivot, {0.4, -0.3, 0.2});
+  cloud::TransformInPlace(source, motion);
+  const Eigen::Matrix4d truth = motion.inverse();
+  const SurfaceMatchResult r = MatchSurface(source, target, Eigen::Matrix4d::Identity());
+  // From 0.6 deg and 0.55 m: four roofs pin the yaw to about a tenth of a degree.
+  EXPECT_LT(eval::RotationErrorDeg(r.transform, truth), 0.3);
+  EXPECT_LT(eval::TranslationErrorM(r.transform, truth, pivot), 0.08);
+  EXPECT_GT(r.iterations, 0);
+  EXPECT_GT(r.used, source.size() / 2);
+  EXPECT_LT(r.rmse_m, 0.3);
+}
+
+TEST(Surface, AFlatFieldFixesHeightAndTiltButLeavesTheHorizontalAlone) {
+  std::mt19937_64 rng(6);
+  std::uniform_real_distribution<double> u(0, 50);
+  cloud::PointCloud target, source;
+  for (int i = 0; i < 20000; ++i) target.xyz.emplace_back(kE + u(rng), kN + u(rng), 50.0);
+  for (int i = 0; i < 8000; ++i) source.xyz.emplace_back(kE + u(rng), kN + u(rng), 50.4);
+  const SurfaceMatchResult r = MatchSurface(source, target, Eigen::Matrix4d::Identity());
+  const Eigen::Vector4d p(kE + 25, kN + 25, 50.4, 1);  // lands on the plane
+  EXPECT_NEAR((r.transform * p).z(), 50.0, 0.01);
+  // Nothing pins x and y: the damped solve must not invent a motion.
+  EXPECT_LT((r.transform * p - p).head<2>().norm(), 0.01);
+}
+
+TEST(Surface, OnlyASourceWithoutLidarsSignatureLooksLikeASurfaceModel) {
+  cloud::PointCloud c;
+  c.xyz = {{0, 0, 0}, {1, 0, 0}};
+  EXPECT_TRUE(pipeline::LooksLikeSurfaceModel(c));
+  c.rgb = {{1, 2, 3}, {4, 5, 6}};
+  EXPECT_TRUE(pipeline::LooksLikeSurfaceModel(c));  // colour is what photogrammetry has
+  c.intensity = {0, 0};
+  EXPECT_TRUE(pipeline::LooksLikeSurfaceModel(c));
+  c.intensity = {0, 17};
+  EXPECT_FALSE(pipeline::LooksLikeSurfaceModel(c));
+  c.intensity.clear();
+  c.number_of_returns = {1, 1};
+  EXPECT_TRUE(pipeline::LooksLikeSurfaceModel(c));
+  c.number_of_returns = {1, 2};
+  EXPECT_FALSE(pipeline::LooksLikeSurfaceModel(c));
+}
+
+TEST(Surface, TheChainMatchesHeightsForASurfaceModelSourceOnlyWhenAsked) {
+  sim::SceneSettings ss;
+  ss.seed = 3;
+  const sim::Scene scene = sim::MakeScene(ss);
+  for (const auto mode :
+       {pipeline::SurfaceMatch::kAuto, pipeline::SurfaceMatch::kOff, pipeline::SurfaceMatch::kOn}) {
+    pipeline::RegisterSettings s;
+    s.surface_match = mode;
+    cloud::PointCloud source = scene.photo;
+    if (mode == pipeline::SurfaceMatch::kOn) source.intensity.assign(source.size(), 100);
+    const pipeline::RegisterResult r = pipeline::Register(source, scene.lidar, s);
+    const bool expected = mode != pipeline::SurfaceMatch::kOff;
+    EXPECT_EQ(r.surface_matched, expected) << pipeline::SurfaceMatchName(mode);
+    bool staged = false;
+    for (const auto& [name, ms] : r.stage_ms) staged = staged || name == "surface_match";
+    EXPECT_EQ(staged, expected);
+    const Eigen::Vector3d pivot = cloud::Centroid(scene.photo);
+    EXPECT_LT(eval::TranslationErrorM(r.transform, scene.gt, pivot), 0.3);
+  }
+}
+
+}  // namespace
+}  // namespace lprnet::solve
