@@ -170,6 +170,7 @@ TEST(Pipeline, PointToPlaneIcpAvoidsTheScanLatticeOnRealData) {
   const Eigen::Vector3d pivot = cloud::Centroid(p.source);
   RegisterSettings s;
   s.coarse = CoarseMode::kOff;
+  s.surface_match = SurfaceMatch::kOff;  // the ICP metric alone (height matching repairs both)
   const RegisterResult plane = Register(p.source, p.target, s);
   EXPECT_LT(eval::RotationErrorDeg(plane.transform, gt), 1.0);
   EXPECT_LT(eval::TranslationErrorM(plane.transform, gt, pivot), 0.1);
