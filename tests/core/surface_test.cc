@@ -85,6 +85,20 @@ TEST(Surface, AFlatFieldFixesHeightAndTiltButLeavesTheHorizontalAlone) {
   EXPECT_LT((r.transform * p - p).head<2>().norm(), 0.01);
 }
 
+// One stray target point 1 000 km away must not size the DSM (memory the request controls).
+TEST(Surface, AStrayFarTargetPointDoesNotSizeTheGrid) {
+  std::mt19937_64 rng(7);
+  cloud::PointCloud target = Lidar(rng);
+  cloud::PointCloud source = SurfaceModel(rng);
+  const Eigen::Vector3d pivot(kE + 28, kN + 28, 105);
+  const Eigen::Matrix4d motion =
+      cloud::RigidAboutPivot(Eigen::Vector3d::UnitZ(), 0.0, pivot, {0.3, 0.2, 0.1});
+  cloud::TransformInPlace(source, motion);
+  target.xyz.emplace_back(kE + 1e6, kN + 1e6, 100);
+  const SurfaceMatchResult r = MatchSurface(source, target, Eigen::Matrix4d::Identity());
+  EXPECT_LT(eval::TranslationErrorM(r.transform, motion.inverse(), pivot), 0.08);
+}
+
 TEST(Surface, OnlyASourceWithoutLidarsSignatureLooksLikeASurfaceModel) {
   cloud::PointCloud c;
   c.xyz = {{0, 0, 0}, {1, 0, 0}};

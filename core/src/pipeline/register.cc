@@ -460,6 +460,7 @@ class Chain {
     r_.iterations += m.iterations;
     r_.surface_matched = true;
     final_ = m.transform;
+    converged_ = m.converged;  // it delivers the transform now
   }
 
   // The figures of the verdict, on the points the last ICP fitted (the ground too when the

@@ -60,15 +60,30 @@ bool Sample(const cloud::MaxZGrid& g, double x, double y, double* z, Eigen::Vect
   return true;
 }
 
-// Gauss-Newton on one DSM: updates d (centred frame) in place.
+// Cells of one DSM at most (160 MB of heights): a coarser cell beyond it.
+constexpr double kMaxCells = 2e7;
+
+// Gauss-Newton on one DSM: updates d (centred frame) in place. The DSM covers only where the
+// source can land (its footprint at `initial` plus a margin, inside the target's), so a stray
+// target point far away does not size the grid.
 void MatchLevel(const std::vector<Eigen::Vector3d>& dst, const std::vector<Eigen::Vector3d>& q,
                 double cell, double gate, double reach, const SurfaceMatchSettings& s,
                 Eigen::Matrix4d& d, SurfaceMatchResult& out) {
-  Eigen::Vector2d lo(1e300, 1e300), hi(-1e300, -1e300);
-  for (const auto& p : dst) {
+  Eigen::Vector2d lo(1e300, 1e300), hi(-1e300, -1e300), tlo = lo, thi = hi;
+  for (const auto& p : q) {
     lo = lo.cwiseMin(p.head<2>());
     hi = hi.cwiseMax(p.head<2>());
   }
+  for (const auto& p : dst) {
+    tlo = tlo.cwiseMin(p.head<2>());
+    thi = thi.cwiseMax(p.head<2>());
+  }
+  const double margin = 4 * gate + 4 * cell;
+  lo = (lo.array() - margin).max(tlo.array());
+  hi = (hi.array() + margin).min(thi.array());
+  if (!(lo.x() < hi.x() && lo.y() < hi.y())) return;  // the source lies beside the target
+  const double area = (hi.x() - lo.x() + cell) * (hi.y() - lo.y() + cell);
+  cell = std::max(cell, std::sqrt(area / kMaxCells));
   cloud::MaxZGrid dsm = cloud::GridFrame(lo.x(), lo.y(), hi.x() + cell, hi.y() + cell, cell);
   cloud::RasterizeMaxZ(dst, &dsm);
   FillAndSmooth(dsm, 2, s.smooth_passes);

@@ -146,8 +146,9 @@ struct RegisterResult {
   Eigen::Matrix4d transform_unrefined = Eigen::Matrix4d::Identity();  ///< Where ICP started.
   Eigen::Matrix4d transform_learned = Eigen::Matrix4d::Identity();  ///< Tile consensus, unguarded.
   Eigen::Matrix4d transform_coarse = Eigen::Matrix4d::Identity();   ///< The verified start.
-  /// The stage that delivered the transform stopped because it settled: the final ICP run (or
-  /// the baseline's own test; without refinement, the consensus tiles' IC-LK).
+  /// The stage that delivered the transform stopped because it settled: the surface matching
+  /// when it ran, else the final ICP run (or the baseline's own test; without refinement, the
+  /// consensus tiles' IC-LK).
   bool converged = false;
   /// Iterations run: IC-LK summed over tiles, the baseline's, and every ICP run of the chain
   /// after the coarse stage (the verification's quick ICPs are not counted).

@@ -13,7 +13,7 @@
 
 namespace lprnet::wire {
 
-/// Points per chunk: 21 bytes a point at most (xyz, intensity, class, rgb) -> ~860 KB.
+/// Points per chunk: 22 bytes a point at most (xyz, intensity, class, rgb, returns) -> ~880 KB.
 constexpr std::size_t kPointsPerChunk = 40000;
 
 /// The header describing a cloud (CRS as WKT or "EPSG:n", units, count).
