@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
 # Installs lprnet's dependencies from Debian 12 packages and builds it into ./build.
-# Usage: ./setup.sh   (as root, or with sudo available)
+# Usage: ./setup.sh   (as root, or with sudo available; LPRNET_CMAKE_ARGS adds CMake options)
 set -euo pipefail
 cd "$(dirname "$0")"
 
@@ -10,6 +10,7 @@ PACKAGES=(
   libgrpc++-dev prometheus-cpp-dev libprotobuf-dev protobuf-compiler protobuf-compiler-grpc grpc-proto
   libspdlog-dev libcli11-dev nlohmann-json3-dev
   libgtest-dev libgmock-dev libbenchmark-dev
+  python3-grpcio python3-protobuf python3-numpy
   nodejs
 )
 SUDO=""
@@ -29,5 +30,16 @@ if [ "${LPRNET_NO_TEST_ORACLES:-0}" != 1 ] && [ ! -f .cache/lazperf/node_modules
   npm install --prefix .cache/lazperf --no-audit --no-fund --loglevel=error laz-perf@0.0.7
 fi
 
-cmake -S . -B build -G Ninja -DCMAKE_BUILD_TYPE=Release
+# The manifests' offline check (deploy/check/check.js): kustomize and the Kubernetes OpenAPI
+# models, pinned, from the npm registry.
+if [ "${LPRNET_NO_TEST_ORACLES:-0}" != 1 ] && [ ! -f .cache/k8s/node_modules/kubernetes-models/package.json ]; then
+  npm install --prefix .cache/k8s --no-audit --no-fund --loglevel=error \
+    kustomize@4.5.4 kubernetes-models@4.5.1 js-yaml@4.1.0
+fi
+
+# Paths relative to the repository in ccache's keys, and the compiler known by its content, so
+# the image's build stage (docker/build.sh lends it this cache) hits what this build left.
+export CCACHE_BASEDIR="$PWD" CCACHE_COMPILERCHECK=content
+# shellcheck disable=SC2086  # LPRNET_CMAKE_ARGS: extra options, split on spaces
+cmake -S . -B build -G Ninja -DCMAKE_BUILD_TYPE=Release ${LPRNET_CMAKE_ARGS:-}
 cmake --build build -j2

@@ -10,3 +10,4 @@ target_link_libraries(lprnet-client PRIVATE lprnet::client lprnet::io CLI11::CLI
                                             nlohmann_json::nlohmann_json)
 lprnet_set_warnings(lprnet-client)
 add_dependencies(lprnet-client lprnet_modules_built)
+add_subdirectory(python)

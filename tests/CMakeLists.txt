@@ -81,4 +81,24 @@ if(LPRNET_BUILD_SERVICE)
   add_dependencies(lprnet_server_tests lprnet-server lprnet-client lprnet)
   lprnet_set_warnings(lprnet_server_tests)
   gtest_discover_tests(lprnet_server_tests DISCOVERY_TIMEOUT 30)
+
+  # The Python client against a real server, with Debian's python3 (grpcio, protobuf, numpy).
+  find_program(LPRNET_PYTHON3 python3 PATHS /usr/bin NO_DEFAULT_PATH REQUIRED)
+  add_test(NAME Python.ClientAgainstARealServer
+           COMMAND ${LPRNET_PYTHON3} ${CMAKE_CURRENT_SOURCE_DIR}/client/python_client_test.py)
+  set_tests_properties(Python.ClientAgainstARealServer PROPERTIES TIMEOUT 900 ENVIRONMENT
+    "LPRNET_BUILD=${CMAKE_BINARY_DIR};LPRNET_DATA_DIR=${LPRNET_DATA_DIR};PYTHONPATH=${CMAKE_BINARY_DIR}/python")
 endif()
+
+# The Kubernetes manifests, rendered and checked offline (kustomize and kubernetes-models from
+# npm, installed by setup.sh into LPRNET_K8S_TOOLS_DIR); fails, never skips, without them.
+set(LPRNET_K8S_TOOLS_DIR "${CMAKE_SOURCE_DIR}/.cache/k8s" CACHE PATH "npm prefix of the manifest check")
+find_program(LPRNET_NODE node REQUIRED)
+add_test(NAME Deploy.ManifestsValidate
+         COMMAND ${LPRNET_NODE} ${CMAKE_SOURCE_DIR}/deploy/check/check.js
+                 --modules ${LPRNET_K8S_TOOLS_DIR}/node_modules)
+add_test(NAME Deploy.BrokenManifestsAreRefused
+         COMMAND ${LPRNET_NODE} ${CMAKE_SOURCE_DIR}/deploy/check/check.js
+                 --modules ${LPRNET_K8S_TOOLS_DIR}/node_modules ${CMAKE_CURRENT_SOURCE_DIR}/deploy/broken)
+set_tests_properties(Deploy.BrokenManifestsAreRefused PROPERTIES PASS_REGULAR_EXPRESSION
+  "replicas must be integer.*undeclared volume scratch.*selects no pod template.*no Deployment lprnet-serving")
