@@ -3,8 +3,8 @@
 # Usage: docker/build.sh [IMAGE]   (default localhost/lprnet:latest; as root)
 # No registry is needed: when debian:12-slim is missing it is made with debootstrap from the
 # host's Debian mirror (apt's own sources, security updates included) and imported under that
-# name. The host's ccache is lent to the build stage, so a build after ./setup.sh recompiles
-# little.
+# name. The host's ccache and apt archives are lent to the build, so a build after ./setup.sh
+# downloads and recompiles little.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 image=${1:-localhost/lprnet:latest}
@@ -18,7 +18,8 @@ if ! podman image exists "$base"; then
   mirror=$(awk '/^URIs:/ {print $2; exit}' /etc/apt/sources.list.d/debian.sources 2>/dev/null || true)
   [ -n "$mirror" ] || mirror=$(awk '$1 == "deb" {print $2; exit}' /etc/apt/sources.list)
   echo "making $base with debootstrap from $mirror"
-  debootstrap --variant=minbase bookworm "$rootfs" "$mirror" >/dev/null
+  debootstrap --variant=minbase --cache-dir=/var/cache/apt/archives bookworm "$rootfs" "$mirror" \
+    >/dev/null
   if [ -f /etc/apt/sources.list.d/debian.sources ]; then
     cp /etc/apt/sources.list.d/debian.sources "$rootfs/etc/apt/sources.list.d/"
     rm -f "$rootfs/etc/apt/sources.list"
@@ -30,7 +31,9 @@ fi
 
 ccache_dir=$(ccache -k cache_dir 2>/dev/null || echo "$HOME/.cache/ccache")
 mkdir -p "$ccache_dir"
+# --format docker keeps the HEALTHCHECK (OCI images have none).
 podman build --pull=never --format docker --volume "$ccache_dir:/ccache" \
+  --volume /var/cache/apt/archives:/var/cache/apt/archives \
   -f docker/Dockerfile -t "$image" .
 size=$(podman image inspect --format '{{.Size}}' "$image")
 echo "image $image: $((size / 1000000)) MB, built in $(($(date +%s) - start)) s"

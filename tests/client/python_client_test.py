@@ -67,6 +67,23 @@ class PythonClient(unittest.TestCase):
         self.assertEqual(self.client.health(), "SERVING")
         self.assertEqual(lprnet_client.health(self.address), "SERVING")
 
+    def test_reflection_describes_the_service(self):
+        # What grpcurl and other generic tools rely on (README: "Without a client").
+        from google.protobuf import descriptor_pb2
+        from lprnet_client import reflection_pb2 as rpb, reflection_pb2_grpc as rgrpc
+        stub = rgrpc.ServerReflectionStub(self.client._channel)
+        asks = [rpb.ServerReflectionRequest(list_services=""),
+                rpb.ServerReflectionRequest(file_containing_symbol="lprnet.v1.Registration")]
+        replies = list(stub.ServerReflectionInfo(iter(asks), timeout=10))
+        names = {s.name for s in replies[0].list_services_response.service}
+        self.assertLessEqual({"lprnet.v1.Registration", "lprnet.v1.Training", "lprnet.v1.Models",
+                              "grpc.health.v1.Health"}, names)
+        files = [descriptor_pb2.FileDescriptorProto.FromString(b)
+                 for b in replies[1].file_descriptor_response.file_descriptor_proto]
+        methods = {m.name for f in files for s in f.service if s.name == "Registration"
+                   for m in s.method}
+        self.assertEqual(methods, {"Register", "RegisterFused", "Evaluate"})
+
     def test_transform_equals_the_cpp_clients(self):
         cpp = self.cpp_client("register", "--source", self.photo, "--target", self.lidar, "--json")
         py = lprnet_client.register(self.photo, self.lidar, server=self.address)
