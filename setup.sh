@@ -39,7 +39,9 @@ fi
 
 # Paths relative to the repository in ccache's keys, and the compiler known by its content, so
 # the image's build stage (docker/build.sh lends it this cache) hits what this build left.
+# ccache also hashes the locale, so the build runs without one (as the image's build stage).
 export CCACHE_BASEDIR="$PWD" CCACHE_COMPILERCHECK=content
+unset LANG LC_ALL LC_CTYPE LC_MESSAGES
 # shellcheck disable=SC2086  # LPRNET_CMAKE_ARGS: extra options, split on spaces
 cmake -S . -B build -G Ninja -DCMAKE_BUILD_TYPE=Release ${LPRNET_CMAKE_ARGS:-}
 cmake --build build -j2

@@ -12,8 +12,13 @@ RUN LPRNET_NO_TEST_ORACLES=1 \
  && rm -rf /var/lib/apt/lists/*
 
 FROM debian:12-slim
-# Runtime libraries only (what `ldd` lists for the three binaries and the modules, by package).
-RUN apt-get update \
+# Runtime libraries only (what `ldd` lists for the three binaries and the modules, by package),
+# without documentation, manual pages and translations (licences kept).
+RUN printf '%s\n' 'path-exclude /usr/share/doc/*' 'path-include /usr/share/doc/*/copyright' \
+      'path-exclude /usr/share/man/*' 'path-exclude /usr/share/info/*' \
+      'path-exclude /usr/share/locale/*' 'path-include /usr/share/locale/locale.alias' \
+      > /etc/dpkg/dpkg.cfg.d/lprnet-slim \
+ && apt-get update \
  && DEBIAN_FRONTEND=noninteractive apt-get install -y --no-install-recommends \
       libgrpc++1.51 libprotobuf32 libpcl-io1.13 libpcl-common1.13 libpcl-features1.13 \
       libpcl-registration1.13 libpcl-filters1.13 libpcl-kdtree1.13 libpcl-search1.13 \

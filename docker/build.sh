@@ -35,5 +35,6 @@ mkdir -p "$ccache_dir"
 podman build --pull=never --format docker --volume "$ccache_dir:/ccache" \
   --volume /var/cache/apt/archives:/var/cache/apt/archives \
   -f docker/Dockerfile -t "$image" .
+podman image prune -f >/dev/null  # the replaced image and the build stage
 size=$(podman image inspect --format '{{.Size}}' "$image")
 echo "image $image: $((size / 1000000)) MB, built in $(($(date +%s) - start)) s"

@@ -29,12 +29,14 @@ free_port() { /usr/bin/python3 -c 'import socket; s = socket.socket(); s.bind(("
 serve_port=$(free_port)
 train_port=$(free_port)
 client() { local port=$1; shift; "$bin/client/lprnet-client" --server "127.0.0.1:$port" "$@"; }
+# No systemd here to time healthchecks: they run on demand (podman healthcheck run).
+run=(podman run -d --health-interval disable)
 args=(--listen 0.0.0.0:50051 --model-root /var/lib/lprnet/models --drain-seconds "$drain")
 
 podman volume create "$volume" >/dev/null
-podman run -d --name "$name-serve" -p "127.0.0.1:$serve_port:50051" -v "$volume:/var/lib/lprnet/models" \
+"${run[@]}" --name "$name-serve" -p "127.0.0.1:$serve_port:50051" -v "$volume:/var/lib/lprnet/models" \
   "$image" "${args[@]}" --no-training --reload-seconds 2 >/dev/null
-podman run -d --name "$name-train" -p "127.0.0.1:$train_port:50051" -v "$volume:/var/lib/lprnet/models" \
+"${run[@]}" --name "$name-train" -p "127.0.0.1:$train_port:50051" -v "$volume:/var/lib/lprnet/models" \
   "$image" "${args[@]}" >/dev/null
 
 # The image's own HEALTHCHECK (lprnet-client health inside the container).
@@ -76,7 +78,8 @@ done
 echo "smoke: trained smoke/1 on the worker; the serving container lists it"
 
 t0=$(date +%s)
-podman stop -t $((drain + 20)) "$name-serve" "$name-train" >/dev/null
+podman stop -t $((drain + 20)) "$name-serve" "$name-train" >"$work/stop.log" 2>&1 ||
+  { cat "$work/stop.log"; fail "podman stop"; }
 took=$(($(date +%s) - t0))
 for c in "$name-serve" "$name-train"; do
   code=$(podman inspect -f '{{.State.ExitCode}}' "$c")
