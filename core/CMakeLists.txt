@@ -1,5 +1,6 @@
 # Each area of core is its own library; `lprnet::core` bundles them for the layers above.
-add_library(lprnet_cloud src/cloud/point_cloud.cc src/cloud/transform.cc src/cloud/raster.cc)
+add_library(lprnet_cloud src/cloud/point_cloud.cc src/cloud/transform.cc src/cloud/raster.cc
+                         src/cloud/parallel.cc)
 add_library(lprnet::cloud ALIAS lprnet_cloud)
 target_include_directories(lprnet_cloud PUBLIC $<BUILD_INTERFACE:${CMAKE_CURRENT_SOURCE_DIR}/include>)
 target_link_libraries(lprnet_cloud PUBLIC Eigen3::Eigen)

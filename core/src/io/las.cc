@@ -15,6 +15,7 @@
 
 #include "byte_io.h"
 #include "laz.h"
+#include "lprnet/cloud/parallel.h"
 #include "lprnet/io/crs.h"
 #include "lprnet/io/error.h"
 
@@ -517,7 +518,7 @@ std::vector<uint8_t> LasReader::Impl::DecodeChunks(std::size_t first, std::size_
     at[i + 1] = at[i] + c.points * rl;
   }
   std::vector<uint8_t> records(at[count]);
-  laz::ParallelFor(count, laz::DefaultThreads(), [&](std::size_t i) {
+  cloud::ParallelFor(count, laz::DefaultThreads(), [&](std::size_t i) {
     const std::size_t k = first + i;
     const laz::Chunk& c = chunks[k];
     try {
@@ -956,7 +957,7 @@ void WriteLas(const std::string& path, const cloud::PointCloud& c, const LasWrit
         size.push_back(n);
         start += n;
       }
-      laz::ParallelFor(first.size(), threads, [&](std::size_t t) {
+      cloud::ParallelFor(first.size(), threads, [&](std::size_t t) {
         packed[t].clear();
         laz::EncodeChunk(items, records[t].data(), size[t], rl, packed[t]);
       });

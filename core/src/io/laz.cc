@@ -168,29 +168,4 @@ std::vector<uint8_t> ChunkTableBytes(const std::vector<Chunk>& chunks, bool vari
   return out;
 }
 
-void ParallelFor(std::size_t n, unsigned threads, const std::function<void(std::size_t)>& job) {
-  const unsigned t = static_cast<unsigned>(std::min<std::size_t>(std::max(1u, threads), n));
-  if (t <= 1) {
-    for (std::size_t i = 0; i < n; ++i) job(i);
-    return;
-  }
-  std::vector<std::exception_ptr> errors(n);
-  std::vector<std::thread> pool;
-  for (unsigned w = 0; w < t; ++w) {
-    pool.emplace_back([&, w] {
-      for (std::size_t i = w; i < n; i += t) {
-        try {
-          job(i);
-        } catch (...) {
-          errors[i] = std::current_exception();
-        }
-      }
-    });
-  }
-  for (auto& th : pool) th.join();
-  for (auto& e : errors) {
-    if (e) std::rethrow_exception(e);
-  }
-}
-
 }  // namespace lprnet::io::laz

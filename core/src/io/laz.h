@@ -43,8 +43,6 @@ std::vector<uint8_t> ChunkTableBytes(const std::vector<Chunk>& chunks, bool vari
 /// Threads the codec uses: LPRNET_LAZ_THREADS when set, else the machine's cores.
 unsigned DefaultThreads();
 
-/// Runs job(i) for i in [0, n) on up to `threads` threads; the first exception is rethrown.
-void ParallelFor(std::size_t n, unsigned threads, const std::function<void(std::size_t)>& job);
 
 /// Largest decoded chunk lprnet accepts (points x record length): LASzip writes 50 000 points
 /// a chunk (3.4 MB at 67 bytes), so only a corrupt or exotic file reaches it.

@@ -6,6 +6,8 @@
 #include <limits>
 #include <stdexcept>
 
+#include "lprnet/cloud/parallel.h"
+
 namespace lprnet::preprocess {
 namespace {
 
@@ -57,13 +59,27 @@ void FillEmpty(Cloth& c, const std::vector<uint8_t>& filled) {
   }
 }
 
+// Runs f(first, last) over `threads` contiguous slices of [0, n): rows or columns of the cloth.
+template <typename F>
+void Slices(int n, unsigned threads, F&& f) {
+  cloud::ParallelFor(threads, threads, [&](std::size_t w) {
+    f(static_cast<int>(n * w / threads), static_cast<int>(n * (w + 1) / threads));
+  });
+}
+
 // One internal-force pass over the edges p-q of the grid. Rigidness r repeats the halving step
 // of the paper r times: a particle tied to a settled one closes 1 - 2^-r of the gap, two movable
 // particles close it together (each half of that), as in the paper's Eq. for d = 1/2 b (p - p0).
 // Only the columns [lo, hi] of each row can hold movable particles; settled parts of the cloth
-// cost nothing, which keeps the cost proportional to what still moves.
+// cost nothing, which keeps the cost proportional to what still moves. A horizontal edge touches
+// one row and a vertical edge one column, so rows (then columns) are swept in parallel with the
+// very same arithmetic as one thread's sweep.
+// `step_row(j)` runs first on each row, in the same slice: a row's gravity step and its
+// horizontal sweeps touch that row alone, so they share one pass over its memory.
+template <typename StepRow>
 void SatisfyConstraints(Cloth& c, const std::vector<int>& lo, const std::vector<int>& hi,
-                        double single_move, double double_move) {
+                        double single_move, double double_move, unsigned threads,
+                        StepRow&& step_row) {
   auto relax = [&](std::size_t p, std::size_t q) {
     const uint8_t mp = c.movable[p], mq = c.movable[q];
     if (!(mp | mq)) return;
@@ -79,18 +95,24 @@ void SatisfyConstraints(Cloth& c, const std::vector<int>& lo, const std::vector<
   };
   // In-place sweeps carry a correction along the sweep direction, so each axis is swept both
   // ways: support from every side of a gap reaches into it within one iteration.
-  for (int j = 0; j < c.ny; ++j) {
-    if (lo[j] > hi[j]) continue;
-    const int a = std::max(lo[j] - 1, 0), b = std::min(hi[j], c.nx - 2);
-    for (int i = a; i <= b; ++i) relax(c.index(i, j), c.index(i + 1, j));
-    for (int i = b; i >= a; --i) relax(c.index(i, j), c.index(i + 1, j));
-  }
-  auto vertical = [&](int j) {
-    const int a = std::min(lo[j], lo[j + 1]), b = std::max(hi[j], hi[j + 1]);
-    for (int i = a; i <= b; ++i) relax(c.index(i, j), c.index(i, j + 1));
-  };
-  for (int j = 0; j + 1 < c.ny; ++j) vertical(j);
-  for (int j = c.ny - 2; j >= 0; --j) vertical(j);
+  Slices(c.ny, threads, [&](int j0, int j1) {
+    for (int j = j0; j < j1; ++j) {
+      step_row(j);
+      if (lo[j] > hi[j]) continue;
+      const int a = std::max(lo[j] - 1, 0), b = std::min(hi[j], c.nx - 2);
+      for (int i = a; i <= b; ++i) relax(c.index(i, j), c.index(i + 1, j));
+      for (int i = b; i >= a; --i) relax(c.index(i, j), c.index(i + 1, j));
+    }
+  });
+  Slices(c.nx, threads, [&](int i0, int i1) {
+    auto vertical = [&](int j) {
+      const int a = std::max(std::min(lo[j], lo[j + 1]), i0);
+      const int b = std::min(std::max(hi[j], hi[j + 1]), i1 - 1);
+      for (int i = a; i <= b; ++i) relax(c.index(i, j), c.index(i, j + 1));
+    };
+    for (int j = 0; j + 1 < c.ny; ++j) vertical(j);
+    for (int j = c.ny - 2; j >= 0; --j) vertical(j);
+  });
 }
 
 // Slope smoothing (the paper's post-processing): a movable particle next to a settled one whose
@@ -172,9 +194,13 @@ CsfResult ClothSimulationFilter(const cloud::PointCloud& cloud, const CsfSetting
   const double double_move = single_move / 2.0;
   // Per row, the span of columns that still holds movable particles (empty when lo > hi).
   std::vector<int> lo(c.ny, 0), hi(c.ny, c.nx - 1);
+  // Large cloths run on every core (small ones would pay more for the threads than they save).
+  const unsigned threads = np >= 200000 ? std::min(cloud::DefaultThreads(), 16u) : 1u;
+  std::vector<double> slice_change(threads);
+  std::vector<std::size_t> slice_movable(threads);
   int it = 0;
   for (; it < s.iterations; ++it) {
-    for (int j = 0; j < c.ny; ++j) {
+    SatisfyConstraints(c, lo, hi, single_move, double_move, threads, [&](int j) {
       for (int i = lo[j]; i <= hi[j]; ++i) {
         const std::size_t k = c.index(i, j);
         if (!c.movable[k]) continue;
@@ -182,28 +208,36 @@ CsfResult ClothSimulationFilter(const cloud::PointCloud& cloud, const CsfSetting
         c.z[k] = z + (z - c.z_prev[k]) * (1.0 - kDamping) - displacement;
         c.z_prev[k] = z;
       }
-    }
-    SatisfyConstraints(c, lo, hi, single_move, double_move);
-    double max_change = 0;
-    std::size_t still_movable = 0;
-    for (int j = 0; j < c.ny; ++j) {
-      int new_lo = c.nx, new_hi = -1;
-      for (int i = lo[j]; i <= hi[j]; ++i) {
-        const std::size_t k = c.index(i, j);
-        if (!c.movable[k]) continue;
-        if (c.z[k] <= c.ihv[k]) {
-          c.z[k] = c.ihv[k];
-          c.movable[k] = 0;
-          continue;
+    });
+    cloud::ParallelFor(threads, threads, [&](std::size_t w) {
+      const int j0 = static_cast<int>(c.ny * w / threads);
+      const int j1 = static_cast<int>(c.ny * (w + 1) / threads);
+      double max_change = 0;
+      std::size_t still_movable = 0;
+      for (int j = j0; j < j1; ++j) {
+        int new_lo = c.nx, new_hi = -1;
+        for (int i = lo[j]; i <= hi[j]; ++i) {
+          const std::size_t k = c.index(i, j);
+          if (!c.movable[k]) continue;
+          if (c.z[k] <= c.ihv[k]) {
+            c.z[k] = c.ihv[k];
+            c.movable[k] = 0;
+            continue;
+          }
+          ++still_movable;
+          new_lo = std::min(new_lo, i);
+          new_hi = i;
+          max_change = std::max(max_change, std::abs(c.z[k] - c.z_prev[k]));
         }
-        ++still_movable;
-        new_lo = std::min(new_lo, i);
-        new_hi = i;
-        max_change = std::max(max_change, std::abs(c.z[k] - c.z_prev[k]));
+        lo[j] = new_lo;
+        hi[j] = new_hi;
       }
-      lo[j] = new_lo;
-      hi[j] = new_hi;
-    }
+      slice_change[w] = max_change;
+      slice_movable[w] = still_movable;
+    });
+    const double max_change = *std::max_element(slice_change.begin(), slice_change.end());
+    std::size_t still_movable = 0;
+    for (std::size_t m : slice_movable) still_movable += m;
     if (still_movable == 0 || (it > 0 && max_change < kSettled)) {
       ++it;
       break;

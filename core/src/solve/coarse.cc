@@ -12,6 +12,7 @@
 #include <Eigen/Geometry>
 #include <unsupported/Eigen/FFT>
 
+#include "lprnet/cloud/parallel.h"
 #include "lprnet/cloud/raster.h"
 #include "lprnet/cloud/transform.h"
 
@@ -169,6 +170,133 @@ Eigen::Matrix3d RotationBetween(const Eigen::Vector3d& from, const Eigen::Vector
   return Eigen::Quaterniond::FromTwoVectors(from, to).toRotationMatrix();
 }
 
+// One raster level of the search: the target's feature raster at `cell` and, for the FFT sweep,
+// its spectrum padded to hold the source raster of any yaw.
+struct Level {
+  double cell = 0;
+  int radius = 1;
+  Grid gt;
+  std::vector<float> ft;
+  double norm_t = 0;
+  int W = 0, H = 0;
+  Spectrum Ft;
+};
+
+struct Candidate {
+  double score = -1, yaw = 0;
+  Eigen::Vector2d shift = Eigen::Vector2d::Zero();
+};
+
+Level MakeLevel(const std::vector<Eigen::Vector3d>& dst, double cell, double window_m, double reach,
+                bool spectrum) {
+  Level l;
+  l.cell = cell;
+  l.gt = Rasterize(dst, cell);
+  l.radius = std::max(1, static_cast<int>(std::lround(window_m / (2 * cell))));
+  l.ft = Feature(l.gt, l.radius);
+  for (float v : l.ft) l.norm_t += double(v) * v;
+  const double side_cells = 2 * reach / cell + 2;
+  if (!((l.gt.width + side_cells) * (l.gt.height + side_cells) <= kMaxCells)) {
+    throw std::invalid_argument("the clouds span too large an area for the coarse search at " +
+                                std::to_string(cell) + " m cells");
+  }
+  const int side = static_cast<int>(side_cells);
+  l.W = NextPow2(l.gt.width + side);
+  l.H = NextPow2(l.gt.height + side);
+  if (spectrum) l.Ft = Fft2(l.ft, l.gt.width, l.gt.height, l.W, l.H, false);
+  return l;
+}
+
+// The source rotated by `yaw` about the vertical, rasterised at the level's cell.
+Grid RotatedRaster(const std::vector<Eigen::Vector3d>& src, double yaw_deg, double cell) {
+  const Eigen::Matrix3d rz =
+      Eigen::AngleAxisd(yaw_deg * kPi / 180, Eigen::Vector3d::UnitZ()).toRotationMatrix();
+  std::vector<Eigen::Vector3d> rotated(src.size());
+  for (std::size_t i = 0; i < src.size(); ++i) rotated[i] = rz * src[i];
+  return Rasterize(rotated, cell);
+}
+
+double SquaredNorm(const std::vector<float>& f) {
+  double n = 0;
+  for (float v : f) n += double(v) * v;
+  return n;
+}
+
+// Best shift of the yaw over every overlap, by FFT cross-correlation.
+Candidate SweepYaw(const Level& l, const std::vector<Eigen::Vector3d>& src, double yaw) {
+  const Grid gs = RotatedRaster(src, yaw, l.cell);
+  const std::vector<float> fs = Feature(gs, l.radius);
+  const double norm_s = SquaredNorm(fs);
+  Spectrum prod = Fft2(fs, gs.width, gs.height, l.W, l.H, false);
+  for (std::size_t k = 0; k < prod.size(); ++k) prod[k] = l.Ft[k] * std::conj(prod[k]);
+  const Spectrum corr = Fft2({}, 0, 0, l.W, l.H, true, &prod);
+  // C(d) = sum_p ft(p + d) fs(p): source cell p lands on target cell p + d.
+  std::size_t best = 0;
+  for (std::size_t k = 1; k < corr.size(); ++k)
+    if (corr[k].real() > corr[best].real()) best = k;
+  int dx = static_cast<int>(best % l.W), dy = static_cast<int>(best / l.W);
+  if (dx > l.W / 2) dx -= l.W;
+  if (dy > l.H / 2) dy -= l.H;
+  Candidate c;
+  c.yaw = yaw;
+  c.score = corr[best].real() / std::sqrt(std::max(1e-12, norm_s * l.norm_t));
+  // Where the source raster's origin lands, in the target's centred frame.
+  c.shift = Eigen::Vector2d(l.gt.x0 + dx * l.cell - gs.x0, l.gt.y0 + dy * l.cell - gs.y0);
+  return c;
+}
+
+// Best shift of the yaw within `reach_cells` of `near` (a shift found on a coarser level), by
+// direct correlation: the same C(d) and score as SweepYaw, over a window instead of everything.
+Candidate RefineYaw(const Level& l, const std::vector<Eigen::Vector3d>& src, double yaw,
+                    const Eigen::Vector2d& near, int reach_cells) {
+  const Grid gs = RotatedRaster(src, yaw, l.cell);
+  const std::vector<float> fs = Feature(gs, l.radius);
+  const double norm_s = SquaredNorm(fs);
+  const int cx = static_cast<int>(std::lround((near.x() + gs.x0 - l.gt.x0) / l.cell));
+  const int cy = static_cast<int>(std::lround((near.y() + gs.y0 - l.gt.y0) / l.cell));
+  Candidate c;
+  c.yaw = yaw;
+  double best = -std::numeric_limits<double>::infinity();
+  int bx = cx, by = cy;
+  for (int dy = cy - reach_cells; dy <= cy + reach_cells; ++dy) {
+    for (int dx = cx - reach_cells; dx <= cx + reach_cells; ++dx) {
+      double sum = 0;
+      for (int j = std::max(0, -dy); j < gs.height && j + dy < l.gt.height; ++j) {
+        const std::size_t row_s = static_cast<std::size_t>(j) * gs.width;
+        const std::size_t row_t = static_cast<std::size_t>(j + dy) * l.gt.width;
+        for (int i = std::max(0, -dx); i < gs.width && i + dx < l.gt.width; ++i)
+          sum += double(fs[row_s + i]) * l.ft[row_t + i + dx];
+      }
+      if (sum > best) {
+        best = sum;
+        bx = dx;
+        by = dy;
+      }
+    }
+  }
+  c.score = best / std::sqrt(std::max(1e-12, norm_s * l.norm_t));
+  c.shift = Eigen::Vector2d(l.gt.x0 + bx * l.cell - gs.x0, l.gt.y0 + by * l.cell - gs.y0);
+  return c;
+}
+
+// Indices of the local maxima of a circular yaw sweep, best first.
+std::vector<std::size_t> Peaks(const std::vector<Candidate>& all) {
+  std::vector<std::size_t> peaks;
+  for (std::size_t i = 0; i < all.size(); ++i) {
+    const double prev = all[(i + all.size() - 1) % all.size()].score;
+    const double next = all[(i + 1) % all.size()].score;
+    if (all.size() < 3 || (all[i].score >= prev && all[i].score >= next)) peaks.push_back(i);
+  }
+  std::sort(peaks.begin(), peaks.end(),
+            [&](std::size_t a, std::size_t b) { return all[a].score > all[b].score; });
+  return peaks;
+}
+
+// Above this many padded cells the yaw sweep runs on a coarser raster and only its peaks are
+// searched at the requested cell: the sweep's cost then stays bounded as the area grows (a
+// 60-100 m tile at 2 m cells is far below it and searched as before).
+constexpr double kSweepCells = 256.0 * 256.0;
+
 }  // namespace
 
 CoarseResult CoarseAlign(const cloud::PointCloud& source, const cloud::PointCloud& target,
@@ -190,58 +318,58 @@ CoarseResult CoarseAlign(const cloud::PointCloud& source, const cloud::PointClou
     r.tilt_deg = std::acos(std::clamp(us.dot(ut), -1.0, 1.0)) * 180 / kPi;
     for (auto& p : src) p = level * p;
   }
-
-  const Grid gt = Rasterize(dst, s.cell_m);
-  const int radius = std::max(1, static_cast<int>(std::lround(s.window_m / (2 * s.cell_m))));
-  const std::vector<float> ft = Feature(gt, radius);
-  double norm_t = 0;
-  for (float v : ft) norm_t += double(v) * v;
   // The source raster of every yaw fits in a square of its diagonal.
   double reach = 0;
   for (const auto& p : src) reach = std::max(reach, std::hypot(p.x(), p.y()));
-  const double side_cells = 2 * reach / s.cell_m + 2;
-  if (!((gt.width + side_cells) * (gt.height + side_cells) <= kMaxCells)) {
-    throw std::invalid_argument("the clouds span too large an area for the coarse search at " +
-                                std::to_string(s.cell_m) + " m cells");
-  }
-  const int side = static_cast<int>(side_cells);
-  const int W = NextPow2(gt.width + side), H = NextPow2(gt.height + side);
-  const Spectrum Ft = Fft2(ft, gt.width, gt.height, W, H, false);
 
-  struct Candidate {
-    double score = -1, yaw = 0;
-    Eigen::Vector2d shift = Eigen::Vector2d::Zero();
-  };
-  std::vector<Candidate> all;
-  std::vector<Eigen::Vector3d> rotated(src.size());
+  std::vector<double> yaws;
   for (double yaw = -s.yaw_range_deg; yaw <= s.yaw_range_deg - 1e-9 || yaw == -s.yaw_range_deg;
        yaw += s.yaw_step_deg) {
-    if (s.cancel && s.cancel->load() && !all.empty()) break;
-    const double a = yaw * kPi / 180;
-    const Eigen::Matrix3d rz = Eigen::AngleAxisd(a, Eigen::Vector3d::UnitZ()).toRotationMatrix();
-    for (std::size_t i = 0; i < src.size(); ++i) rotated[i] = rz * src[i];
-    const Grid gs = Rasterize(rotated, s.cell_m);
-    const std::vector<float> fs = Feature(gs, radius);
-    double norm_s = 0;
-    for (float v : fs) norm_s += double(v) * v;
-    Spectrum prod = Fft2(fs, gs.width, gs.height, W, H, false);
-    for (std::size_t k = 0; k < prod.size(); ++k) prod[k] = Ft[k] * std::conj(prod[k]);
-    const Spectrum corr = Fft2({}, 0, 0, W, H, true, &prod);
-    // C(d) = sum_p ft(p + d) fs(p): source cell p lands on target cell p + d.
-    std::size_t best = 0;
-    for (std::size_t k = 1; k < corr.size(); ++k)
-      if (corr[k].real() > corr[best].real()) best = k;
-    int dx = static_cast<int>(best % W), dy = static_cast<int>(best / W);
-    if (dx > W / 2) dx -= W;
-    if (dy > H / 2) dy -= H;
-    Candidate c;
-    c.yaw = yaw;
-    c.score = corr[best].real() / std::sqrt(std::max(1e-12, norm_s * norm_t));
-    // Where the source raster's origin lands, in the target's centred frame.
-    c.shift = Eigen::Vector2d(gt.x0 + dx * s.cell_m - gs.x0, gt.y0 + dy * s.cell_m - gs.y0);
-    all.push_back(c);
+    yaws.push_back(yaw);
     if (s.yaw_range_deg <= 0) break;
   }
+  // The requested level, and a coarser one for the sweep when that would be too large.
+  Level fine = MakeLevel(dst, s.cell_m, s.window_m, reach, false);
+  int factor = 1;
+  while (double(fine.W / factor) * (fine.H / factor) > kSweepCells) factor *= 2;
+  if (factor == 1) fine.Ft = Fft2(fine.ft, fine.gt.width, fine.gt.height, fine.W, fine.H, false);
+  const Level coarse =
+      factor == 1 ? Level{} : MakeLevel(dst, s.cell_m * factor, s.window_m, reach, true);
+  const Level& sweep = factor == 1 ? fine : coarse;
+
+  // The sweep, yaws in parallel; a cancelled sweep keeps what it finished.
+  std::vector<Candidate> swept(yaws.size());
+  std::vector<char> done(yaws.size(), 0);
+  cloud::ParallelFor(yaws.size(), cloud::DefaultThreads(), [&](std::size_t i) {
+    if (s.cancel && s.cancel->load() && i > 0) return;
+    swept[i] = SweepYaw(sweep, src, yaws[i]);
+    done[i] = 1;
+  });
+  std::vector<Candidate> all;
+  for (std::size_t i = 0; i < yaws.size(); ++i)
+    if (done[i]) all.push_back(swept[i]);
+  if (factor > 1) {
+    // The sweep's best peaks at the requested cell, each near its coarse shift; then the yaws
+    // beside the best, as the coarse peak may sit a step off.
+    const int window = factor + 2;
+    std::vector<std::size_t> peaks = Peaks(all);
+    peaks.resize(std::min<std::size_t>(peaks.size(), 2 * std::max(1, s.candidates)));
+    std::vector<Candidate> refined(peaks.size());
+    cloud::ParallelFor(peaks.size(), cloud::DefaultThreads(), [&](std::size_t k) {
+      refined[k] = RefineYaw(fine, src, all[peaks[k]].yaw, all[peaks[k]].shift, window);
+    });
+    const Candidate top =
+        *std::max_element(refined.begin(), refined.end(),
+                          [](const auto& a, const auto& b) { return a.score < b.score; });
+    for (double side : {-s.yaw_step_deg, s.yaw_step_deg}) {
+      if (s.yaw_range_deg <= 0) break;
+      refined.push_back(RefineYaw(fine, src, top.yaw + side, top.shift, window));
+    }
+    std::sort(refined.begin(), refined.end(),
+              [](const auto& a, const auto& b) { return a.yaw < b.yaw; });
+    all = refined;
+  }
+  const Grid& gt = fine.gt;
   const auto best = std::max_element(
       all.begin(), all.end(), [](const auto& a, const auto& b) { return a.score < b.score; });
   r.yaw_deg = best->yaw;
@@ -286,15 +414,15 @@ CoarseResult CoarseAlign(const cloud::PointCloud& source, const cloud::PointClou
     return t;
   };
   r.transform = full_transform(*best);
-  // Local maxima over the (circular) yaw sweep, best first.
+  // Local maxima over the (circular) yaw sweep, best first; the refined peaks are all kept.
   std::vector<std::size_t> peaks;
-  for (std::size_t i = 0; i < all.size(); ++i) {
-    const double prev = all[(i + all.size() - 1) % all.size()].score;
-    const double next = all[(i + 1) % all.size()].score;
-    if (all.size() < 3 || (all[i].score >= prev && all[i].score >= next)) peaks.push_back(i);
+  if (factor == 1) {
+    peaks = Peaks(all);
+  } else {
+    for (std::size_t i = 0; i < all.size(); ++i) peaks.push_back(i);
+    std::sort(peaks.begin(), peaks.end(),
+              [&](std::size_t a, std::size_t b) { return all[a].score > all[b].score; });
   }
-  std::sort(peaks.begin(), peaks.end(),
-            [&](std::size_t a, std::size_t b) { return all[a].score > all[b].score; });
   for (std::size_t i : peaks) {
     if (static_cast<int>(r.candidates.size()) >= s.candidates) break;
     CoarseCandidate c;
