@@ -44,3 +44,7 @@ lprnet_set_warnings(lprnet_icp_bench)
 foreach(b lprnet_io_bench lprnet_csf_bench lprnet_model_bench lprnet_icp_bench)
   add_dependencies(${b} lprnet_modules_built)
 endforeach()
+
+add_executable(lprnet_scale_bench scale_bench.cc)
+target_link_libraries(lprnet_scale_bench PRIVATE lprnet::core)
+lprnet_set_warnings(lprnet_scale_bench)

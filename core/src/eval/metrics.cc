@@ -2,9 +2,11 @@
 
 #include <algorithm>
 #include <cmath>
+#include <limits>
 #include <stdexcept>
 
 #include "../common/centred_kdtree.h"
+#include "lprnet/cloud/parallel.h"
 #include "lprnet/cloud/transform.h"
 
 namespace lprnet::eval {
@@ -14,16 +16,24 @@ NnStats NearestNeighbourRmse(const cloud::PointCloud& source, const cloud::Point
   NnStats s;
   if (source.empty() || target.empty()) return s;
   const detail::CentredKdTree tree(target);
+  // Queries in parallel slices, then the distances gathered in point order: the same figures
+  // as one thread's loop.
+  std::vector<double> nearest(source.size(), std::numeric_limits<double>::infinity());
+  const std::size_t slices = source.size() >= 100000 ? cloud::DefaultThreads() : 1;
+  cloud::ParallelFor(slices, static_cast<unsigned>(slices), [&](std::size_t w) {
+    const std::size_t first = source.size() * w / slices, last = source.size() * (w + 1) / slices;
+    for (std::size_t i = first; i < last; ++i) {
+      std::size_t index;
+      float squared;
+      if (!tree.NearestCentred(source.xyz[i] - tree.origin(), &index, &squared)) continue;
+      // Recomputed in double from the original coordinates.
+      nearest[i] = (source.xyz[i] - target.xyz[index]).norm();
+    }
+  });
   std::vector<double> distances;
   distances.reserve(source.size());
-  for (const auto& p : source.xyz) {
-    std::size_t index;
-    float squared;
-    if (!tree.NearestCentred(p - tree.origin(), &index, &squared)) continue;
-    // Recomputed in double from the original coordinates.
-    const double dist = (p - target.xyz[index]).norm();
+  for (double dist : nearest)
     if (dist <= cap) distances.push_back(dist);
-  }
   s.counted = distances.size();
   s.inlier_fraction = static_cast<double>(s.counted) / static_cast<double>(source.size());
   if (distances.empty()) return s;

@@ -10,6 +10,7 @@
 #include <stdexcept>
 #include <unordered_set>
 
+#include "lprnet/cloud/parallel.h"
 #include "lprnet/cloud/transform.h"
 #include "lprnet/eval/metrics.h"
 #include "lprnet/io/crs.h"
@@ -221,8 +222,13 @@ class Chain {
     r_.reprojected = u.reprojected;
     units_ = u.target_units;
     // The samples the coarse stage searches on and the footprint overlap is measured on.
-    sd_ = preprocess::VoxelDownsample(source_, s_.verify.voxel_m);
-    td_ = preprocess::VoxelDownsample(target_, s_.verify.voxel_m);
+    cloud::ParallelFor(2, cloud::DefaultThreads(), [&](std::size_t side) {
+      if (side == 0) {
+        sd_ = preprocess::VoxelDownsample(source_, s_.verify.voxel_m);
+      } else {
+        td_ = preprocess::VoxelDownsample(target_, s_.verify.voxel_m);
+      }
+    });
   }
 
   // Both clouds carry a CRS, so coordinates are places: a gap wider than the clouds themselves

@@ -155,11 +155,19 @@ CsfResult ClothSimulationFilter(const cloud::PointCloud& cloud, const CsfSetting
   Cloth c;
   c.step = s.cloth_resolution;
   const int margin = 2;
-  c.x0 = -margin * c.step;
-  c.y0 = -margin * c.step;
   const double width = (b.max.x() - b.min.x()) * hs, height = (b.max.y() - b.min.y()) * hs;
-  c.nx = static_cast<int>(std::ceil(width / c.step)) + 2 * margin + 1;
-  c.ny = static_cast<int>(std::ceil(height / c.step)) + 2 * margin + 1;
+  const auto size_cloth = [&] {
+    c.x0 = -margin * c.step;
+    c.y0 = -margin * c.step;
+    c.nx = static_cast<int>(std::ceil(width / c.step)) + 2 * margin + 1;
+    c.ny = static_cast<int>(std::ceil(height / c.step)) + 2 * margin + 1;
+  };
+  size_cloth();
+  while (s.max_particles > 0 && static_cast<double>(c.nx) * c.ny > s.max_particles) {
+    c.step *= std::sqrt(static_cast<double>(c.nx) * c.ny / s.max_particles) * 1.01;
+    size_cloth();
+  }
+  result.resolution = c.step;
   if (static_cast<double>(c.nx) * c.ny > 2e8) {
     throw std::invalid_argument(
         "CSF cloth would need more than 2e8 particles; raise the resolution");

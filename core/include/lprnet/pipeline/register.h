@@ -78,6 +78,14 @@ struct VerifySettings {
 };
 
 /// Every stage's switches, with the defaults the CLI uses.
+/// The chain's CSF: the published settings, with the cloth coarsened beyond 1.5 M particles
+/// (a block of ~600 m at 0.5 m) so ground removal costs the same for any larger block.
+inline preprocess::CsfSettings ChainCsf() {
+  preprocess::CsfSettings c;
+  c.max_particles = 1500000;
+  return c;
+}
+
 struct RegisterSettings {
   Method method = Method::kLprnet;
   /// The paper's learned tile solve before ICP (kLprnet). Off by default: on the benchmark
@@ -94,7 +102,7 @@ struct RegisterSettings {
   /// before solving, for surface-model sources (photogrammetry) against multi-return LiDAR.
   double target_surface_m = 0;
   bool remove_ground = true;  ///< As in the paper: ground is removed before solving.
-  preprocess::CsfSettings csf;
+  preprocess::CsfSettings csf = ChainCsf();
   /// Ground removal is skipped (and reported) when it would leave fewer points than this on a
   /// side: mostly-ground areas (fields, car parks) are solved on their ground instead.
   std::size_t min_points_without_ground = 128;

@@ -20,6 +20,9 @@ struct CsfSettings {
   int iterations = 500;           ///< Upper bound; the simulation stops once the cloth settles.
   bool slope_smoothing = true;    ///< Post-process steep slopes (drop hanging particles).
   double height_threshold = 0.3;  ///< Slope smoothing: max step to a neighbouring settled particle.
+  /// > 0: a cloth that would hold more particles is made coarser until it fits (survey blocks:
+  /// the cost follows the cloth, and ground removal before ICP needs no 0.5 m cloth there).
+  std::size_t max_particles = 0;
 };
 
 /// Labels and a few facts about the run.
@@ -28,6 +31,7 @@ struct CsfResult {
   std::size_t ground_count = 0;
   int iterations = 0;         ///< Iterations simulated before the cloth settled.
   std::size_t particles = 0;  ///< Cloth grid size; the cost grows with this, not with points.
+  double resolution = 0;  ///< Cloth resolution used (m): the setting, or coarser (max_particles).
 };
 
 /// Runs CSF; coordinates are taken in the cloud's CRS units and converted to metres with
