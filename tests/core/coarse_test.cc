@@ -1,6 +1,8 @@
 // The coarse stage: the search itself, and the verification that picks the chain's start.
 #include <gtest/gtest.h>
 
+#include <cstdlib>
+
 #include <Eigen/LU>
 
 #include "lprnet/cloud/raster.h"
@@ -101,6 +103,39 @@ TEST(Coarse, VerificationOverrulesAWrongCorrelationPeakOnRealData) {
   const RegisterResult verified = Register(p.source, p.target);
   EXPECT_LT(eval::RotationErrorDeg(verified.transform, p.gt), 1.0);
   EXPECT_LT(eval::TranslationErrorM(verified.transform, p.gt, pivot), 0.1);
+}
+
+// A block too large for one sweep at 2 m: the sweep runs on a coarser raster and its peaks are
+// searched again at 2 m. It must find the far pose as the small tiles' sweep does, and give
+// the same answer on one thread as on several.
+TEST(Coarse, ABlockIsSweptCoarseThenRefinedAndThreadsAgree) {
+  sim::SceneSettings s;
+  s.seed = 5;
+  s.size_m = 300;
+  s.buildings = 22;
+  s.trees = 220;
+  s.lidar_density = 2;
+  s.photo_density = 2;
+  s.misalignment = {0.0, 0.0};
+  const sim::Scene scene = sim::MakeScene(s);
+  cloud::PointCloud source = preprocess::VoxelDownsample(scene.photo, 1.0);
+  const cloud::PointCloud target = preprocess::VoxelDownsample(scene.lidar, 1.0);
+  const Eigen::Matrix4d away =
+      cloud::RigidAboutPivot(Eigen::Vector3d::UnitZ(), -61.0 * 3.14159265358979 / 180,
+                             cloud::Centroid(source), Eigen::Vector3d(-70, 45, 12));
+  cloud::TransformInPlace(source, away);
+  const Eigen::Matrix4d truth = scene.gt * away.inverse();
+  ::setenv("LPRNET_THREADS", "1", 1);
+  const solve::CoarseResult one = solve::CoarseAlign(source, target);
+  ::unsetenv("LPRNET_THREADS");
+  const solve::CoarseResult many = solve::CoarseAlign(source, target);
+  EXPECT_LT(eval::RotationErrorDeg(many.transform, truth), 2.5);
+  EXPECT_LT(eval::TranslationErrorM(many.transform, truth, cloud::Centroid(source)), 2.5);
+  EXPECT_GT(many.score, many.runner_up);
+  EXPECT_TRUE(one.transform.isApprox(many.transform, 0));
+  EXPECT_EQ(one.score, many.score);
+  ASSERT_EQ(one.candidates.size(), many.candidates.size());
+  EXPECT_GE(many.candidates.size(), 2u);
 }
 
 }  // namespace

@@ -1,6 +1,7 @@
 // The Cloth Simulation Filter on generated and real classified LiDAR.
 #include <gtest/gtest.h>
 
+#include <cstdlib>
 #include <random>
 
 #include "lprnet/io/crs.h"
@@ -85,6 +86,37 @@ TEST(Csf, AgreementKappaOfAHandCase) {
   const BinaryAgreement a = CompareLabels({1, 1, 1, 0, 0, 0, 1, 0}, {1, 1, 1, 0, 0, 0, 0, 1});
   EXPECT_DOUBLE_EQ(a.accuracy, 0.75);
   EXPECT_DOUBLE_EQ(a.kappa, 0.5);
+}
+
+// A block-sized cloth runs on several threads; the labels must be exactly one thread's, and a
+// particle budget must coarsen the cloth (the chain's ChainCsf) without losing the ground.
+TEST(Csf, ThreadsAndParticleBudgetKeepTheLabels) {
+  sim::SceneSettings s;
+  s.seed = 4;
+  s.size_m = 260;  // a 0.5 m cloth of ~275 000 particles: above the threaded size
+  s.buildings = 16;
+  s.trees = 160;
+  s.lidar_density = 3;
+  s.make_photo = false;
+  const cloud::PointCloud lidar = sim::MakeScene(s).lidar;
+  ::setenv("LPRNET_THREADS", "1", 1);
+  const CsfResult one = ClothSimulationFilter(lidar);
+  ::setenv("LPRNET_THREADS", "2", 1);
+  const CsfResult two = ClothSimulationFilter(lidar);
+  ::unsetenv("LPRNET_THREADS");
+  EXPECT_GT(one.particles, 200000u);
+  EXPECT_EQ(one.ground, two.ground);
+  EXPECT_EQ(one.iterations, two.iterations);
+  EXPECT_DOUBLE_EQ(one.resolution, 0.5);
+
+  CsfSettings budget;
+  budget.max_particles = 60000;
+  const CsfResult coarse = ClothSimulationFilter(lidar, budget);
+  EXPECT_LE(coarse.particles, 60000u);
+  EXPECT_GT(coarse.resolution, 0.9);
+  const BinaryAgreement a = CompareLabels(coarse.ground, GroundTruth(lidar));
+  EXPECT_GE(a.accuracy, 0.97);
+  EXPECT_GE(a.kappa, 0.93);
 }
 
 }  // namespace
