@@ -22,6 +22,7 @@ cleanup() {
 trap cleanup EXIT
 fail() {
   echo "smoke: FAILED: $*"
+  cat "$work/podman.log" 2>/dev/null || true
   for c in "$name-serve" "$name-train"; do echo "--- $c"; podman logs "$c" 2>&1 | tail -n 30 || true; done
   exit 1
 }
@@ -29,15 +30,16 @@ free_port() { /usr/bin/python3 -c 'import socket; s = socket.socket(); s.bind(("
 serve_port=$(free_port)
 train_port=$(free_port)
 client() { local port=$1; shift; "$bin/client/lprnet-client" --server "127.0.0.1:$port" "$@"; }
-# No systemd here to time healthchecks: they run on demand (podman healthcheck run).
+# No systemd here to time healthchecks: they run on demand (podman healthcheck run); podman's
+# complaints about the missing timers go to podman.log, shown only on failure.
 run=(podman run -d --health-interval disable)
 args=(--listen 0.0.0.0:50051 --model-root /var/lib/lprnet/models --drain-seconds "$drain")
 
 podman volume create "$volume" >/dev/null
 "${run[@]}" --name "$name-serve" -p "127.0.0.1:$serve_port:50051" -v "$volume:/var/lib/lprnet/models" \
-  "$image" "${args[@]}" --no-training --reload-seconds 2 >/dev/null
+  "$image" "${args[@]}" --no-training --reload-seconds 2 >/dev/null 2>>"$work/podman.log"
 "${run[@]}" --name "$name-train" -p "127.0.0.1:$train_port:50051" -v "$volume:/var/lib/lprnet/models" \
-  "$image" "${args[@]}" >/dev/null
+  "$image" "${args[@]}" >/dev/null 2>>"$work/podman.log"
 
 # The image's own HEALTHCHECK (lprnet-client health inside the container).
 wait_healthy() {
