@@ -425,6 +425,15 @@ CoarseResult CoarseAlign(const cloud::PointCloud& source, const cloud::PointClou
   }
   for (std::size_t i : peaks) {
     if (static_cast<int>(r.candidates.size()) >= s.candidates) break;
+    // The refined list holds the best's neighbouring yaws too: a start a step from a kept one
+    // adds nothing for the verification.
+    const bool beside_kept =
+        std::any_of(r.candidates.begin(), r.candidates.end(), [&](const CoarseCandidate& k) {
+          double d = std::fabs(k.yaw_deg - all[i].yaw);
+          d = std::min(d, 360 - d);
+          return factor > 1 && d < 1.5 * s.yaw_step_deg;
+        });
+    if (beside_kept) continue;
     CoarseCandidate c;
     c.yaw_deg = all[i].yaw;
     c.score = all[i].score;
