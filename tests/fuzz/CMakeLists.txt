@@ -8,6 +8,7 @@ set(LPRNET_CORE ${CMAKE_SOURCE_DIR}/core)
 set(LPRNET_FUZZ_FLAGS -g -O1 -fsanitize=fuzzer,address,undefined -fno-sanitize-recover=undefined)
 # The readers under test, with the sanitisers (the fuzzer's own flag only on the targets).
 add_library(lprnet_fuzz_core STATIC
+  ${LPRNET_CORE}/src/cloud/parallel.cc
   ${LPRNET_CORE}/src/cloud/point_cloud.cc
   ${LPRNET_CORE}/src/cloud/transform.cc
   ${LPRNET_CORE}/src/io/byte_io.cc
