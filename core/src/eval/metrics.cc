@@ -8,14 +8,21 @@
 #include "../common/centred_kdtree.h"
 #include "lprnet/cloud/parallel.h"
 #include "lprnet/cloud/transform.h"
+#include "nn_tree.h"
 
 namespace lprnet::eval {
 
 NnStats NearestNeighbourRmse(const cloud::PointCloud& source, const cloud::PointCloud& target,
                              double cap) {
+  if (source.empty() || target.empty()) return NnStats{};
+  const detail::CentredKdTree tree(target);
+  return NearestNeighbourRmse(source, target, tree, cap);
+}
+
+NnStats NearestNeighbourRmse(const cloud::PointCloud& source, const cloud::PointCloud& target,
+                             const detail::CentredKdTree& tree, double cap) {
   NnStats s;
   if (source.empty() || target.empty()) return s;
-  const detail::CentredKdTree tree(target);
   // Queries in parallel slices, then the distances gathered in point order: the same figures
   // as one thread's loop.
   std::vector<double> nearest(source.size(), std::numeric_limits<double>::infinity());

@@ -10,6 +10,8 @@
 #include <stdexcept>
 #include <unordered_set>
 
+#include "../common/centred_kdtree.h"
+#include "../eval/nn_tree.h"
 #include "lprnet/cloud/parallel.h"
 #include "lprnet/cloud/transform.h"
 #include "lprnet/eval/metrics.h"
@@ -529,7 +531,9 @@ class Chain {
     cloud::PointCloud moved;
     moved.xyz = source_.xyz;
     cloud::TransformInPlace(moved, t);
-    return eval::NearestNeighbourRmse(moved, target_, 1.0);
+    // target_ no longer changes once the solve begins: one tree serves every measurement.
+    if (!nn_tree_) nn_tree_ = std::make_unique<detail::CentredKdTree>(target_);
+    return eval::NearestNeighbourRmse(moved, target_, *nn_tree_, 1.0);
   }
 
   const RegisterSettings& s_;
@@ -544,6 +548,7 @@ class Chain {
   Eigen::Matrix4d start_ = Eigen::Matrix4d::Identity();
   std::optional<Eigen::Matrix4d> final_;
   bool converged_ = false;
+  mutable std::unique_ptr<detail::CentredKdTree> nn_tree_;  // on target_, built on first use
 };
 
 }  // namespace
