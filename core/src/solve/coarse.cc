@@ -349,21 +349,27 @@ CoarseResult CoarseAlign(const cloud::PointCloud& source, const cloud::PointClou
   for (std::size_t i = 0; i < yaws.size(); ++i)
     if (done[i]) all.push_back(swept[i]);
   if (factor > 1) {
-    // The sweep's best peaks at the requested cell, each near its coarse shift; then the yaws
-    // beside the best, as the coarse peak may sit a step off.
-    const int window = factor + 2;
+    // The sweep's best peaks down the levels to the requested cell, each searched a few cells
+    // around the shift of the level above (a window in cells, so the cost follows the cells);
+    // then the yaws beside the best, as the coarse peak may sit a step off.
+    constexpr int kWindow = 3;
+    std::vector<Level> levels;
+    for (int f = factor / 2; f > 1; f /= 2)
+      levels.push_back(MakeLevel(dst, s.cell_m * f, s.window_m, reach, false));
     std::vector<std::size_t> peaks = Peaks(all);
     peaks.resize(std::min<std::size_t>(peaks.size(), 2 * std::max(1, s.candidates)));
     std::vector<Candidate> refined(peaks.size());
     cloud::ParallelFor(peaks.size(), cloud::DefaultThreads(), [&](std::size_t k) {
-      refined[k] = RefineYaw(fine, src, all[peaks[k]].yaw, all[peaks[k]].shift, window);
+      Candidate c = all[peaks[k]];
+      for (const Level& l : levels) c = RefineYaw(l, src, c.yaw, c.shift, kWindow);
+      refined[k] = RefineYaw(fine, src, c.yaw, c.shift, kWindow);
     });
     const Candidate top =
         *std::max_element(refined.begin(), refined.end(),
                           [](const auto& a, const auto& b) { return a.score < b.score; });
     for (double side : {-s.yaw_step_deg, s.yaw_step_deg}) {
       if (s.yaw_range_deg <= 0) break;
-      refined.push_back(RefineYaw(fine, src, top.yaw + side, top.shift, window));
+      refined.push_back(RefineYaw(fine, src, top.yaw + side, top.shift, kWindow + 1));
     }
     std::sort(refined.begin(), refined.end(),
               [](const auto& a, const auto& b) { return a.yaw < b.yaw; });
