@@ -187,6 +187,12 @@ struct Candidate {
   Eigen::Vector2d shift = Eigen::Vector2d::Zero();
 };
 
+double SquaredNorm(const std::vector<float>& f) {
+  double n = 0;
+  for (float v : f) n += double(v) * v;
+  return n;
+}
+
 Level MakeLevel(const std::vector<Eigen::Vector3d>& dst, double cell, double window_m, double reach,
                 bool spectrum) {
   Level l;
@@ -194,7 +200,7 @@ Level MakeLevel(const std::vector<Eigen::Vector3d>& dst, double cell, double win
   l.gt = Rasterize(dst, cell);
   l.radius = std::max(1, static_cast<int>(std::lround(window_m / (2 * cell))));
   l.ft = Feature(l.gt, l.radius);
-  for (float v : l.ft) l.norm_t += double(v) * v;
+  l.norm_t = SquaredNorm(l.ft);
   const double side_cells = 2 * reach / cell + 2;
   if (!((l.gt.width + side_cells) * (l.gt.height + side_cells) <= kMaxCells)) {
     throw std::invalid_argument("the clouds span too large an area for the coarse search at " +
@@ -214,12 +220,6 @@ Grid RotatedRaster(const std::vector<Eigen::Vector3d>& src, double yaw_deg, doub
   std::vector<Eigen::Vector3d> rotated(src.size());
   for (std::size_t i = 0; i < src.size(); ++i) rotated[i] = rz * src[i];
   return Rasterize(rotated, cell);
-}
-
-double SquaredNorm(const std::vector<float>& f) {
-  double n = 0;
-  for (float v : f) n += double(v) * v;
-  return n;
 }
 
 // Best shift of the yaw over every overlap, by FFT cross-correlation.
