@@ -36,6 +36,14 @@ void AddBenchCommand(CLI::App& app) {
                   "paper | hetero | surface | cross | scene | quality (the verdict on positive "
                   "and negative pairs, default chain)")
       ->capture_default_str();
+  cmd->add_option("--max-rotation", o->max_rotation_deg,
+                  "paper / hetero / surface: largest misalignment rotation (degrees)")
+      ->capture_default_str()
+      ->check(CLI::Range(0.0, 90.0));
+  cmd->add_option("--max-translation", o->max_translation_m,
+                  "paper / hetero / surface: largest misalignment shift (m)")
+      ->capture_default_str()
+      ->check(CLI::Range(0.0, 50.0));
   cmd->add_option("--scene-size", o->scene_size_m, "Edge of the generated scenes (scene, m)")
       ->capture_default_str();
   cmd->add_option("--methods", *methods,

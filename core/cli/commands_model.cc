@@ -43,6 +43,13 @@ void AddTrain(CLI::App& app) {
       ->capture_default_str()
       ->check(CLI::IsMember({"mae", "pose", "mae+pose", "anchor", "mae+anchor"}));
   cmd->add_option("--ball-radius", s->ball_radius_m, "Patch radius of ball grouping (m)");
+  cmd->add_option("--input-points", s->input_points,
+                  "Points per block the network sees (fresh models; 0 keeps the preset's)");
+  cmd->add_option("--groups", s->groups, "Patches per block (fresh models; 0 keeps the preset's)");
+  cmd->add_option("--group-size", s->group_size,
+                  "Points per patch (fresh models; 0 keeps the preset's)");
+  cmd->add_option("--levels", s->levels,
+                  "Soft models: coarse-to-fine levels (fresh models; issue 12)");
   cmd->add_option("--centres", s->centres,
                   "own | anchored: compare clouds around the reference's patch centres (fresh "
                   "models; anchored trains with the anchor objective)")
@@ -54,7 +61,8 @@ void AddTrain(CLI::App& app) {
                   "anchor objective: smallest drawn rotation, degrees (log-uniform up to 20)")
       ->capture_default_str();
   cmd->add_option("--grouping", s->grouping,
-                  "Table V switch: knn | msfps, or ball (KNN cut at --ball-radius; fresh models)");
+                  "Table V switch: knn | msfps, or ball (KNN cut at --ball-radius) or soft "
+                  "(weighted members, anchored; fresh models)");
   cmd->add_option("--embedding", s->embedding, "Table V switch: pe | fe | re (fresh models)");
   cmd->add_option("--integrator", s->integrator,
                   "Table V switch: smlp | transformer (fresh models)");

@@ -402,6 +402,34 @@ TEST(Cli, BenchStartScoresTheMisalignmentItself) {
   }
 }
 
+// --max-rotation / --max-translation bound the simulated misalignment (a solver's basin) and
+// are recorded with the result.
+TEST(Cli, BenchMisalignmentRangeBoundsTheStart) {
+  lprnet::testing::TempDir dir;
+  const std::string data = lprnet::testing::DataDir().string();
+  const CliRun r = RunCli(
+      "bench --protocol paper --pairs 4 --methods start --max-rotation 2 "
+      "--max-translation 0.3 --out " +
+          dir.File("b") + " --data " + data + " --json",
+      dir);
+  ASSERT_EQ(r.code, 0) << r.err;
+  const auto j = nlohmann::json::parse(r.out);
+  EXPECT_EQ(j["max_rotation_deg"], 2.0);
+  EXPECT_EQ(j["max_translation_m"], 0.3);
+  ASSERT_EQ(j["runs"].size(), 4u);
+  double largest = 0;
+  for (const auto& run : j["runs"]) {
+    EXPECT_LE(run["rre_deg"].get<double>(), 2.0 + 1e-9);
+    largest = std::max(largest, run["rre_deg"].get<double>());
+  }
+  EXPECT_GT(largest, 0.1);
+  std::ifstream md(dir.path() / "b" / "bench.md");
+  const std::string text((std::istreambuf_iterator<char>(md)), std::istreambuf_iterator<char>());
+  EXPECT_NE(text.find("up to 2 deg and 0.3 m"), std::string::npos) << text;
+  EXPECT_NE(RunCli("bench --protocol paper --max-rotation 120 --out " + dir.File("c"), dir).code,
+            0);
+}
+
 // The verdict's calibration bench: every kind of pair per seed, halves, the bounds it chose.
 TEST(Cli, QualityBenchCalibratesOnOneHalfAndReportsTheOther) {
   lprnet::testing::TempDir dir;

@@ -2,6 +2,7 @@
 #include <gtest/gtest.h>
 
 #include <Eigen/Geometry>
+#include <cmath>
 #include <random>
 
 #include "lprnet/patch/patch.h"
@@ -97,6 +98,53 @@ TEST_P(Equivariance, AnchoredPatchesCarryAShiftInTheirContent) {
     EXPECT_LT((self.relative[i] - own.relative[i]).norm(), 1e-5f);
   Points tiny(s.group_size - 1, Eigen::Vector3f::Zero());
   EXPECT_THROW(GroupAround(tiny, own.centres, s), std::invalid_argument);
+}
+
+// Soft levels (issue 12): FPS prefixes growing 4x per level, radii about 2x apart, the
+// reference's radii shared, and the pools of a moved block equal to the moved pools (IC-LK
+// samples the source once and moves the sample).
+TEST(Patch, SoftLevelsArePrefixesThatMoveWithTheBlock) {
+  const Points block = RandomBlock(3000, 5);
+  const auto levels = SoftLevels(block, 1024, 3, 2.5f);
+  ASSERT_EQ(levels.size(), 3u);
+  EXPECT_EQ(levels[0].pool.size(), 64u);
+  EXPECT_EQ(levels[1].pool.size(), 256u);
+  EXPECT_EQ(levels[2].pool.size(), 1024u);
+  for (std::size_t i = 0; i < levels[0].pool.size(); ++i)
+    EXPECT_EQ(levels[0].pool[i], levels[2].pool[i]);
+  // Radius 2.5 spacings of a 2 x 2 block: 2.5 * sqrt(4 / n), up to the pool's bounding box.
+  EXPECT_NEAR(levels[2].radius, 2.5f * std::sqrt(4.0f / 1024), 0.01f);
+  EXPECT_NEAR(levels[0].radius / levels[1].radius, 2.0f, 0.1f);
+  const auto centres = FpsCentres(block, 16);
+  for (std::size_t i = 0; i < centres.size(); ++i) EXPECT_EQ(centres[i], levels[0].pool[i]);
+  Eigen::Matrix4f m = Eigen::Matrix4f::Identity();
+  m.topLeftCorner<3, 3>() = Eigen::AngleAxisf(0.4f, Eigen::Vector3f::UnitZ()).toRotationMatrix();
+  m(0, 3) = 0.2f;
+  const auto moved = SoftLevels(Transformed(block, m), 1024, 3, 2.5f, &levels);
+  const Points expected = Transformed(levels[1].pool, m);
+  for (std::size_t i = 0; i < expected.size(); ++i)
+    EXPECT_LT((moved[1].pool[i] - expected[i]).norm(), 1e-5f);
+  for (std::size_t l = 0; l < 3; ++l) EXPECT_EQ(moved[l].radius, levels[l].radius);
+  // Members in units of the radius, weighted (1 - d^2)^2 inside it and nothing beyond it.
+  const PatchSet p = SoftGroup(levels[1].pool, centres, 32, levels[1].radius);
+  ASSERT_EQ(p.weight.size(), 16u * 32u);
+  std::size_t outside = 0;
+  for (std::size_t i = 0; i < p.relative.size(); ++i) {
+    const float d2 = p.relative[i].squaredNorm();
+    if (p.weight[i] == 0) ++outside;
+    EXPECT_LE(d2, 1.0f + 1e-5f);
+    if (p.weight[i] > 0) {
+      EXPECT_NEAR(p.weight[i], (1 - d2) * (1 - d2), 1e-5f);
+    }
+  }
+  // 32 members of a 256-point pool reach past 2.5 spacings (centres on the block's edge lose
+  // half their disc); most patches still hold several weighted members.
+  EXPECT_GT(outside, 0u);
+  EXPECT_LT(outside, 3 * p.weight.size() / 4);
+  EXPECT_THROW(SoftGroup(levels[1].pool, centres, 32, 0.0f), std::invalid_argument);
+  GroupSettings soft;
+  soft.grouping = Grouping::kSoft;
+  EXPECT_THROW(Group(block, soft), std::invalid_argument);
 }
 
 INSTANTIATE_TEST_SUITE_P(BothGroupings, Equivariance,

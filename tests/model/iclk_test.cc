@@ -8,6 +8,7 @@
 
 #include "lprnet/cloud/transform.h"
 #include "lprnet/eval/metrics.h"
+#include "lprnet/patch/patch.h"
 #include "lprnet/sim/scene.h"
 #include "lprnet/solve/iclk.h"
 #include "test_util.h"
@@ -47,10 +48,10 @@ TEST(Iclk, RecoversAKnownMotionAtUtmCoordinates) {
   }
 }
 
-// Anchored comparison (issue 12): the source is regrouped around the target's centres at every
-// evaluation, so at the true pose an exact copy gives the target's very patches (mismatch 0)
-// and the solve must still undo a small motion with the regrouping in the loop.
-TEST(Iclk, AnchoredSolveUndoesAMotionOfAnExactCopy) {
+// An exact copy of a generated tile at UTM-sized coordinates, moved by a known motion, undone
+// by a fresh model's IC-LK.
+IclkResult UndoMotionOfExactCopy(const model::ModelConfig& config, double deg,
+                                 const Eigen::Vector3d& shift, const IclkSettings& settings = {}) {
   sim::SceneSettings s;
   s.size_m = 40;
   s.make_photo = false;
@@ -58,23 +59,92 @@ TEST(Iclk, AnchoredSolveUndoesAMotionOfAnExactCopy) {
   s.origin_x = 600000;
   s.origin_y = 5000000;
   const cloud::PointCloud target = sim::MakeScene(s).lidar;
-  model::ModelConfig config = model::ModelConfig::Preset("small");
-  config.centres = "anchored";
   const model::Model m = model::Model::Create(config, 4);
   cloud::PointCloud source = target;
-  const Eigen::Matrix4d motion =
-      cloud::RigidAboutPivot(Eigen::Vector3d(0.1, 0.2, 1), 2 * M_PI / 180, cloud::Centroid(target),
-                             Eigen::Vector3d(0.2, -0.1, 0.05));
+  const Eigen::Matrix4d motion = cloud::RigidAboutPivot(
+      Eigen::Vector3d(0.1, 0.2, 1), deg * M_PI / 180, cloud::Centroid(target), shift);
   cloud::TransformInPlace(source, motion);
-  const IclkResult r = RegisterIclk(m, source, target);
+  const IclkResult r = RegisterIclk(m, source, target, Eigen::Matrix4d::Identity(), settings);
   const Eigen::Matrix4d truth = motion.inverse();
   EXPECT_LT(eval::RotationErrorDeg(r.transform, truth), 0.5);
   EXPECT_LT(eval::TranslationErrorM(r.transform, truth, cloud::Centroid(source)), 0.1);
   EXPECT_LT(r.mismatch_final, 0.5 * r.mismatch_initial);
-  for (std::size_t k = 1; k < r.mismatch.size(); ++k) EXPECT_LE(r.mismatch[k], r.mismatch[k - 1]);
-  const IclkResult still = RegisterIclk(m, target, target);
+  const IclkResult still = RegisterIclk(m, target, target, Eigen::Matrix4d::Identity(), settings);
   EXPECT_LT(still.mismatch_initial, 1e-5);  // float rounding of a batch of one
   EXPECT_TRUE(still.converged);
+  return r;
+}
+
+// Anchored comparison (issue 12): the source is regrouped around the target's centres at every
+// evaluation, so at the true pose an exact copy gives the target's very patches (mismatch 0)
+// and the solve must still undo a small motion with the regrouping in the loop.
+TEST(Iclk, AnchoredSolveUndoesAMotionOfAnExactCopy) {
+  model::ModelConfig config = model::ModelConfig::Preset("small");
+  config.centres = "anchored";
+  const IclkResult r = UndoMotionOfExactCopy(config, 2, Eigen::Vector3d(0.2, -0.1, 0.05));
+  for (std::size_t k = 1; k < r.mismatch.size(); ++k) EXPECT_LE(r.mismatch[k], r.mismatch[k - 1]);
+}
+
+// Soft anchored patches (issue 12): a point fading in or out at the radius changes the
+// token continuously, so the regrouped feature has no jumps along a slow shift, where KNN
+// regrouping jumps at every change of membership.
+TEST(Iclk, SoftPatchesMakeTheRegroupedFeatureContinuous) {
+  sim::SceneSettings s;
+  s.size_m = 40;
+  s.make_photo = false;
+  s.seed = 6;
+  const cloud::PointCloud scene = sim::MakeScene(s).lidar;
+  const Eigen::Vector3d c = cloud::Centroid(scene);
+  patch::Points block;
+  for (std::size_t i = 0; i < scene.size(); i += 4)
+    block.push_back(((scene.xyz[i] - c) / 20.0).cast<float>());
+  model::ModelConfig soft = model::ModelConfig::Preset("small");
+  soft.centres = "anchored";
+  soft.grouping = "soft";
+  soft.levels = 2;
+  soft.group_size = 32;  // holds every point within 2.5 spacings: no member cut by rank
+  model::ModelConfig knn = soft;
+  knn.grouping = "knn";
+  knn.levels = 1;
+  const model::Model ms = model::Model::Create(soft, 2), mk = model::Model::Create(knn, 2);
+  const patch::GroupSettings g = ms.Grouping();
+  const auto centres = patch::FpsCentres(block, g.groups);
+  const auto levels = patch::SoftLevels(block, g.input_points, g.levels, g.soft_radius);
+  ASSERT_EQ(levels.size(), 2u);
+  // Largest step between neighbouring shifts over the median step: ~1 for a smooth curve.
+  auto roughness = [&](const model::Model& m, bool use_soft) {
+    std::vector<patch::PatchSet> sets;
+    for (int k = 0; k <= 100; ++k) {
+      const Eigen::Vector3f t(0.002f * static_cast<float>(k), 0.0005f * static_cast<float>(k), 0);
+      patch::Points moved = levels[1].pool;
+      for (auto& p : moved) p += t;
+      sets.push_back(use_soft ? patch::SoftGroup(moved, centres, g.group_size, levels[1].radius)
+                              : patch::GroupAround(moved, centres, mk.Grouping()));
+    }
+    const auto f = m.CompareFeatures(sets);
+    std::vector<double> steps;
+    for (std::size_t k = 1; k < f.size(); ++k) steps.push_back((f[k] - f[k - 1]).norm());
+    std::vector<double> sorted = steps;
+    std::nth_element(sorted.begin(), sorted.begin() + sorted.size() / 2, sorted.end());
+    return *std::max_element(steps.begin(), steps.end()) / sorted[sorted.size() / 2];
+  };
+  const double smooth = roughness(ms, true), jumpy = roughness(mk, false);
+  EXPECT_LT(smooth, 3.0);
+  EXPECT_GT(jumpy, 2 * smooth) << smooth;
+}
+
+// A soft, two-level anchored model undoes a motion of an exact copy, on its finest level (the
+// default) and coarse to fine.
+TEST(Iclk, SoftAnchoredSolveUndoesAMotionOfAnExactCopy) {
+  model::ModelConfig config = model::ModelConfig::Preset("small");
+  config.centres = "anchored";
+  config.grouping = "soft";
+  config.levels = 2;
+  const Eigen::Vector3d shift(0.4, -0.2, 0.05);
+  UndoMotionOfExactCopy(config, 3, shift);
+  IclkSettings both;
+  both.levels = 0;
+  UndoMotionOfExactCopy(config, 3, shift, both);
 }
 
 TEST(Iclk, StartingAtTheTruthStaysThere) {

@@ -59,6 +59,38 @@ TEST(Train, AnchorObjectiveTrainsAnAnchoredModel) {
   EXPECT_THROW(Train(pose), std::invalid_argument);
 }
 
+// Soft anchored patches (issue 12) train with the anchor objective over drawn levels; the
+// configuration round-trips, the probe runs at the finest level, and other objectives refuse.
+TEST(Train, SoftPatchesTrainWithTheAnchorObjective) {
+  testing::TempDir dir;
+  TrainSettings s = Quick(dir, "anchor", 40);
+  s.data = {testing::DataFile("lidar/warsaw_small.las")};
+  s.centres = "anchored";
+  s.grouping = "soft";
+  s.levels = 2;
+  s.group_size = 32;
+  const TrainResult r = Train(s);
+  EXPECT_LT(r.loss_first, 1.1 * std::log(17.0));
+  EXPECT_LT(r.loss_last, 0.95 * r.loss_first);
+  const Model m = Model::Load(r.out);
+  EXPECT_EQ(m.config().grouping, "soft");
+  EXPECT_EQ(m.config().levels, 2);
+  EXPECT_EQ(m.config().group_size, 32);
+  cloud::PointCloud tile = io::ReadCloud(testing::DataFile("lidar/warsaw_small.las"));
+  preprocess::ToMetres(tile);
+  const ProbeResult p = Probe(m, tile, 1);
+  ASSERT_EQ(p.shift_m.size(), p.shift_mismatch.size());
+  EXPECT_LT(p.shift_mismatch[p.shift_mismatch.size() / 2],
+            std::max(p.shift_mismatch.front(), p.shift_mismatch.back()));
+  TrainSettings mae = s;
+  mae.objective = "mae+anchor";
+  mae.out = dir.File("mae");
+  EXPECT_THROW(Train(mae), std::invalid_argument);
+  TrainSettings own = Quick(dir, "anchor", 1);
+  own.grouping = "soft";
+  EXPECT_THROW(Train(own), std::invalid_argument);  // soft patches need anchored centres
+}
+
 TEST(Train, PoseTrainingPutsTheProbeMinimumAtZero) {
   testing::TempDir dir;
   const TrainResult r = Train(Quick(dir, "pose", 60));

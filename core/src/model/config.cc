@@ -46,6 +46,8 @@ std::string ModelConfig::ToJson() const {
                             {"mlp_ratio", mlp_ratio},
                             {"pooling", pooling},
                             {"centres", centres},
+                            {"levels", levels},
+                            {"soft_radius", soft_radius},
                             {"pos_frequencies", pos_frequencies},
                             {"block_size_m", block_size_m},
                             {"scale_m", scale_m}};
@@ -80,6 +82,8 @@ ModelConfig ModelConfig::FromJson(const std::string& text) {
     c.mlp_ratio = j.value("mlp_ratio", c.mlp_ratio);
     c.pooling = j.value("pooling", c.pooling);
     c.centres = j.value("centres", c.centres);
+    c.levels = j.value("levels", c.levels);
+    c.soft_radius = j.value("soft_radius", c.soft_radius);
     c.pos_frequencies = j.value("pos_frequencies", c.pos_frequencies);
     c.block_size_m = j.value("block_size_m", c.block_size_m);
     c.scale_m = j.value("scale_m", c.scale_m);
@@ -93,8 +97,10 @@ ModelConfig ModelConfig::FromJson(const std::string& text) {
 
 void ModelConfig::Validate() const {
   auto fail = [](const std::string& why) { throw std::invalid_argument("model config: " + why); };
-  if (grouping != "knn" && grouping != "msfps" && grouping != "ball")
-    fail("grouping must be knn, msfps or ball");
+  if (grouping != "knn" && grouping != "msfps" && grouping != "ball" && grouping != "soft")
+    fail("grouping must be knn, msfps, ball or soft");
+  if (grouping == "soft" && (centres != "anchored" || embedding != "re" || !(soft_radius > 0)))
+    fail("soft grouping needs anchored centres, the re embedding and a positive soft_radius");
   if (!(ball_radius_m > 0)) fail("ball_radius_m must be positive");
   if (embedding != "pe" && embedding != "fe" && embedding != "re")
     fail("embedding must be pe, fe or re");
@@ -103,6 +109,8 @@ void ModelConfig::Validate() const {
   if (pooling != "max" && pooling != "mean" && pooling != "max+mean")
     fail("pooling must be max, mean or max+mean");
   if (centres != "own" && centres != "anchored") fail("centres must be own or anchored");
+  if (levels < 1 || levels > 5) fail("levels must be 1 to 5");
+  if (levels > 1 && grouping != "soft") fail("levels > 1 need soft grouping");
   if (groups < 2 || group_size < 2 || input_points < groups || input_points < group_size) {
     fail("need groups >= 2, group_size >= 2 and input_points >= both");
   }

@@ -179,7 +179,10 @@ patch::GroupSettings Model::Grouping() const {
   const std::string& name = impl_->config.grouping;
   g.grouping = name == "knn"    ? patch::Grouping::kKnn
                : name == "ball" ? patch::Grouping::kBall
+               : name == "soft" ? patch::Grouping::kSoft
                                 : patch::Grouping::kMsFps;
+  g.soft_radius = static_cast<float>(impl_->config.soft_radius);
+  g.levels = static_cast<std::size_t>(impl_->config.levels);
   g.ball_radius = static_cast<float>(impl_->config.ball_radius_m / impl_->config.scale_m);
   return g;
 }
@@ -211,7 +214,8 @@ std::vector<Eigen::VectorXf> Model::FeaturesUnderMotions(
   torch::NoGradGuard no_grad;
   const auto n = static_cast<int64_t>(motions.size());
   detail::Batch one = detail::ToBatch({block});
-  detail::Batch many{one.centres.expand({n, -1, -1}), one.relative.expand({n, -1, -1, -1})};
+  detail::Batch many{one.centres.expand({n, -1, -1}), one.relative.expand({n, -1, -1, -1}),
+                     torch::Tensor()};
   torch::Tensor r = torch::empty({n, 3, 3}), t = torch::empty({n, 3});
   for (int64_t i = 0; i < n; ++i) {
     const Eigen::Matrix4f& m = motions[static_cast<std::size_t>(i)];

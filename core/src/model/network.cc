@@ -12,12 +12,22 @@ Batch ToBatch(const std::vector<patch::PatchSet>& sets) {
   const auto b = static_cast<int64_t>(sets.size());
   torch::Tensor centres = torch::empty({b, g, 3});
   torch::Tensor relative = torch::empty({b, g, k, 3});
+  const bool soft = !sets[0].weight.empty();
+  torch::Tensor weight = soft ? torch::empty({b, g, k}) : torch::Tensor();
   auto c = centres.accessor<float, 3>();
   auto r = relative.accessor<float, 4>();
   for (int64_t i = 0; i < b; ++i) {
     const auto& s = sets[static_cast<std::size_t>(i)];
     if (static_cast<int64_t>(s.groups) != g || static_cast<int64_t>(s.group_size) != k) {
-      throw std::invalid_argument("patch sets in one batch must have the same shape");
+      throw std::invalid_argument("patch sets in one batch must have the same shape (" +
+                                  std::to_string(s.groups) + " x " + std::to_string(s.group_size) +
+                                  " against " + std::to_string(g) + " x " + std::to_string(k) +
+                                  ")");
+    }
+    if (soft != !s.weight.empty())
+      throw std::invalid_argument("soft and plain patch sets cannot share a batch");
+    if (soft) {
+      std::copy(s.weight.begin(), s.weight.end(), weight.data_ptr<float>() + i * g * k);
     }
     for (int64_t j = 0; j < g; ++j) {
       for (int d = 0; d < 3; ++d) c[i][j][d] = s.centres[static_cast<std::size_t>(j)][d];
@@ -27,7 +37,7 @@ Batch ToBatch(const std::vector<patch::PatchSet>& sets) {
       }
     }
   }
-  return {centres, relative};
+  return {centres, relative, weight};
 }
 
 Batch MoveBatch(const Batch& batch, const torch::Tensor& rotation,
@@ -36,16 +46,20 @@ Batch MoveBatch(const Batch& batch, const torch::Tensor& rotation,
   Batch out;
   out.centres = torch::einsum("bij,bgj->bgi", {rotation, batch.centres}) + translation.unsqueeze(1);
   out.relative = torch::einsum("bij,bgkj->bgki", {rotation, batch.relative});
+  out.weight = batch.weight;
   return out;
 }
 
 Batch Cat(const std::vector<Batch>& parts) {
-  std::vector<torch::Tensor> c, r;
+  std::vector<torch::Tensor> c, r, w;
   for (const auto& p : parts) {
     c.push_back(p.centres);
     r.push_back(p.relative);
+    if (p.weight.defined()) w.push_back(p.weight);
   }
-  return {torch::cat(c, 0), torch::cat(r, 0)};
+  if (!w.empty() && w.size() != parts.size())
+    throw std::invalid_argument("soft and plain patch batches cannot be joined");
+  return {torch::cat(c, 0), torch::cat(r, 0), w.empty() ? torch::Tensor() : torch::cat(w, 0)};
 }
 
 torch::Tensor Se3Exp(const torch::Tensor& twist) {
@@ -156,14 +170,23 @@ std::pair<torch::Tensor, torch::Tensor> LprNetImpl::Embed(const Batch& batch) {
   const torch::Tensor x = re ? batch.relative : batch.relative + batch.centres.unsqueeze(2);
   const torch::Tensor f1 = torch::gelu(pn1(x));   // (B, G, k, 64)
   const torch::Tensor f2 = torch::gelu(pn2(f1));  // (B, G, k, 128)
+  // Soft patches pool by a weighted mean with one weight of prior at zero: a member fading out
+  // at the radius fades out of the token, so the token is continuous in the pose (max pooling
+  // and member counts would jump). Plain patches pool by max (PointNet, Point-MAE).
+  const bool soft = batch.weight.defined();
+  const torch::Tensor w = soft ? batch.weight.unsqueeze(3) : torch::Tensor();
+  auto pool = [&](const torch::Tensor& f, bool keep) {
+    if (soft) return (f * w).sum(2, keep) / (w.sum(2, keep) + 1.0);
+    return std::get<0>(f.max(2, keep));
+  };
   torch::Tensor h;
   if (re) {
-    const torch::Tensor global = std::get<0>(f2.max(2, true)).expand({b, g, k, f2.size(3)});
+    const torch::Tensor global = pool(f2, true).expand({b, g, k, f2.size(3)});
     h = torch::cat({f1, f2, global}, 3);
   } else {
     h = f2;
   }
-  const torch::Tensor token = std::get<0>(pn4(torch::gelu(pn3(h))).max(2));  // (B, G, E)
+  const torch::Tensor token = pool(pn4(torch::gelu(pn3(h))), false);  // (B, G, E)
   const torch::Tensor pos =
       re ? pos_embed->forward(PositionInput(batch.centres)) : torch::zeros({b, g, config.width});
   return {project(token), pos};

@@ -14,6 +14,7 @@ namespace lprnet::model::detail {
 struct Batch {
   torch::Tensor centres;
   torch::Tensor relative;
+  torch::Tensor weight;  ///< (B, G, k) member weights of soft patches; undefined otherwise.
 };
 
 /// Stacks patch sets (all with the same G and k) into a batch.

@@ -10,10 +10,21 @@ ProbeResult Probe(const Model& model, const cloud::PointCloud& c, uint64_t seed)
   const patch::Points block = CentralBlock(c, config.block_size_m, config.scale_m,
                                            static_cast<std::size_t>(config.input_points));
   const ViewSettings views;
-  const patch::PatchSet a =
-      patch::Group(MakeView(block, config.scale_m, views, seed * 2 + 1), model.Grouping());
+  const patch::GroupSettings g = model.Grouping();
+  const bool soft = g.grouping == patch::Grouping::kSoft;
+  const patch::Points a_points = MakeView(block, config.scale_m, views, seed * 2 + 1);
   const patch::Points b_points = MakeView(block, config.scale_m, views, seed * 2 + 2);
-  const patch::PatchSet bb = patch::Group(b_points, model.Grouping());
+  // Soft models are probed at their finest level, where the pose is placed.
+  std::vector<patch::SoftLevel> a_levels, b_levels;
+  if (soft) {
+    a_levels = patch::SoftLevels(a_points, g.input_points, g.levels, g.soft_radius);
+    b_levels = patch::SoftLevels(b_points, g.input_points, g.levels, g.soft_radius, &a_levels);
+  }
+  const patch::PatchSet a =
+      soft ? patch::SoftGroup(a_levels.back().pool, patch::FpsCentres(a_points, g.groups),
+                              g.group_size, a_levels.back().radius)
+           : patch::Group(a_points, g);
+  const patch::PatchSet bb = soft ? a : patch::Group(b_points, g);
   const bool anchored = config.centres == "anchored";
   const Eigen::VectorXf fa = model.CompareFeatures({a})[0];
   const double norm = std::max(1e-12, static_cast<double>(fa.norm()));
@@ -26,9 +37,11 @@ ProbeResult Probe(const Model& model, const cloud::PointCloud& c, uint64_t seed)
     if (anchored) {
       // The moved view regrouped around the reference's centres, as IC-LK compares them.
       std::vector<patch::PatchSet> sets;
-      for (const auto& m : motions)
-        sets.push_back(
-            patch::GroupAround(patch::Transformed(b_points, m), a.centres, model.Grouping()));
+      for (const auto& m : motions) {
+        sets.push_back(soft ? patch::SoftGroup(patch::Transformed(b_levels.back().pool, m),
+                                               a.centres, g.group_size, a_levels.back().radius)
+                            : patch::GroupAround(patch::Transformed(b_points, m), a.centres, g));
+      }
       features = model.CompareFeatures(sets);
     } else {
       features = model.FeaturesUnderMotions(bb, motions);

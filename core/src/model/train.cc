@@ -227,9 +227,39 @@ void AnchorCandidates(const patch::Points& block, const ModelConfig& config,
                       const patch::GroupSettings& grouping, const TrainSettings& s,
                       std::mt19937_64& rng, std::vector<patch::PatchSet>* anchors,
                       std::vector<patch::PatchSet>* candidates) {
-  const ViewSettings vs;
-  anchors->push_back(patch::Group(MakeView(block, config.scale_m, vs, rng()), grouping));
-  const patch::Points b = MakeView(block, config.scale_m, vs, rng());
+  // A view of a sparse edge block can lose most of it to the occlusion disc; such a view is
+  // drawn again (then the block itself is used) so every item has its full set of patches.
+  auto view = [&] {
+    const ViewSettings vs;
+    const std::size_t least = 2 * std::max(grouping.groups, grouping.group_size);
+    for (int attempt = 0; attempt < 4; ++attempt) {
+      patch::Points v = MakeView(block, config.scale_m, vs, rng());
+      if (v.size() >= least) return v;
+    }
+    return block;
+  };
+  const patch::Points a = view();
+  const patch::Points b = view();
+  const bool soft = grouping.grouping == patch::Grouping::kSoft;
+  patch::Points pool_b;
+  float radius = 0;
+  if (soft) {
+    // Soft patches: one level drawn per sample; offsets in units of its radius (rotations as
+    // the same displacement at half the block's size), the same contrast at every level.
+    const auto levels_a =
+        patch::SoftLevels(a, grouping.input_points, grouping.levels, grouping.soft_radius);
+    const auto levels_b = patch::SoftLevels(b, grouping.input_points, grouping.levels,
+                                            grouping.soft_radius, &levels_a);
+    std::size_t level = 0;
+    if (grouping.levels > 1)
+      level = std::uniform_int_distribution<std::size_t>(0, grouping.levels - 1)(rng);
+    radius = levels_a[level].radius;
+    anchors->push_back(patch::SoftGroup(levels_a[level].pool, patch::FpsCentres(a, grouping.groups),
+                                        grouping.group_size, radius));
+    pool_b = levels_b[level].pool;
+  } else {
+    anchors->push_back(patch::Group(a, grouping));
+  }
   std::uniform_real_distribution<float> u(0, 1);
   std::normal_distribution<float> normal(0, 1);
   for (int k = 0; k <= s.anchor_negatives; ++k) {
@@ -239,7 +269,14 @@ void AnchorCandidates(const patch::Points& block, const ModelConfig& config,
     // Log-uniform sizes: as many offsets near the true pose as far from it, so the contrast
     // also separates zero from its neighbourhood.
     auto log_uniform = [&](double lo, double hi) { return lo * std::pow(hi / lo, u(rng)); };
-    if (k > 0 && k % 2 == 1) {
+    if (soft && k > 0) {
+      const double reach = log_uniform(0.02, 1.0) * radius;
+      if (k % 2 == 1) {
+        t = dir * static_cast<float>(reach);
+      } else {
+        r = AxisAngle(dir, static_cast<float>(reach * 2 * config.scale_m / config.block_size_m));
+      }
+    } else if (k > 0 && k % 2 == 1) {
       t = dir * static_cast<float>(log_uniform(s.anchor_min_shift_m, 2.0) / config.scale_m);
     } else if (k > 0) {
       r = AxisAngle(dir,
@@ -249,7 +286,9 @@ void AnchorCandidates(const patch::Points& block, const ModelConfig& config,
     m.topLeftCorner<3, 3>() = r;
     m.topRightCorner<3, 1>() = t;
     candidates->push_back(
-        patch::GroupAround(patch::Transformed(b, m), anchors->back().centres, grouping));
+        soft ? patch::SoftGroup(patch::Transformed(pool_b, m), anchors->back().centres,
+                                grouping.group_size, radius)
+             : patch::GroupAround(patch::Transformed(b, m), anchors->back().centres, grouping));
   }
 }
 
@@ -271,6 +310,10 @@ ModelConfig FreshConfig(const TrainSettings& s) {
   ModelConfig c = ModelConfig::Preset(s.preset);
   if (!s.grouping.empty()) c.grouping = s.grouping;
   if (s.ball_radius_m > 0) c.ball_radius_m = s.ball_radius_m;
+  if (s.input_points > 0) c.input_points = s.input_points;
+  if (s.groups > 0) c.groups = s.groups;
+  if (s.group_size > 0) c.group_size = s.group_size;
+  if (s.levels > 0) c.levels = s.levels;
   if (!s.embedding.empty()) c.embedding = s.embedding;
   if (!s.integrator.empty()) c.integrator = s.integrator;
   if (!s.centres.empty()) c.centres = s.centres;
@@ -332,6 +375,9 @@ TrainResult Train(const TrainSettings& s) {
     throw std::invalid_argument(
         "the pose objective moves self-centred patches; an anchored "
         "model trains with the anchor objective");
+  }
+  if (config.grouping == "soft" && s.objective != "anchor") {
+    throw std::invalid_argument("soft patches train with the anchor objective only");
   }
   if (use_anchor && config.centres != "anchored") {
     throw std::invalid_argument(

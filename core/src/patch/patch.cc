@@ -123,6 +123,8 @@ PatchSet Members(const Points& block, const Scales& sc, const std::vector<Eigen:
 }
 
 void CheckBlock(const Points& block, const GroupSettings& s) {
+  if (s.grouping == Grouping::kSoft)
+    throw std::invalid_argument("soft patches are made by SoftGroup around given centres");
   if (s.groups == 0 || s.group_size == 0 || block.size() < s.groups ||
       block.size() < s.group_size) {
     throw std::invalid_argument(
@@ -148,7 +150,64 @@ PatchSet GroupAround(const Points& block, const std::vector<Eigen::Vector3f>& ce
   GroupSettings around = s;
   around.groups = centres.size();
   CheckBlock(block, around);
+  // KNN and ball members come from the block itself: no FPS needed around given centres.
+  if (s.grouping != Grouping::kMsFps) return Members(block, Scales{}, centres, around);
   return Members(block, MakeScales(block, around), centres, around);
+}
+
+std::vector<Eigen::Vector3f> FpsCentres(const Points& block, std::size_t groups) {
+  std::vector<Eigen::Vector3f> centres;
+  for (std::size_t i : FarthestPointSample(block, groups)) centres.push_back(block[i]);
+  return centres;
+}
+
+std::vector<SoftLevel> SoftLevels(const Points& block, std::size_t input_points, std::size_t levels,
+                                  float radius_factor, const std::vector<SoftLevel>* reference) {
+  levels = std::max<std::size_t>(1, levels);
+  const auto order = FarthestPointSample(block, std::min(input_points, block.size()));
+  std::vector<SoftLevel> out(levels);
+  for (std::size_t l = 0; l < levels; ++l) {
+    const std::size_t n =
+        std::min(order.size(), std::max<std::size_t>(1, input_points >> (2 * (levels - 1 - l))));
+    Eigen::Vector2f lo(1e30f, 1e30f), hi(-1e30f, -1e30f);
+    for (std::size_t i = 0; i < n; ++i) {
+      out[l].pool.push_back(block[order[i]]);
+      lo = lo.cwiseMin(block[order[i]].head<2>());
+      hi = hi.cwiseMax(block[order[i]].head<2>());
+    }
+    const float area = std::max(1e-12f, (hi.x() - lo.x()) * (hi.y() - lo.y()));
+    out[l].radius = reference && l < reference->size()
+                        ? (*reference)[l].radius
+                        : radius_factor * std::sqrt(area / static_cast<float>(n));
+  }
+  return out;
+}
+
+PatchSet SoftGroup(const Points& pool, const std::vector<Eigen::Vector3f>& centres,
+                   std::size_t group_size, float radius) {
+  if (pool.empty() || centres.empty() || !(radius > 0)) {
+    throw std::invalid_argument("soft patches need points, centres and a positive radius");
+  }
+  PatchSet p;
+  p.groups = centres.size();
+  p.group_size = group_size;
+  p.centres = centres;
+  p.scale.assign(p.groups, 0);
+  p.relative.reserve(p.groups * group_size);
+  p.weight.reserve(p.groups * group_size);
+  const auto members = KNearest(pool, centres, group_size);
+  for (std::size_t g = 0; g < p.groups; ++g) {
+    for (std::size_t j = 0; j < group_size; ++j) {
+      // Fewer pool points than members: the places left over weigh nothing.
+      const std::size_t i = members[g][std::min(j, members[g].size() - 1)];
+      const Eigen::Vector3f q = (pool[i] - centres[g]) / radius;
+      const float d2 = q.squaredNorm();
+      const float w = j < members[g].size() && d2 < 1 ? (1 - d2) * (1 - d2) : 0.0f;
+      p.relative.push_back(d2 < 1 ? q : q / std::sqrt(d2));
+      p.weight.push_back(w);
+    }
+  }
+  return p;
 }
 
 Points Transformed(const Points& points, const Eigen::Matrix4f& m) {

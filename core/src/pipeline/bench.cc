@@ -190,6 +190,8 @@ BenchResult RunBench(const BenchOptions& o) {
   out.protocol = o.protocol;
   out.seed = o.seed;
   out.pairs = o.pairs;
+  out.max_rotation_deg = o.max_rotation_deg;
+  out.max_translation_m = o.max_translation_m;
   const bool scenes = o.protocol == "scene";
   const std::vector<cloud::PointCloud> clouds =
       scenes ? std::vector<cloud::PointCloud>{} : BenchClouds(o.data_dir);
@@ -211,9 +213,14 @@ BenchResult RunBench(const BenchOptions& o) {
     } else {
       const cloud::PointCloud tile =
           BenchTile(clouds[static_cast<std::size_t>(k) % clouds.size()], 100 + k, 3000);
-      p = o.protocol == "paper"    ? sim::SimulatePaper(tile, seed)
-          : o.protocol == "hetero" ? sim::SimulateHetero(tile, seed)
-                                   : sim::SimulateSurface(tile, seed);
+      const sim::Misalignment range{o.max_rotation_deg, o.max_translation_m};
+      sim::PaperProtocol paper;
+      sim::HeteroProtocol hetero;
+      sim::SurfaceProtocol surface;
+      paper.misalignment = hetero.misalignment = surface.misalignment = range;
+      p = o.protocol == "paper"    ? sim::SimulatePaper(tile, seed, paper)
+          : o.protocol == "hetero" ? sim::SimulateHetero(tile, seed, hetero)
+                                   : sim::SimulateSurface(tile, seed, surface);
     }
     const Eigen::Vector3d pivot = cloud::Centroid(p.source);
     for (std::size_t m = 0; m < o.methods.size(); ++m) {
@@ -272,6 +279,13 @@ BenchResult RunBench(const BenchOptions& o) {
 
 std::string BenchMarkdown(const BenchResult& r) {
   std::string md = "# lprnet bench: " + r.protocol + "\n\n";
+  if (r.protocol != "cross" && r.protocol != "scene" &&
+      (r.max_rotation_deg != 30 || r.max_translation_m != 2)) {
+    char range[96];
+    std::snprintf(range, sizeof(range), "Misalignment up to %g deg and %g m.\n\n",
+                  r.max_rotation_deg, r.max_translation_m);
+    md += range;
+  }
   char line[512];
   if (r.protocol == "cross") {
     md +=

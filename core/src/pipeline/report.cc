@@ -256,6 +256,10 @@ json BenchJson(const BenchResult& r) {
               {"methods", rows},
               {"runs", runs}};
   if (r.protocol == "cross") out["cross"] = cross;
+  if (r.protocol != "cross" && r.protocol != "scene") {
+    out["max_rotation_deg"] = r.max_rotation_deg;
+    out["max_translation_m"] = r.max_translation_m;
+  }
   return out;
 }
 

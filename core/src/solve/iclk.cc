@@ -1,6 +1,9 @@
 #include "lprnet/solve/iclk.h"
 
 #include <Eigen/Cholesky>
+#include <algorithm>
+#include <cmath>
+#include <functional>
 #include <random>
 #include <stdexcept>
 
@@ -70,87 +73,47 @@ patch::PatchSet MoveMembers(const patch::PatchSet& p, const Eigen::Matrix4f& m) 
   return out;
 }
 
-}  // namespace
+// Features of the compared cloud under candidate motions (network frame).
+using FeatureFn = std::function<std::vector<Eigen::VectorXd>(const std::vector<Eigen::Matrix4f>&)>;
 
-IclkResult RegisterIclk(const model::Model& model, const cloud::PointCloud& source,
-                        const cloud::PointCloud& target, const Eigen::Matrix4d& initial,
-                        const IclkSettings& s) {
-  const patch::GroupSettings g = model.Grouping();
-  if (source.size() < g.groups || target.size() < g.groups) {
-    throw std::invalid_argument("registration needs at least " + std::to_string(g.groups) +
-                                " points in each cloud");
-  }
-  const double scale = model.config().scale_m;
-  const Eigen::Vector3d centre = cloud::Centroid(target);
-  const patch::Points target_points = ToFrame(target, Eigen::Matrix4d::Identity(), centre, scale);
-  const patch::Points source_points = ToFrame(source, initial, centre, scale);
-  // Own centres (the paper, PointNetLK): each cloud grouped once, its patches moved rigidly.
-  // Anchored (issue 12): the moved cloud is regrouped around the target's centres at every
-  // evaluation, so a shift changes every patch's content, and per-token features compare
-  // (one grouping: `subsamples` applies to own-centre models only).
-  const bool anchored = model.config().centres == "anchored";
-  std::vector<patch::PatchSet> target_sets, source_sets;
-  patch::PatchSet anchor, fixed;
-  if (anchored) {
-    anchor = patch::Group(target_points, g);
-    fixed = patch::GroupAround(target_points, anchor.centres, g);
-  } else {
-    target_sets = Groupings(target_points, g, s.subsamples, s.seed);
-    source_sets = Groupings(source_points, g, s.subsamples, s.seed + 1);
-  }
-  auto regrouped = [&](const patch::Points& points, const std::vector<Eigen::Matrix4f>& motions) {
-    std::vector<patch::PatchSet> sets;
-    for (const auto& m : motions)
-      sets.push_back(patch::GroupAround(patch::Transformed(points, m), anchor.centres, g));
-    std::vector<Eigen::VectorXd> out;
-    for (const auto& f : model.CompareFeatures(sets)) out.push_back(f.cast<double>());
-    return out;
-  };
-  auto target_features = [&](const std::vector<Eigen::Matrix4f>& motions) {
-    if (!anchored) return Features(model, target_sets, motions);
-    std::vector<patch::PatchSet> sets;
-    for (const auto& m : motions) sets.push_back(MoveMembers(fixed, m));
-    std::vector<Eigen::VectorXd> out;
-    for (const auto& f : model.CompareFeatures(sets)) out.push_back(f.cast<double>());
-    return out;
-  };
-  auto source_features = [&](const std::vector<Eigen::Matrix4f>& motions) {
-    return anchored ? regrouped(source_points, motions) : Features(model, source_sets, motions);
-  };
-
+// One IC-LK run on one pair of feature functions, from and into `current` (network frame).
+// `reach` scales the Jacobian's step and the step clamp (a coarse level's patches are wider).
+void RunLk(const FeatureFn& target_features, const FeatureFn& source_features,
+           const IclkSettings& s, double reach, bool first, Eigen::Matrix4d* current,
+           IclkResult* r) {
   // Eq. 10: the Jacobian once, on the target, from six perturbed passes batched with the plain one.
+  const double h_step = s.jacobian_step * reach;
   std::vector<Eigen::Matrix4f> motions = {Eigen::Matrix4f::Identity()};
   for (int i = 0; i < 6; ++i) {
     Twist xi = Twist::Zero();
-    xi[i] = s.jacobian_step;
+    xi[i] = h_step;
     motions.push_back(Exp(xi).cast<float>());
   }
   const auto ft_all = target_features(motions);
   const Eigen::VectorXd& ft = ft_all[0];
   Eigen::MatrixXd j(ft.size(), 6);
-  for (int i = 0; i < 6; ++i)
-    j.col(i) = (ft_all[static_cast<std::size_t>(i + 1)] - ft) / s.jacobian_step;
+  for (int i = 0; i < 6; ++i) j.col(i) = (ft_all[static_cast<std::size_t>(i + 1)] - ft) / h_step;
   Eigen::Matrix<double, 6, 6> h = j.transpose() * j;
   h += (s.damping * h.trace() / 6.0 + 1e-12) * Eigen::Matrix<double, 6, 6>::Identity();
   const Eigen::LDLT<Eigen::Matrix<double, 6, 6>> solver(h);
   const double norm_t = std::max(ft.norm(), 1e-12);
 
-  IclkResult r;
-  Eigen::Matrix4d current = Eigen::Matrix4d::Identity();  // network frame, on top of `initial`
-  Eigen::VectorXd fs = source_features({Eigen::Matrix4f::Identity()})[0];
+  Eigen::VectorXd fs = source_features({current->cast<float>()})[0];
   double mismatch = (fs - ft).norm();
-  r.mismatch_initial = mismatch / norm_t;
+  if (first) r->mismatch_initial = mismatch / norm_t;
+  const int done = r->iterations;
+  r->converged = false;  // what the last level reports
   for (int it = 0; it < s.max_iterations; ++it) {
     // Eq. 11 with damping; IC-LK composes the inverse increment onto the source.
     Twist xi = solver.solve(j.transpose() * (fs - ft));
-    if (xi.norm() > s.max_step) xi *= s.max_step / xi.norm();
+    if (xi.norm() > s.max_step * reach) xi *= s.max_step * reach / xi.norm();
     // Backtracking: the full step and its halvings in one batch; the best one that lowers the
     // mismatch is taken.
     std::vector<Eigen::Matrix4d> candidates;
     std::vector<Eigen::Matrix4f> as_float;
     double alpha = 1.0;
     for (int k = 0; k <= s.backtrack; ++k, alpha /= 2) {
-      candidates.push_back(Exp(-alpha * xi) * current);
+      candidates.push_back(Exp(-alpha * xi) * *current);
       as_float.push_back(candidates.back().cast<float>());
     }
     const auto f = source_features(as_float);
@@ -163,22 +126,109 @@ IclkResult RegisterIclk(const model::Model& model, const cloud::PointCloud& sour
         best = static_cast<int>(k);
       }
     }
-    r.iterations = it + 1;
+    r->iterations = done + it + 1;
     if (best < 0) {  // no step lowers the mismatch: a (local) minimum
-      r.converged = true;
+      r->converged = true;
       break;
     }
     const double step = xi.norm() / std::pow(2.0, best);
-    current = candidates[static_cast<std::size_t>(best)];
+    *current = candidates[static_cast<std::size_t>(best)];
     fs = f[static_cast<std::size_t>(best)];
     mismatch = best_mismatch;
-    r.mismatch.push_back(mismatch / norm_t);
-    if (step < s.min_update) {
-      r.converged = true;
+    r->mismatch.push_back(mismatch / norm_t);
+    if (step < s.min_update * reach) {
+      r->converged = true;
       break;
     }
   }
-  r.mismatch_final = mismatch / norm_t;
+  r->mismatch_final = mismatch / norm_t;
+}
+
+}  // namespace
+
+IclkResult RegisterIclk(const model::Model& model, const cloud::PointCloud& source,
+                        const cloud::PointCloud& target, const Eigen::Matrix4d& initial,
+                        const IclkSettings& s) {
+  patch::GroupSettings g = model.Grouping();
+  if (source.size() < g.groups || target.size() < g.groups) {
+    throw std::invalid_argument("registration needs at least " + std::to_string(g.groups) +
+                                " points in each cloud");
+  }
+  const double scale = model.config().scale_m;
+  const Eigen::Vector3d centre = cloud::Centroid(target);
+  const patch::Points target_points = ToFrame(target, Eigen::Matrix4d::Identity(), centre, scale);
+  const patch::Points source_points = ToFrame(source, initial, centre, scale);
+  auto compare = [&](const std::vector<patch::PatchSet>& sets) {
+    std::vector<Eigen::VectorXd> out;
+    for (const auto& f : model.CompareFeatures(sets)) out.push_back(f.cast<double>());
+    return out;
+  };
+  IclkResult r;
+  Eigen::Matrix4d current = Eigen::Matrix4d::Identity();  // network frame, on top of `initial`
+  const bool anchored = model.config().centres == "anchored";
+  if (!anchored) {
+    // Own centres (the paper, PointNetLK): each cloud grouped once, its patches moved rigidly.
+    const auto target_sets = Groupings(target_points, g, s.subsamples, s.seed);
+    const auto source_sets = Groupings(source_points, g, s.subsamples, s.seed + 1);
+    RunLk([&](const auto& m) { return Features(model, target_sets, m); },
+          [&](const auto& m) { return Features(model, source_sets, m); }, s, 1.0, true, &current,
+          &r);
+  } else if (g.grouping == patch::Grouping::kSoft) {
+    // Soft anchored patches (issue 12): both sides regrouped at every evaluation, which is
+    // continuous in the pose; coarse to fine when the model has levels; the radii are the
+    // target's. Pool and centres grow with the tile's area over the training block's, so the
+    // network sees the spacing and token density it was trained at (measured: on 60 m tiles
+    // 85 % loose from 2 deg / 0.3 m against 75 % with the block's counts).
+    const cloud::Bounds b = target.ComputeBounds();
+    const double area = (b.max.x() - b.min.x()) * (b.max.y() - b.min.y());
+    const double block = model.config().block_size_m * model.config().block_size_m;
+    const double ratio = std::clamp(area / block, 0.25, 4.0);
+    g.input_points =
+        static_cast<std::size_t>(std::lround(static_cast<double>(g.input_points) * ratio));
+    g.groups = std::min<std::size_t>(
+        target.size(),
+        static_cast<std::size_t>(std::lround(static_cast<double>(g.groups) * ratio)));
+    const auto centres = patch::FpsCentres(target_points, g.groups);
+    const auto target_levels =
+        patch::SoftLevels(target_points, g.input_points, g.levels, g.soft_radius);
+    const auto source_levels =
+        patch::SoftLevels(source_points, g.input_points, g.levels, g.soft_radius, &target_levels);
+    const std::size_t solved =
+        s.levels <= 0 ? g.levels : std::min(g.levels, static_cast<std::size_t>(s.levels));
+    for (std::size_t l = g.levels - solved; l < g.levels; ++l) {
+      const float radius = target_levels[l].radius;
+      auto grouped = [&](const patch::Points& pool) {
+        return [&, radius](const std::vector<Eigen::Matrix4f>& motions) {
+          std::vector<patch::PatchSet> sets;
+          for (const auto& m : motions)
+            sets.push_back(
+                patch::SoftGroup(patch::Transformed(pool, m), centres, g.group_size, radius));
+          return compare(sets);
+        };
+      };
+      // The Jacobian's step a tenth of the radius: well inside the patches' smooth range.
+      RunLk(grouped(target_levels[l].pool), grouped(source_levels[l].pool), s,
+            0.1 * radius / s.jacobian_step, l == g.levels - solved, &current, &r);
+    }
+  } else {
+    // Anchored KNN / msFPS / ball models regroup the whole moved source.
+    const patch::PatchSet anchor = patch::Group(target_points, g);
+    const patch::PatchSet fixed = patch::GroupAround(target_points, anchor.centres, g);
+    RunLk(
+        [&](const std::vector<Eigen::Matrix4f>& motions) {
+          std::vector<patch::PatchSet> sets;
+          for (const auto& m : motions) sets.push_back(MoveMembers(fixed, m));
+          return compare(sets);
+        },
+        [&](const std::vector<Eigen::Matrix4f>& motions) {
+          std::vector<patch::PatchSet> sets;
+          for (const auto& m : motions)
+            sets.push_back(
+                patch::GroupAround(patch::Transformed(source_points, m), anchor.centres, g));
+          return compare(sets);
+        },
+        s, 1.0, true, &current, &r);
+  }
   // Back to the clouds' frame: undo the scale on the translation, then the centring.
   Eigen::Matrix4d metric = current;
   metric.topRightCorner<3, 1>() *= scale;

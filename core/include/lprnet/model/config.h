@@ -14,7 +14,8 @@ struct ModelConfig {
   int groups = 32;                 ///< Patches (tokens) per block.
   int group_size = 16;             ///< Points per patch.
   int scales = 3;                  ///< msFPS scales.
-  std::string grouping = "msfps";  ///< knn | msfps | ball
+  std::string grouping = "msfps";  ///< knn | msfps | ball | soft (anchored only, issue 12)
+  double soft_radius = 2.5;        ///< soft: patch radius in FPS spacings of the level's pool.
   double ball_radius_m = 3.0;      ///< ball: the patches' radius.
   double mask_ratio = 0.6;         ///< Paper: 60 %.
   double block_mask_share = 0.5;   ///< Of the masked patches, share in contiguous regions.
@@ -33,6 +34,9 @@ struct ModelConfig {
   /// FPS centres (the paper, PointNetLK); "anchored" groups the moving cloud around the
   /// reference's centres and compares per-token features (issue 12), so a shift shows.
   std::string centres = "own";
+  /// Soft models: coarse-to-fine levels of IC-LK (patch::SoftLevels: FPS pools 4x smaller per
+  /// coarser level); training draws a level per sample. 1: the finest only.
+  int levels = 1;
   // Data frame: blocks of block_size_m, centred, divided by scale_m.
   double block_size_m = 40.0;
   double scale_m = 20.0;

@@ -29,6 +29,9 @@ struct TrainSettings {
   /// Table V switches over the preset for fresh models ("" keeps the preset's).
   std::string grouping, embedding, integrator;
   double ball_radius_m = 0;        ///< Fresh models with ball grouping; 0 keeps the preset's.
+  int input_points = 0;            ///< Fresh models; 0 keeps the preset's.
+  int groups = 0, group_size = 0;  ///< Fresh models' patches and members; 0 keeps the preset's.
+  int levels = 0;  ///< Fresh soft models: coarse-to-fine levels; 0 keeps the preset's (1).
   std::string objective = "pose";  ///< mae | pose | mae+pose | anchor | mae+anchor
   /// Fresh models: "anchored" groups compared clouds around the reference's centres (issue 12;
   /// the anchor objective needs it); "" keeps the preset's ("own").

@@ -24,7 +24,7 @@ std::vector<std::vector<std::size_t>> KNearest(const Points& points, const Point
                                                std::size_t k);
 
 /// How patches are formed (Table V "KNN" vs "msFPS"; kBall: KNN cut at a radius, issue 12).
-enum class Grouping { kKnn, kMsFps, kBall };
+enum class Grouping { kKnn, kMsFps, kBall, kSoft };
 
 /// Grouping settings.
 struct GroupSettings {
@@ -36,6 +36,8 @@ struct GroupSettings {
   /// kBall: members are the nearest points within this radius (network units); the places of
   /// those beyond it repeat the nearest point, so a patch's extent no longer follows density.
   float ball_radius = 0.15f;
+  float soft_radius = 2.5f;  ///< kSoft: patch radius in pool spacings.
+  std::size_t levels = 1;    ///< Anchored comparisons: coarse-to-fine levels.
 };
 
 /// Patches of one block: centres and member points relative to their centre.
@@ -44,6 +46,9 @@ struct PatchSet {
   std::vector<Eigen::Vector3f> centres;   ///< groups
   std::vector<Eigen::Vector3f> relative;  ///< groups * group_size, patch-major
   std::vector<uint8_t> scale;             ///< msFPS scale of each patch (0 = finest)
+  /// Soft patches only: each member's weight, (1 - (d / radius)^2)^2 inside the radius and 0
+  /// beyond; `relative` is then in units of the radius.
+  std::vector<float> weight;
 };
 
 /// Groups a block. One FPS run orders the block's first input_points points; its first
@@ -60,6 +65,29 @@ PatchSet Group(const Points& block, const GroupSettings& settings);
 /// which self-centred patches hide (each view's own centres move with its sampling).
 PatchSet GroupAround(const Points& block, const std::vector<Eigen::Vector3f>& centres,
                      const GroupSettings& settings);
+
+/// Centres of an anchored comparison: the block's first `groups` FPS points (the same centres
+/// Group picks).
+std::vector<Eigen::Vector3f> FpsCentres(const Points& block, std::size_t groups);
+
+/// One level of a soft comparison (issue 12): its member pool and patch radius.
+struct SoftLevel {
+  Points pool;
+  float radius = 0;  ///< Network units.
+};
+
+/// Levels of a soft comparison, coarse to fine: FPS prefixes of input_points / 4^(levels-1-l)
+/// points, each with radius radius_factor x its spacing (sqrt(xy area / points)). The radii
+/// come from `reference`'s pools when given (both sides of a comparison must share them).
+std::vector<SoftLevel> SoftLevels(const Points& block, std::size_t input_points, std::size_t levels,
+                                  float radius_factor,
+                                  const std::vector<SoftLevel>* reference = nullptr);
+
+/// Soft patches around fixed centres: the group_size nearest pool points, weighted by their
+/// distance so that a point entering or leaving the radius changes the feature continuously
+/// (regrouping under a motion is then smooth, as Lucas-Kanade needs).
+PatchSet SoftGroup(const Points& pool, const std::vector<Eigen::Vector3f>& centres,
+                   std::size_t group_size, float radius);
 
 /// The points moved by a rigid motion (4x4), for regrouping after the move.
 Points Transformed(const Points& points, const Eigen::Matrix4f& motion);

@@ -25,6 +25,9 @@ struct BenchOptions {
   uint64_t seed = 1000;                 ///< First pair's seed.
   std::string data_dir = "tests/data";  ///< Holds lidar/ and cross_source/ (not for scene).
   double scene_size_m = 100;            ///< Edge of the generated scenes (protocol scene).
+  /// paper / hetero / surface: the misalignment's range (the protocols' 30 deg / 2 m); smaller
+  /// ranges measure a solver's basin.
+  double max_rotation_deg = 30, max_translation_m = 2;
   /// The learned solver of a learned method (kLprnet: the default model; kFmr, kPointNetLk:
   /// the shared-MLP models of that name); asked once per method that needs one.
   std::function<std::shared_ptr<const solve::LearnedSolver>(Method)> solver;
@@ -72,6 +75,7 @@ struct BenchResult {
   std::string protocol;
   int pairs = 0;
   uint64_t seed = 0;
+  double max_rotation_deg = 0, max_translation_m = 0;  ///< The misalignment's range (paper etc.).
   std::vector<BenchRow> methods;
   std::vector<CrossRow> cross;
   std::vector<BenchRun> runs;

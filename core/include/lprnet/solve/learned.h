@@ -21,8 +21,11 @@ struct IclkSettings {
   double damping = 1e-2;        ///< Levenberg-Marquardt: lambda = damping * trace(J^T J) / 6.
   double max_step = 0.5;        ///< Twists are clamped to this length.
   int backtrack = 4;            ///< Halvings tried when a step does not lower the mismatch.
-  int subsamples = 1;           ///< > 1: features averaged over random subsamples (own centres).
-  uint64_t seed = 1;            ///< Of the subsamples.
+  /// Soft models with levels: how many of them to solve, the finest last (0: all). Measured on
+  /// paper pairs, the coarse levels moved the pose away (docs/BENCHMARKS.md), so one.
+  int levels = 1;
+  int subsamples = 1;  ///< > 1: features averaged over random subsamples (own centres).
+  uint64_t seed = 1;   ///< Of the subsamples.
 };
 
 /// Outcome; transform maps source coordinates onto target coordinates (the clouds' own frame).
