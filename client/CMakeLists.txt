@@ -6,7 +6,7 @@ target_link_libraries(lprnet_client PUBLIC lprnet::proto lprnet::cloud Eigen3::E
 lprnet_set_warnings(lprnet_client)
 
 add_executable(lprnet-client main.cc)
-target_link_libraries(lprnet-client PRIVATE lprnet::client lprnet::io CLI11::CLI11
+target_link_libraries(lprnet-client PRIVATE lprnet::client lprnet::io lprnet::preprocess CLI11::CLI11
                                             nlohmann_json::nlohmann_json)
 lprnet_set_warnings(lprnet-client)
 add_dependencies(lprnet-client lprnet_modules_built)

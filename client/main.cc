@@ -15,6 +15,7 @@
 #include "lprnet/client/client.h"
 #include "lprnet/io/atomic_file.h"
 #include "lprnet/io/formats.h"
+#include "lprnet/preprocess/side.h"
 
 namespace {
 
@@ -115,11 +116,17 @@ int main(int argc, char** argv) {
   });
 
   auto* reg = app.add_subcommand("register", "Register SOURCE onto TARGET on the server");
+  std::vector<std::string> sources, targets;
   std::string source, target, fused, report, model;
   bool refine = false, no_refine = false, no_learned = false, keep_ground = false;
   bool force_crs = false, as_json = false;
-  reg->add_option("--source", source, "Cloud to move")->required();
-  reg->add_option("--target", target, "Reference cloud")->required();
+  reg->add_option("--source", sources, "Cloud to move: files or folders, read as one cloud")
+      ->required()
+      ->expected(1, -1);
+  reg->add_option("--target", targets,
+                  "Reference cloud: files or folders (tiles); several are read near the source")
+      ->required()
+      ->expected(1, -1);
   reg->add_option("--model", model, "Model name[/version] on the server (default: its default)");
   reg->add_flag("--refine", refine, "Refine with ICP (default)");
   reg->add_flag("--no-refine", no_refine, "Report the learned solve without refinement");
@@ -183,16 +190,18 @@ int main(int argc, char** argv) {
         WireEnum<lprnet::v1::Verdict>("VERDICT_", accept, "--accept", lprnet::v1::Verdict_Parse));
     ro.model = model;
     ro.fused = !fused.empty();
-    lprnet::io::LasMetadata target_meta;
-    const auto src = lprnet::io::ReadCloud(source);
-    const auto dst = lprnet::io::ReadCloud(target, {}, &target_meta);
+    const auto sides = lprnet::preprocess::ReadPair(
+        sources, targets, !ro.settings.source_crs().empty() || !ro.settings.target_crs().empty());
     Client client = make();
-    const auto out = client.Register(src, dst, ro);
+    const auto out = client.Register(sides.source.cloud, sides.target.cloud, ro);
     json j = json::parse(out.response.report_json());
+    j["inputs"] = {{"source", sides.source.files},
+                   {"target", sides.target.files},
+                   {"target_skipped", sides.target.skipped}};
     const auto& q = out.response.quality();
     if (out.fused_received) {
-      const bool las = lprnet::io::IsLasFamily(lprnet::io::FormatFromPath(target));
-      lprnet::io::WriteCloud(fused, out.fused, las ? &target_meta : nullptr);
+      const auto& meta = sides.target.las;
+      lprnet::io::WriteCloud(fused, out.fused, meta ? &*meta : nullptr);
       j["output"] = fused;
     } else if (ro.fused) {
       j["output_withheld"] =

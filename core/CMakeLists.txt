@@ -35,7 +35,8 @@ add_library(lprnet::sim ALIAS lprnet_sim)
 target_link_libraries(lprnet_sim PUBLIC lprnet_cloud PRIVATE lprnet_io)
 lprnet_set_warnings(lprnet_sim)
 
-add_library(lprnet_preprocess src/preprocess/csf.cc src/preprocess/filters.cc src/preprocess/unify.cc)
+add_library(lprnet_preprocess src/preprocess/csf.cc src/preprocess/filters.cc src/preprocess/side.cc
+                              src/preprocess/unify.cc)
 add_library(lprnet::preprocess ALIAS lprnet_preprocess)
 target_link_libraries(lprnet_preprocess PUBLIC lprnet_cloud PRIVATE lprnet_io nanoflann::nanoflann)
 lprnet_set_warnings(lprnet_preprocess)

@@ -13,6 +13,7 @@
 #include "lprnet/io/formats.h"
 #include "lprnet/pipeline/register.h"
 #include "lprnet/pipeline/report.h"
+#include "lprnet/preprocess/side.h"
 #include "torch_plugin.h"
 
 namespace lprnet::cli {
@@ -23,14 +24,22 @@ void AddRegisterCommand(CLI::App& app) {
   auto* cmd = app.add_subcommand("register",
                                  "Register a source cloud (e.g. photogrammetry) onto a "
                                  "target (e.g. LiDAR)");
-  auto source = std::make_shared<std::string>(), target = std::make_shared<std::string>();
+  auto source = std::make_shared<std::vector<std::string>>(),
+       target = std::make_shared<std::vector<std::string>>();
   auto model_dir = std::make_shared<std::string>(), fused = std::make_shared<std::string>();
   auto report = std::make_shared<std::string>();
   auto s = std::make_shared<pipeline::RegisterSettings>();
   auto no_refine = std::make_shared<bool>(false), refine = std::make_shared<bool>(false);
   auto keep_ground = std::make_shared<bool>(false), as_json = std::make_shared<bool>(false);
-  cmd->add_option("--source", *source, "Cloud to move")->required();
-  cmd->add_option("--target", *target, "Reference cloud")->required();
+  cmd->add_option("--source", *source,
+                  "Cloud to move: one or more files or folders of them, read as one cloud")
+      ->required()
+      ->expected(1, -1);
+  cmd->add_option("--target", *target,
+                  "Reference cloud: one or more files or folders (e.g. 1 km LiDAR tiles); only "
+                  "what lies near the source's footprint is read")
+      ->required()
+      ->expected(1, -1);
   cmd->add_option("--model", *model_dir, "Model directory (default: the embedded model)");
   cmd->add_flag("--refine", *refine, "Refine with trimmed ICP (default)");
   cmd->add_flag("--no-refine", *no_refine, "Report the learned solve without refinement");
@@ -113,17 +122,20 @@ void AddRegisterCommand(CLI::App& app) {
                              (s->learned && s->method == pipeline::Method::kLprnet);
     const std::shared_ptr<const solve::LearnedSolver> solver =
         use_learned ? LoadLearnedSolver(ModelDirFor(s->method, *model_dir)) : nullptr;
-    io::LasMetadata target_meta;
-    const cloud::PointCloud src = io::ReadCloud(*source);
-    const cloud::PointCloud dst = io::ReadCloud(*target, {}, &target_meta);
+    const preprocess::PairRead sides = preprocess::ReadPair(
+        *source, *target, !s->unify.source_crs.empty() || !s->unify.target_crs.empty());
+    const preprocess::SideRead &source_side = sides.source, &target_side = sides.target;
+    const cloud::PointCloud &src = source_side.cloud, &dst = target_side.cloud;
     const pipeline::RegisterResult r = pipeline::Register(src, dst, *s, solver.get());
     json j = pipeline::RegisterJson(r);
+    j["inputs"] = {{"source", source_side.files},
+                   {"target", target_side.files},
+                   {"target_skipped", target_side.skipped}};
     const pipeline::Verdict floor = pipeline::ParseVerdict(*accept);
     const bool accepted = pipeline::AtLeast(r.quality.verdict, floor);
     if (!fused->empty() && accepted && r.quality.solved) {
-      const bool las = io::IsLasFamily(io::FormatFromPath(*target));
       io::WriteCloud(*fused, pipeline::Fuse(src, dst, r.transform, *s),
-                     las ? &target_meta : nullptr);
+                     target_side.las ? &*target_side.las : nullptr);
       j["output"] = *fused;
     } else if (!fused->empty()) {
       j["output_withheld"] = r.quality.solved ? std::string("verdict ") +

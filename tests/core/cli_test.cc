@@ -4,6 +4,7 @@
 #include <array>
 #include <cmath>
 #include <cstdio>
+#include <filesystem>
 #include <nlohmann/json.hpp>
 
 #include "lprnet/io/formats.h"
@@ -339,6 +340,58 @@ TEST(Cli, RegisterExitsThreeOnAFailedVerdictAndWithholdsTheOutput) {
 }  // namespace
 
 namespace {
+
+// Several target files (issue 13): a folder of tiles registers like the one file they were cut
+// from; a tile far from the source is not read, and the report lists what was.
+TEST(Cli, RegisterReadsAFolderOfTargetTiles) {
+  lprnet::testing::TempDir dir;
+  const std::string scene = dir.File("scene");
+  ASSERT_EQ(RunCli("scene --seed 3 --size 80 " + scene, dir).code, 0);
+  lprnet::io::LasMetadata meta;
+  const auto lidar = lprnet::io::ReadCloud(scene + "/lidar.las", {}, &meta);
+  const double mid = (lidar.ComputeBounds().min.x() + lidar.ComputeBounds().max.x()) / 2;
+  std::vector<bool> west(lidar.size());
+  for (std::size_t i = 0; i < lidar.size(); ++i) west[i] = lidar.xyz[i].x() < mid;
+  auto part = [&](bool w, double shift) {
+    auto c = lidar;
+    std::vector<bool> keep(west);
+    if (!w) keep.flip();
+    c.Filter(keep);
+    for (auto& p : c.xyz) p.x() += shift;
+    return c;
+  };
+  std::filesystem::create_directories(dir.File("tiles"));
+  lprnet::io::WriteCloud(dir.File("tiles/west.las"), part(true, 0), &meta);
+  lprnet::io::WriteCloud(dir.File("tiles/east.las"), part(false, 0), &meta);
+  lprnet::io::WriteCloud(dir.File("tiles/far.las"), part(true, 8000), &meta);
+  const CliRun one = RunCli(
+      "register --json --source " + scene + "/photo.las --target " + scene + "/lidar.las", dir);
+  const CliRun tiles = RunCli("register --json --source " + scene + "/photo.las --target " +
+                                  dir.File("tiles") + " -o " + dir.File("fused.las"),
+                              dir);
+  ASSERT_EQ(one.code, 0) << one.err;
+  ASSERT_EQ(tiles.code, 0) << tiles.err;
+  const auto a = nlohmann::json::parse(one.out), b = nlohmann::json::parse(tiles.out);
+  EXPECT_EQ(b["inputs"]["target"].size(), 2u);
+  ASSERT_EQ(b["inputs"]["target_skipped"].size(), 1u);
+  EXPECT_EQ(b["inputs"]["target_skipped"][0], dir.File("tiles/far.las"));
+  for (int r = 0; r < 3; ++r) {
+    for (int c = 0; c < 4; ++c) {
+      EXPECT_NEAR(a["transform"][r][c].get<double>(), b["transform"][r][c].get<double>(),
+                  c == 3 ? 0.01 : 1e-4);
+    }
+  }
+  // The fused output holds the tiles read and the source, not the far tile.
+  const auto fused = lprnet::io::ReadCloud(dir.File("fused.las"));
+  const auto photo = lprnet::io::ReadCloud(scene + "/photo.las");
+  EXPECT_EQ(fused.size(), lidar.size() + photo.size());
+  // Two files on the source side are one cloud too.
+  EXPECT_EQ(RunCli("register --json --source " + scene + "/photo.las " + scene +
+                       "/photo.las --target " + scene + "/lidar.las",
+                   dir)
+                .code,
+            0);
+}
 
 // A seeded mini-bench: the JSON schema scripts rely on, the Markdown and the chart.
 TEST(Cli, BenchJsonSchemaIsStable) {

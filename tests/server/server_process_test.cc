@@ -87,6 +87,16 @@ TEST(ServerProcess, ClientRegisterJsonIsTheCliRegisterJson) {
              "/photo.laz --target " + dir + "/lidar.laz --json -o " + dir + "/fused.laz"));
   EXPECT_EQ(remote_laz["transform"], remote["transform"]);
   EXPECT_TRUE(lprnet::io::LasReader(dir + "/fused.laz").compressed());
+  // A folder of target tiles (issue 13) is read by the client as one cloud.
+  std::filesystem::create_directories(dir + "/tiles");
+  Output(std::string(LPRNET_CLI) + " convert " + dir + "/lidar.las " + dir +
+         "/tiles/w.las --crop 0,0,500029.99,1e8 >/dev/null");
+  Output(std::string(LPRNET_CLI) + " convert " + dir + "/lidar.las " + dir +
+         "/tiles/e.las --crop 500030,0,1e7,1e8 >/dev/null");
+  const auto tiled = nlohmann::json::parse(Output(std::string(LPRNET_CLIENT) + " --server " +
+                                                  s.address + " register --source " + dir +
+                                                  "/photo.las --target " + dir + "/tiles --json"));
+  EXPECT_EQ(tiled["inputs"]["target"].size(), 2u);
   kill(s.pid, SIGTERM);
   s.WaitExit(std::chrono::seconds(20));
   std::filesystem::remove_all(dir);
@@ -98,13 +108,14 @@ TEST(ServerProcess, ClientRegisterJsonIsTheCliRegisterJson) {
   // far below the survey's precision rather than bit for bit: compare where they send the
   // scene's centre (georeferenced translations are rotation x coordinates).
   const double centre[3] = {500030.0, 5800030.0, 100.0};
+  auto moved = [&](const nlohmann::json& j, int r) {
+    double v = j["transform"][r][3].get<double>();
+    for (int c = 0; c < 3; ++c) v += j["transform"][r][c].get<double>() * centre[c];
+    return v;
+  };
   for (int r = 0; r < 3; ++r) {
-    double a = remote["transform"][r][3].get<double>(), b = local["transform"][r][3].get<double>();
-    for (int c = 0; c < 3; ++c) {
-      a += remote["transform"][r][c].get<double>() * centre[c];
-      b += local["transform"][r][c].get<double>() * centre[c];
-    }
-    EXPECT_NEAR(a, b, 0.005) << "row " << r;
+    EXPECT_NEAR(moved(remote, r), moved(local, r), 0.005) << "row " << r;
+    EXPECT_NEAR(moved(tiled, r), moved(local, r), 0.01) << "tiles, row " << r;
   }
   EXPECT_EQ(remote["converged"], local["converged"]);
 }
