@@ -145,7 +145,10 @@ int main(int argc, char** argv) {
   double target_surface = 0;
   reg->add_option("--target-surface", target_surface,
                   "Solve against the target's highest point per cell of this size (m; 0: off)");
-  std::string surface_match;
+  std::string surface_match, transform_kind;
+  reg->add_option("--transform", transform_kind,
+                  "rigid, or similarity: also solve one scale factor (reported as scale, "
+                  "scale_ppm)");
   reg->add_option("--surface-match", surface_match,
                   "auto | on | off: match heights against the target's DSM after ICP (auto: "
                   "for sources without intensity or multiple returns)");
@@ -183,6 +186,9 @@ int main(int argc, char** argv) {
     ro.settings.set_force_crs(force_crs);
     ro.settings.set_require_good(require_good);
     ro.settings.set_target_surface_m(target_surface);
+    if (!transform_kind.empty())
+      ro.settings.set_transform(WireEnum<lprnet::v1::TransformKind>(
+          "TRANSFORM_KIND_", transform_kind, "--transform", lprnet::v1::TransformKind_Parse));
     if (!surface_match.empty())
       ro.settings.set_surface_match(WireEnum<lprnet::v1::SurfaceMatch>(
           "SURFACE_MATCH_", surface_match, "--surface-match", lprnet::v1::SurfaceMatch_Parse));

@@ -64,6 +64,11 @@ pipeline::RegisterSettings ToCore(const v1::RegisterSettings& p) {
        {v1::SURFACE_MATCH_ON, pipeline::SurfaceMatch::kOn},
        {v1::SURFACE_MATCH_OFF, pipeline::SurfaceMatch::kOff}},
       pipeline::SurfaceMatch::kAuto, v1::SURFACE_MATCH_UNSPECIFIED, "surface_match");
+  s.transform = FromEnum<v1::TransformKind, pipeline::TransformKind>(
+      p.transform(),
+      {{v1::TRANSFORM_KIND_RIGID, pipeline::TransformKind::kRigid},
+       {v1::TRANSFORM_KIND_SIMILARITY, pipeline::TransformKind::kSimilarity}},
+      pipeline::TransformKind::kRigid, v1::TRANSFORM_KIND_UNSPECIFIED, "transform");
   if (p.has_remove_ground()) s.remove_ground = p.remove_ground();
   if (p.tile_size_m() != 0 && !(p.tile_size_m() >= 10 && p.tile_size_m() <= 1000))
     throw std::invalid_argument("tile_size_m must be 0 (60 m) or 10..1000 m");
@@ -163,6 +168,7 @@ void ToProto(const pipeline::RegisterResult& r, v1::RegisterResponse* out) {
   out->set_ground_target(r.ground_target);
   out->set_ground_kept(r.ground_kept);
   out->set_surface_matched(r.surface_matched);
+  out->set_scale(r.scale);
   MatrixToProto(r.transform_coarse, out->mutable_transform_coarse());
   out->set_inliers(r.inliers);
   out->set_inliers_initial(r.inliers_initial);

@@ -44,6 +44,15 @@ void AddBenchCommand(CLI::App& app) {
                   "paper / hetero / surface: largest misalignment shift (m)")
       ->capture_default_str()
       ->check(CLI::Range(0.0, 50.0));
+  cmd->add_option("--scale-ppm", o->max_scale_ppm,
+                  "paper / hetero / surface: largest scale error of the source (ppm, either sign)")
+      ->capture_default_str()
+      ->check(CLI::Range(0.0, 1e5));
+  auto transform_kind = std::make_shared<std::string>("rigid");
+  cmd->add_option("--transform", *transform_kind,
+                  "rigid, or similarity: every method also solves the scale")
+      ->check(CLI::IsMember({"rigid", "similarity"}))
+      ->capture_default_str();
   cmd->add_option("--scene-size", o->scene_size_m, "Edge of the generated scenes (scene, m)")
       ->capture_default_str();
   cmd->add_option("--methods", *methods,
@@ -62,6 +71,7 @@ void AddBenchCommand(CLI::App& app) {
   cmd->add_option("--model", *model_dir, "Model directory (default: the embedded model)");
   cmd->add_flag("--json", *as_json, "Print the JSON result");
   cmd->callback([=] {
+    o->transform = pipeline::ParseTransformKind(*transform_kind);
     o->methods.clear();
     std::stringstream list(*methods);
     for (std::string m; std::getline(list, m, ',');)

@@ -92,6 +92,10 @@ void AddSimulate(CLI::App& app) {
   cmd->add_option("--seed", *seed, "Random seed")->capture_default_str();
   cmd->add_option("--max-rotation", range->max_rotation_deg, "Degrees")->capture_default_str();
   cmd->add_option("--max-translation", range->max_translation_m, "Metres")->capture_default_str();
+  cmd->add_option("--scale-ppm", range->max_scale_ppm,
+                  "Also scale the source by up to this many parts per million (either sign)")
+      ->capture_default_str()
+      ->check(CLI::Range(0.0, 1e5));
   cmd->add_option("IN", *in, "A real LiDAR cloud (the target)")->required();
   cmd->add_option("OUTDIR", *dir, "Folder for source.*, target.* and gt.txt")->required();
   cmd->callback([=] {
@@ -116,9 +120,10 @@ void AddSimulate(CLI::App& app) {
     sim::WriteTransform((fs::path(*dir) / "gt.txt").string(),
                         preprocess::TransformFromMetres(pair.gt, units));
     std::fprintf(stderr,
-                 "%s pair: %zu source / %zu target points, %.1f%% removed, %.2f deg, %.2f m\n",
+                 "%s pair: %zu source / %zu target points, %.1f%% removed, %.2f deg, %.2f m, "
+                 "scale %+.0f ppm\n",
                  protocol->c_str(), pair.source.size(), pair.target.size(), 100 * pair.occlusion,
-                 pair.rotation_deg, pair.translation_m);
+                 pair.rotation_deg, pair.translation_m, (pair.scale - 1) * 1e6);
   });
 }
 

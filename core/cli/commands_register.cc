@@ -88,6 +88,12 @@ void AddRegisterCommand(CLI::App& app) {
                   "sources without intensity or multiple returns, i.e. surface models), on, off")
       ->check(CLI::IsMember({"auto", "on", "off"}))
       ->capture_default_str();
+  auto transform_kind = std::make_shared<std::string>("rigid");
+  cmd->add_option("--transform", *transform_kind,
+                  "rigid, or similarity: also solve one scale factor (photogrammetry without "
+                  "ground control); reported as scale and scale_ppm")
+      ->check(CLI::IsMember({"rigid", "similarity"}))
+      ->capture_default_str();
   cmd->add_option("-o,--output", *fused, "Write the fused cloud (registered source + target)");
   cmd->add_option("--report", *report, "Write the JSON report to this file");
   cmd->add_option("--source-crs", s->unify.source_crs, "Override the source CRS");
@@ -105,6 +111,7 @@ void AddRegisterCommand(CLI::App& app) {
     s->coarse = pipeline::ParseCoarseMode(*coarse);
     s->icp.metric = pipeline::ParseIcpMetric(*metric);
     s->surface_match = pipeline::ParseSurfaceMatch(*surface_match);
+    s->transform = pipeline::ParseTransformKind(*transform_kind);
     if (*refine && *no_refine)
       throw std::invalid_argument("--refine and --no-refine exclude each other");
     s->refine = !*no_refine;

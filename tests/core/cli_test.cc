@@ -1,10 +1,13 @@
 // The `lprnet` CLI contract other tools script against.
 #include <gtest/gtest.h>
 
+#include <Eigen/LU>
+
 #include <array>
 #include <cmath>
 #include <cstdio>
 #include <filesystem>
+#include <fstream>
 #include <nlohmann/json.hpp>
 
 #include "lprnet/io/formats.h"
@@ -391,6 +394,45 @@ TEST(Cli, RegisterReadsAFolderOfTargetTiles) {
                    dir)
                 .code,
             0);
+}
+
+// --transform similarity (issue 13): a simulated pair with a scale error is registered with
+// its scale, reported as scale / scale_ppm; rigid reports exactly 1. The simulator and the
+// bench take --scale-ppm and score the scale.
+TEST(Cli, SimilarityRegistrationReportsTheScale) {
+  lprnet::testing::TempDir dir;
+  const std::string pair = dir.File("pair");
+  const CliRun sim =
+      RunCli("simulate --protocol paper --seed 2 --max-rotation 5 --scale-ppm 4000 " +
+                 lprnet::testing::DataFile("lidar/Haus29_ID04_FWF_V13_amp.las") + " " + pair,
+             dir);
+  ASSERT_EQ(sim.code, 0) << sim.err;
+  std::ifstream gt_file(pair + "/gt.txt");
+  Eigen::Matrix4d gt;
+  for (int r = 0; r < 4; ++r)
+    for (int c = 0; c < 4; ++c) gt_file >> gt(r, c);
+  const double truth_ppm = (std::cbrt(gt.topLeftCorner<3, 3>().determinant()) - 1) * 1e6;
+  EXPECT_GT(std::abs(truth_ppm), 100.0);
+  EXPECT_LT(std::abs(truth_ppm), 4100.0);
+  const std::string files = " --source " + pair + "/source.las --target " + pair + "/target.las";
+  const CliRun similar = RunCli("register --json --transform similarity" + files, dir);
+  const CliRun rigid = RunCli("register --json" + files, dir);
+  ASSERT_EQ(similar.code, 0) << similar.err;
+  ASSERT_EQ(rigid.code, 0) << rigid.err;
+  const auto s = nlohmann::json::parse(similar.out), r = nlohmann::json::parse(rigid.out);
+  EXPECT_NEAR(s["scale_ppm"].get<double>(), truth_ppm, 100.0);
+  EXPECT_NEAR(s["scale"].get<double>(), 1 + s["scale_ppm"].get<double>() * 1e-6, 1e-12);
+  EXPECT_NEAR(r["scale_ppm"].get<double>(), 0.0, 1e-6);
+  EXPECT_NE(RunCli("register --json --transform affine" + files, dir).code, 0);
+  const CliRun bench = RunCli(
+      "bench --protocol paper --pairs 2 --methods default --scale-ppm 3000 "
+      "--transform similarity --json --out " +
+          dir.File("b") + " --data " + lprnet::testing::DataDir().string(),
+      dir);
+  ASSERT_EQ(bench.code, 0) << bench.err;
+  const auto b = nlohmann::json::parse(bench.out);
+  EXPECT_EQ(b["max_scale_ppm"], 3000.0);
+  for (const auto& run : b["runs"]) EXPECT_LT(run["scale_error_ppm"].get<double>(), 300.0);
 }
 
 // A seeded mini-bench: the JSON schema scripts rely on, the Markdown and the chart.

@@ -73,6 +73,29 @@ TEST(Icp, PointToPlaneRecoversAKnownMotionAtUtmCoordinates) {
   EXPECT_LT(eval::TranslationErrorM(r.transform, m.truth, cloud::Centroid(m.source)), 0.02);
 }
 
+// Similarity (issue 13): a source 3 000 ppm too large, moved; with the scale solved ICP
+// undoes scale and motion, rigid ICP keeps the scale at exactly 1 and leaves metres of
+// mismatch at the tile's edges.
+TEST(Icp, SimilarityRecoversAScaleError) {
+  lprnet::testing::KnownPair m = lprnet::testing::MovedScene(1.0, Eigen::Vector3d(0.3, -0.2, 0.1));
+  const Eigen::Vector3d c = cloud::Centroid(m.source);
+  Eigen::Matrix4d scaling = Eigen::Matrix4d::Identity();
+  scaling.topLeftCorner<3, 3>() *= 1.003;
+  scaling.topRightCorner<3, 1>() = (1 - 1.003) * c;
+  cloud::TransformInPlace(m.source, scaling);
+  m.truth = m.truth * scaling.inverse();
+  IcpSettings s;
+  s.estimate_scale = true;
+  const IcpResult r = RefineIcp(m.source, m.target, Eigen::Matrix4d::Identity(), s);
+  EXPECT_NEAR(eval::ScaleOf(r.transform), 1 / 1.003, 100e-6);
+  EXPECT_LT(eval::RotationErrorDeg(r.transform, m.truth), 0.05);
+  EXPECT_LT(eval::TranslationErrorM(r.transform, m.truth, c), 0.02);
+  s.estimate_scale = false;
+  const IcpResult rigid = RefineIcp(m.source, m.target, Eigen::Matrix4d::Identity(), s);
+  EXPECT_NEAR(eval::ScaleOf(rigid.transform), 1.0, 1e-12);
+  EXPECT_GT(rigid.rmse_m, r.rmse_m);
+}
+
 TEST(Icp, ConvergedMeansThePoseSettledNotTheIterationCap) {
   const lprnet::testing::KnownPair m =
       lprnet::testing::MovedScene(3.0, Eigen::Vector3d(1.2, -0.8, 0.3));

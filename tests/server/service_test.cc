@@ -171,6 +171,13 @@ TEST(Service, ReturnsTravelAndALidarSourceIsNotSurfaceMatched) {
   client::RegisterOptions on;
   on.settings.set_surface_match(v1::SURFACE_MATCH_ON);
   EXPECT_TRUE(cl.Register(source, SmallScene().lidar, on).response.surface_matched());
+  // The transform kind travels (issue 13): rigid answers scale 1 exactly, similarity solves one.
+  EXPECT_EQ(cl.Register(source, SmallScene().lidar, {}).response.scale(), 1.0);
+  client::RegisterOptions similar;
+  similar.settings.set_transform(v1::TRANSFORM_KIND_SIMILARITY);
+  const auto scaled = cl.Register(source, SmallScene().lidar, similar).response;
+  EXPECT_NE(scaled.scale(), 1.0);
+  EXPECT_NEAR(scaled.scale(), 1.0, 0.01);
 }
 
 // A valid request is answered OK whatever its verdict, unless the client asks for good only;

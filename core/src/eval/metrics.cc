@@ -1,5 +1,6 @@
 #include "lprnet/eval/metrics.h"
 
+#include <Eigen/LU>
 #include <algorithm>
 #include <cmath>
 #include <limits>
@@ -109,10 +110,18 @@ Eigen::Matrix4d AboutPivot(const Eigen::Matrix4d& t, const Eigen::Vector3d& pivo
 }
 
 double RotationErrorDeg(const Eigen::Matrix4d& estimate, const Eigen::Matrix4d& truth) {
-  const Eigen::Matrix3d r =
-      estimate.topLeftCorner<3, 3>().transpose() * truth.topLeftCorner<3, 3>();
+  // Similarity transforms: each 3x3 part divided by its uniform scale first.
+  auto rotation = [](const Eigen::Matrix4d& m) {
+    const Eigen::Matrix3d a = m.topLeftCorner<3, 3>();
+    return Eigen::Matrix3d(a / std::cbrt(a.determinant()));
+  };
+  const Eigen::Matrix3d r = rotation(estimate).transpose() * rotation(truth);
   const double c = std::clamp((r.trace() - 1.0) / 2.0, -1.0, 1.0);
   return std::acos(c) * 180.0 / M_PI;
+}
+
+double ScaleOf(const Eigen::Matrix4d& transform) {
+  return std::cbrt(transform.topLeftCorner<3, 3>().determinant());
 }
 
 double TranslationErrorM(const Eigen::Matrix4d& estimate, const Eigen::Matrix4d& truth,

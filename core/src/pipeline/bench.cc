@@ -170,7 +170,7 @@ BenchResult RunCross(const BenchOptions& o,
 
 // Accumulates one method's runs.
 struct Acc {
-  std::vector<double> rre, rte, ms;
+  std::vector<double> rre, rte, ms, scale;
   std::vector<Eigen::Matrix4d> est, gt;
   std::vector<Eigen::Vector3d> pivots;
   int strict = 0, loose = 0;
@@ -191,6 +191,7 @@ BenchResult RunBench(const BenchOptions& o) {
   out.seed = o.seed;
   out.pairs = o.pairs;
   out.max_rotation_deg = o.max_rotation_deg;
+  out.max_scale_ppm = o.max_scale_ppm;
   out.max_translation_m = o.max_translation_m;
   const bool scenes = o.protocol == "scene";
   const std::vector<cloud::PointCloud> clouds =
@@ -213,7 +214,7 @@ BenchResult RunBench(const BenchOptions& o) {
     } else {
       const cloud::PointCloud tile =
           BenchTile(clouds[static_cast<std::size_t>(k) % clouds.size()], 100 + k, 3000);
-      const sim::Misalignment range{o.max_rotation_deg, o.max_translation_m};
+      const sim::Misalignment range{o.max_rotation_deg, o.max_translation_m, o.max_scale_ppm};
       sim::PaperProtocol paper;
       sim::HeteroProtocol hetero;
       sim::SurfaceProtocol surface;
@@ -234,6 +235,7 @@ BenchResult RunBench(const BenchOptions& o) {
         try {
           RegisterSettings rs = MethodSettings(o.methods[m]);
           rs.cancel = o.cancel;
+          rs.transform = o.transform;
           const RegisterResult r = Register(p.source, p.target, rs, solvers[m].get());
           est = o.methods[m] == "lprnet-alone" ? r.transform_learned : r.transform;
           run.ms = r.ms;
@@ -249,7 +251,9 @@ BenchResult RunBench(const BenchOptions& o) {
           (est - p.gt).topLeftCorner<3, 3>() * pivot + (est - p.gt).topRightCorner<3, 1>();
       run.rte_horizontal_m = off.head<2>().norm();
       run.rte_vertical_m = std::abs(off.z());
+      run.scale_error_ppm = std::abs(eval::ScaleOf(est) - eval::ScaleOf(p.gt)) * 1e6;
       Acc& a = acc[m];
+      a.scale.push_back(run.scale_error_ppm);
       a.rre.push_back(run.rre_deg);
       a.rte.push_back(run.rte_m);
       a.ms.push_back(run.ms);
@@ -273,6 +277,7 @@ BenchResult RunBench(const BenchOptions& o) {
     row.median_rte_m = Median(a.rte);
     row.rmse_t = eval::RmseT(a.est, a.gt, a.pivots);
     row.median_ms = Median(a.ms);
+    row.median_scale_error_ppm = Median(a.scale);
   }
   return out;
 }
@@ -285,6 +290,12 @@ std::string BenchMarkdown(const BenchResult& r) {
     std::snprintf(range, sizeof(range), "Misalignment up to %g deg and %g m.\n\n",
                   r.max_rotation_deg, r.max_translation_m);
     md += range;
+  }
+  const bool scaled = r.max_scale_ppm > 0 && r.protocol != "cross" && r.protocol != "scene";
+  if (scaled) {
+    char text[96];
+    std::snprintf(text, sizeof(text), "Source scale error up to %g ppm.\n\n", r.max_scale_ppm);
+    md += text;
   }
   char line[512];
   if (r.protocol == "cross") {
@@ -308,13 +319,19 @@ std::string BenchMarkdown(const BenchResult& r) {
   }
   md +=
       "| method | pairs | strict | loose | median RRE (°) | median RTE (m) | RMSE-T | median ms "
-      "|\n|---|---|---|---|---|---|---|---|\n";
+      "|";
+  md += scaled ? " median scale error (ppm) |\n|---|---|---|---|---|---|---|---|---|\n"
+               : "\n|---|---|---|---|---|---|---|---|\n";
   for (const auto& row : r.methods) {
-    std::snprintf(line, sizeof line,
-                  "| %s | %d | %.0f %% | %.0f %% | %.3f | %.3f | %.3f | %.0f |\n",
+    std::snprintf(line, sizeof line, "| %s | %d | %.0f %% | %.0f %% | %.3f | %.3f | %.3f | %.0f |",
                   row.method.c_str(), row.pairs, 100 * row.strict, 100 * row.loose,
                   row.median_rre_deg, row.median_rte_m, row.rmse_t, row.median_ms);
     md += line;
+    if (scaled) {
+      std::snprintf(line, sizeof line, " %.0f |", row.median_scale_error_ppm);
+      md += line;
+    }
+    md += "\n";
   }
   return md;
 }

@@ -53,6 +53,12 @@ const Names<SurfaceMatch>& SurfaceMatchNames() {
   return names;
 }
 
+const Names<TransformKind>& TransformNames() {
+  static const Names<TransformKind> names = {{TransformKind::kRigid, "rigid"},
+                                             {TransformKind::kSimilarity, "similarity"}};
+  return names;
+}
+
 template <class E>
 E Parse(const Names<E>& names, const std::string& name, const char* what) {
   std::string valid;
@@ -436,6 +442,7 @@ class Chain {
   void Refine() {
     solve::IcpSettings icp = s_.icp;
     icp.cancel = s_.cancel;
+    icp.estimate_scale = s_.transform == TransformKind::kSimilarity;
     solve::IcpResult out = solve::RefineIcp(source_, target_, start_, icp);
     r_.iterations += out.iterations;
     if (!source_all_.empty()) {
@@ -521,6 +528,7 @@ class Chain {
     r_.inliers = after.inlier_fraction;
     r_.converged = converged_;
     r_.transform = preprocess::TransformFromMetres(*final_ * coarse_, units_);
+    r_.scale = eval::ScaleOf(r_.transform);
     r_.transform_unrefined = preprocess::TransformFromMetres(start_ * coarse_, units_);
     r_.transform_learned = preprocess::TransformFromMetres(learned_ * coarse_, units_);
     r_.transform_coarse = preprocess::TransformFromMetres(coarse_, units_);
@@ -565,6 +573,10 @@ SurfaceMatch ParseSurfaceMatch(const std::string& name) {
   return Parse(SurfaceMatchNames(), name, "surface_match");
 }
 const char* SurfaceMatchName(SurfaceMatch m) { return NameOf(SurfaceMatchNames(), m); }
+TransformKind ParseTransformKind(const std::string& name) {
+  return Parse(TransformNames(), name, "transform");
+}
+const char* TransformKindName(TransformKind k) { return NameOf(TransformNames(), k); }
 
 bool LooksLikeSurfaceModel(const cloud::PointCloud& source) {
   const bool intensity = std::any_of(source.intensity.begin(), source.intensity.end(),

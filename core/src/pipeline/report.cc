@@ -187,6 +187,8 @@ json RegisterJson(const RegisterResult& r) {
   json stages = json::object();
   for (const auto& [name, ms] : r.stage_ms) stages[name] = ms;
   return {{"transform", MatrixJson(r.transform)},
+          {"scale", r.scale},
+          {"scale_ppm", (r.scale - 1) * 1e6},
           {"transform_unrefined", MatrixJson(r.transform_unrefined)},
           {"transform_learned", MatrixJson(r.transform_learned)},
           {"transform_coarse", MatrixJson(r.transform_coarse)},
@@ -224,7 +226,8 @@ json BenchJson(const BenchResult& r) {
                     {"median_rre_deg", m.median_rre_deg},
                     {"median_rte_m", m.median_rte_m},
                     {"rmse_t", m.rmse_t},
-                    {"median_ms", m.median_ms}});
+                    {"median_ms", m.median_ms},
+                    {"median_scale_error_ppm", m.median_scale_error_ppm}});
   }
   for (const auto& x : r.runs) {
     json run = {{"pair", x.pair},
@@ -234,6 +237,7 @@ json BenchJson(const BenchResult& r) {
                 {"rte_m", x.rte_m},
                 {"rte_horizontal_m", x.rte_horizontal_m},
                 {"rte_vertical_m", x.rte_vertical_m},
+                {"scale_error_ppm", x.scale_error_ppm},
                 {"ms", x.ms}};
     if (!x.error.empty()) run["error"] = x.error;
     runs.push_back(run);
@@ -259,6 +263,7 @@ json BenchJson(const BenchResult& r) {
   if (r.protocol != "cross" && r.protocol != "scene") {
     out["max_rotation_deg"] = r.max_rotation_deg;
     out["max_translation_m"] = r.max_translation_m;
+    out["max_scale_ppm"] = r.max_scale_ppm;
   }
   return out;
 }

@@ -35,8 +35,18 @@ namespace {
 // Moves the source by a random misalignment pivoting on the tile's centroid; gt undoes it.
 void Misalign(SimulatedPair& pair, cloud::PointCloud source, const cloud::PointCloud& tile,
               uint64_t seed, const Misalignment& range) {
-  const Eigen::Matrix4d m = RandomMisalignment(seed, cloud::Centroid(tile), range,
-                                               &pair.rotation_deg, &pair.translation_m);
+  const Eigen::Vector3d c = cloud::Centroid(tile);
+  Eigen::Matrix4d m = RandomMisalignment(seed, c, range, &pair.rotation_deg, &pair.translation_m);
+  if (range.max_scale_ppm > 0) {
+    // Its own stream, so pairs without a scale error are the pairs they always were.
+    std::mt19937_64 rng(seed ^ 0x5ca1e5ca1eULL);
+    pair.scale =
+        1 + std::uniform_real_distribution<double>(-1, 1)(rng) * range.max_scale_ppm * 1e-6;
+    Eigen::Matrix4d scaling = Eigen::Matrix4d::Identity();
+    scaling.topLeftCorner<3, 3>() *= pair.scale;
+    scaling.topRightCorner<3, 1>() = (1 - pair.scale) * c;
+    m = m * scaling;
+  }
   cloud::TransformInPlace(source, m);
   pair.source = std::move(source);
   pair.gt = m.inverse();

@@ -81,6 +81,22 @@ void PlaneStep(const std::vector<Eigen::Vector3d>& moved, const Eigen::Matrix3Xd
   *trans = dr * *trans + x.tail<3>();
 }
 
+// The scale of the matched pairs about their centroids (Umeyama's least-squares scale on the
+// point pairs, the rotation held), applied to the pose, at most `max_step` away from 1. Planes
+// cannot carry it: shrinking a source towards its centroid on the ground lowers every
+// point-to-plane distance.
+void ScaleStep(const Eigen::Matrix3Xd& src, const Eigen::Matrix3Xd& dst, double max_step,
+               Eigen::Matrix3d* rot, Eigen::Vector3d* trans) {
+  const Eigen::Matrix3Xd moved = (*rot * src).colwise() + *trans;
+  const Eigen::Vector3d mc = moved.rowwise().mean(), dc = dst.rowwise().mean();
+  const Eigen::Matrix3Xd a = moved.colwise() - mc, b = dst.colwise() - dc;
+  const double spread = a.squaredNorm();
+  if (!(spread > 0)) return;
+  const double f = 1 + std::clamp((a.cwiseProduct(b).sum()) / spread - 1, -max_step, max_step);
+  *rot = f * *rot;
+  *trans = f * (*trans - mc) + mc;
+}
+
 }  // namespace
 
 struct IcpTarget::Impl {
@@ -205,6 +221,7 @@ IcpResult RefineIcp(const cloud::PointCloud& source, const IcpTarget& prepared,
   std::vector<std::size_t> match(src.size());
   std::vector<Eigen::Vector3d> plane_src, plane_n;
   for (double gate : s.max_distance_m) {
+    const bool scaled = s.estimate_scale && gate <= s.scale_gate_m;
     double best_rms = std::numeric_limits<double>::infinity();
     int stalled = 0;
     r.converged = false;
@@ -252,8 +269,9 @@ IcpResult RefineIcp(const cloud::PointCloud& source, const IcpTarget& prepared,
           plane_n[k] = normals.At(match[i]);
         }
         PlaneStep(plane_src, b, plane_n, &new_rot, &new_trans);
+        if (scaled) ScaleStep(a, b, s.max_scale_step, &new_rot, &new_trans);
       } else {
-        const Eigen::Matrix4d u = Eigen::umeyama(a, b, false);
+        const Eigen::Matrix4d u = Eigen::umeyama(a, b, scaled);
         new_rot = u.topLeftCorner<3, 3>();
         new_trans = u.topRightCorner<3, 1>();
       }

@@ -47,8 +47,11 @@ double DsmDifference(const cloud::PointCloud& a, const cloud::PointCloud& b, dou
 /// about the data's centroid.
 Eigen::Matrix4d AboutPivot(const Eigen::Matrix4d& transform, const Eigen::Vector3d& pivot);
 
-/// Relative rotation error in degrees: angle of R_est^T R_gt.
+/// Relative rotation error in degrees: angle of R_est^T R_gt (scales divided out first).
 double RotationErrorDeg(const Eigen::Matrix4d& estimate, const Eigen::Matrix4d& truth);
+
+/// Uniform scale of a (similarity) transform: cbrt of its 3x3 part's determinant.
+double ScaleOf(const Eigen::Matrix4d& transform);
 
 /// Relative translation error in metres at the pivot: |est(p) - truth(p)|.
 double TranslationErrorM(const Eigen::Matrix4d& estimate, const Eigen::Matrix4d& truth,

@@ -28,6 +28,9 @@ struct BenchOptions {
   /// paper / hetero / surface: the misalignment's range (the protocols' 30 deg / 2 m); smaller
   /// ranges measure a solver's basin.
   double max_rotation_deg = 30, max_translation_m = 2;
+  double max_scale_ppm = 0;  ///< paper / hetero / surface: scale error of the source (ppm).
+  /// Applied to every method's settings: kSimilarity lets the chains solve the scale.
+  TransformKind transform = TransformKind::kRigid;
   /// The learned solver of a learned method (kLprnet: the default model; kFmr, kPointNetLk:
   /// the shared-MLP models of that name); asked once per method that needs one.
   std::function<std::shared_ptr<const solve::LearnedSolver>(Method)> solver;
@@ -44,7 +47,8 @@ struct BenchRun {
   /// The translation error at the source's centroid split into its horizontal and vertical
   /// parts (where a registration goes wrong: sliding on a surface or sitting above it).
   double rte_horizontal_m = 0, rte_vertical_m = 0;
-  std::string error;  ///< Non-empty: it failed and counts as the identity.
+  double scale_error_ppm = 0;  ///< |scale of the estimate - scale of the truth| in ppm.
+  std::string error;           ///< Non-empty: it failed and counts as the identity.
 };
 
 /// A method's summary over the pairs.
@@ -55,6 +59,7 @@ struct BenchRow {
   double loose = 0;   ///< Share within 5 deg / 0.3 m.
   double median_rre_deg = 0, median_rte_m = 0, rmse_t = 0;
   double median_ms = 0;  ///< Median wall time of one registration.
+  double median_scale_error_ppm = 0;
 };
 
 /// The cross-source pair, per method (the shape of the paper's Tables III / IV); NaN where a
@@ -76,6 +81,7 @@ struct BenchResult {
   int pairs = 0;
   uint64_t seed = 0;
   double max_rotation_deg = 0, max_translation_m = 0;  ///< The misalignment's range (paper etc.).
+  double max_scale_ppm = 0;
   std::vector<BenchRow> methods;
   std::vector<CrossRow> cross;
   std::vector<BenchRun> runs;

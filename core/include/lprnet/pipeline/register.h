@@ -44,6 +44,9 @@ enum class CoarseMode { kAuto, kOff };
 /// Matching heights against the target's DSM after ICP (solve/surface.h): kAuto does it when
 /// the source looks like a surface model (LooksLikeSurfaceModel).
 enum class SurfaceMatch { kAuto, kOn, kOff };
+/// What the solved transform may do: move and turn (kRigid), or also scale uniformly
+/// (kSimilarity: photogrammetry without ground control; ICP solves the scale, issue 13).
+enum class TransformKind { kRigid, kSimilarity };
 
 /// Names on the command line and the wire ("lprnet", "icp-plane", "auto", "plane" ...); the
 /// parsers throw std::invalid_argument listing the accepted names.
@@ -55,6 +58,8 @@ solve::IcpMetric ParseIcpMetric(const std::string& name);
 const char* IcpMetricName(solve::IcpMetric metric);
 SurfaceMatch ParseSurfaceMatch(const std::string& name);
 const char* SurfaceMatchName(SurfaceMatch mode);
+TransformKind ParseTransformKind(const std::string& name);
+const char* TransformKindName(TransformKind kind);
 /// A source without LiDAR's signature: no intensity and no point with several returns
 /// (photogrammetric clouds carry colour, not returns; attributes that are absent count as such).
 bool LooksLikeSurfaceModel(const cloud::PointCloud& source);
@@ -113,6 +118,7 @@ struct RegisterSettings {
   double consensus_deg = 2.0;  ///< Tiles agreeing within these bounds support each other.
   double consensus_m = 1.0;
   bool refine = true;
+  TransformKind transform = TransformKind::kRigid;
   /// After ICP on the non-ground points, repeat its fine gates with the ground: shared terrain
   /// pins the height and tilt of surface-model sources.
   bool refine_with_ground = true;
@@ -151,6 +157,8 @@ struct TileResult {
 /// source's after reprojection into the target's CRS when they differed; see `reprojected`).
 struct RegisterResult {
   Eigen::Matrix4d transform = Eigen::Matrix4d::Identity();
+  /// The transform's uniform scale, cbrt(det) of its 3x3 part: 1 for rigid ones.
+  double scale = 1;
   Eigen::Matrix4d transform_unrefined = Eigen::Matrix4d::Identity();  ///< Where ICP started.
   Eigen::Matrix4d transform_learned = Eigen::Matrix4d::Identity();  ///< Tile consensus, unguarded.
   Eigen::Matrix4d transform_coarse = Eigen::Matrix4d::Identity();   ///< The verified start.

@@ -18,6 +18,9 @@ namespace lprnet::sim {
 struct Misalignment {
   double max_rotation_deg = 30.0;
   double max_translation_m = 2.0;
+  /// > 0: the source is also scaled about the tile's centroid by 1 + u * this * 1e-6, u uniform
+  /// in [-1, 1] (photogrammetry without ground control; issue 13).
+  double max_scale_ppm = 0;
 };
 
 /// The paper's simulated protocol (Section IV.A.3).
@@ -66,6 +69,7 @@ struct SimulatedPair {
   double occlusion = 0;                   ///< Fraction of points removed by occlusion / holes.
   double rotation_deg = 0;                ///< Of the applied misalignment.
   double translation_m = 0;
+  double scale = 1;  ///< Applied to the source (gt undoes it).
 };
 
 /// Random misalignment pivoting about `pivot`: angle uniform in [0, max], axis uniform on the

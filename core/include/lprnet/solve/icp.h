@@ -29,6 +29,13 @@ struct IcpSettings {
   /// Planes (IcpTarget's normals), trimming by the plane distance: no false minima a scan-line
   /// spacing away.
   IcpMetric metric = IcpMetric::kPlane;
+  /// Also solve one scale factor about the sample's centroid (a similarity transform; issue
+  /// 13): photogrammetry without ground control is 0.1-1 % off in scale.
+  bool estimate_scale = false;
+  /// The scale is solved only at gates up to this (wider gates hold wrong pairs that a scale
+  /// would fit by shrinking the source), at most max_scale_step per iteration.
+  double scale_gate_m = 2.0;
+  double max_scale_step = 2e-3;
   /// When it becomes true ICP stops after the current iteration (the caller abandons it).
   const std::atomic<bool>* cancel = nullptr;
 };
