@@ -103,6 +103,12 @@ class PythonClient(unittest.TestCase):
             self.client.register(self.photo, self.lidar, method="no-such-method")
         with self.assertRaisesRegex(TypeError, "unknown register setting"):
             self.client.register(self.photo, self.lidar, no_such_setting=1)
+        # The transform kind by its CLI name; a similarity answer carries its scale.
+        similar = self.client.register(self.photo, self.lidar, transform="similarity")
+        self.assertNotEqual(similar["scale_ppm"], 0.0)
+        self.assertLess(abs(similar["scale_ppm"]), 1e4)
+        with self.assertRaisesRegex(ValueError, "similarity"):
+            self.client.register(self.photo, self.lidar, transform="affine")
 
     def test_bad_input_is_a_clear_grpc_error(self):
         empty = lprnet_client.Cloud(xyz=lprnet_client.read_las(self.photo).xyz[:0])

@@ -66,7 +66,7 @@ def _enum(enum_type, value: str) -> int:
 
 _SETTING_ENUMS = {"coarse": service_pb2.CoarseMode, "method": service_pb2.Method,
                   "icp_metric": service_pb2.IcpMetric, "surface_match": service_pb2.SurfaceMatch,
-                  "accept": service_pb2.Verdict}
+                  "accept": service_pb2.Verdict, "transform": service_pb2.TransformKind}
 
 
 def settings(**kw) -> service_pb2.RegisterSettings:
