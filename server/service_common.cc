@@ -10,6 +10,7 @@
 #include <filesystem>
 
 #include "lprnet/io/formats.h"
+#include "lprnet/preprocess/side.h"
 
 namespace lprnet::server {
 namespace fs = std::filesystem;
@@ -169,6 +170,7 @@ std::string CloudInput::Open(Shared& shared, const v1::CloudHeader& header, v1::
   h.set_role(role);
   try {
     if (header.server_path().empty()) {
+      if (header.more_server_paths_size() > 0) return "more_server_paths needs a server_path";
       assembler_ = wire::CloudAssembler(h, shared.options.max_points);
       return "";
     }
@@ -176,28 +178,33 @@ std::string CloudInput::Open(Shared& shared, const v1::CloudHeader& header, v1::
     if (shared.options.data_root.empty()) {
       return "this server has no --data-root: clouds must be streamed, not named by path";
     }
-    const std::string& asked = header.server_path();
-    io::ReadOptions read;
-    read.format = io::FormatFromPath(asked);
-    // The kernel resolves the path beneath the root (no "..", absolute name or symlink can
-    // leave it); the file is then read through its descriptor, never by name again.
-    const int fd = OpenBeneath(shared.options.data_root, asked);
-    if (fd < 0) return "server_path '" + asked + "' is not a readable file below the data root";
-    const std::string by_fd = "/proc/self/fd/" + std::to_string(fd);
-    try {
-      file_cloud_ = io::ReadCloud(by_fd, read);
-    } catch (const std::exception& e) {
+    std::vector<std::string> names = {header.server_path()};
+    names.insert(names.end(), header.more_server_paths().begin(), header.more_server_paths().end());
+    for (const std::string& asked : names) {
+      io::ReadOptions read;
+      read.format = io::FormatFromPath(asked);
+      // The kernel resolves the path beneath the root (no "..", absolute name or symlink can
+      // leave it); the file is then read through its descriptor, never by name again.
+      const int fd = OpenBeneath(shared.options.data_root, asked);
+      if (fd < 0) return "server_path '" + asked + "' is not a readable file below the data root";
+      const std::string by_fd = "/proc/self/fd/" + std::to_string(fd);
+      cloud::PointCloud part;
+      try {
+        part = io::ReadCloud(by_fd, read);
+        preprocess::AppendToSide(file_cloud_, std::move(part), asked);
+      } catch (const std::exception& e) {
+        ::close(fd);
+        // Name the file as the client did, never by a server path.
+        std::string why = e.what();
+        for (std::size_t at; (at = why.find(by_fd)) != std::string::npos;)
+          why.replace(at, by_fd.size(), asked);
+        return why;
+      }
       ::close(fd);
-      // Name the file as the client did, never by a server path.
-      std::string why = e.what();
-      for (std::size_t at; (at = why.find(by_fd)) != std::string::npos;)
-        why.replace(at, by_fd.size(), asked);
-      return why;
-    }
-    ::close(fd);
-    if (file_cloud_.size() > shared.options.max_points) {
-      return std::string(wire::RoleName(role)) + " cloud exceeds the server's limit of " +
-             std::to_string(shared.options.max_points) + " points";
+      if (file_cloud_.size() > shared.options.max_points) {
+        return std::string(wire::RoleName(role)) + " cloud exceeds the server's limit of " +
+               std::to_string(shared.options.max_points) + " points";
+      }
     }
     if (!header.crs().empty()) file_cloud_.crs = wire::CrsFromHeader(h);
   } catch (const std::exception& e) {

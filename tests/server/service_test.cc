@@ -331,6 +331,33 @@ TEST(Service, ServerFilesOnlyBelowTheDataRoot) {
     return RawRegister(Address(server), {h});
   };
   EXPECT_TRUE(named("lidar.las").ok()) << named("lidar.las").error_message();
+  // Several files of one cloud (issue 13): server_path plus more_server_paths, each below the
+  // root; more paths without a first one, or one outside the root, are refused.
+  {
+    cloud::PointCloud west = SmallScene().lidar, east = west;
+    const double mid = (west.ComputeBounds().min.x() + west.ComputeBounds().max.x()) / 2;
+    std::vector<bool> keep(west.size());
+    for (std::size_t i = 0; i < keep.size(); ++i) keep[i] = west.xyz[i].x() < mid;
+    west.Filter(keep);
+    keep.flip();
+    east.Filter(keep);
+    io::WriteCloud((dir.path() / "data" / "west.las").string(), west);
+    io::WriteCloud((dir.path() / "data" / "east.las").string(), east);
+    auto tiles = [&](const std::string& first, const std::string& more) {
+      v1::RegisterRequest h;
+      h.mutable_header()->mutable_source()->set_server_path("photo.las");
+      h.mutable_header()->mutable_target()->set_server_path(first);
+      h.mutable_header()->mutable_target()->add_more_server_paths(more);
+      return RawRegister(Address(server), {h});
+    };
+    EXPECT_TRUE(tiles("west.las", "east.las").ok())
+        << tiles("west.las", "east.las").error_message();
+    const grpc::Status outside = tiles("west.las", "../secret/lidar.las");
+    EXPECT_EQ(outside.error_code(), grpc::StatusCode::INVALID_ARGUMENT);
+    EXPECT_NE(outside.error_message().find("is not a readable file below the data root"),
+              std::string::npos);
+    EXPECT_EQ(tiles("", "east.las").error_code(), grpc::StatusCode::INVALID_ARGUMENT);
+  }
   // A text file outside the root, and a FIFO inside it (a blocking open would hang the call).
   testing::WriteText((dir.path() / "secret" / "leak.csv").string(), "x,y,z\nSECRET-LINE\n");
   ASSERT_EQ(::mkfifo((dir.path() / "data" / "pipe.las").c_str(), 0600), 0);

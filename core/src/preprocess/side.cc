@@ -98,22 +98,7 @@ SideRead ReadSide(const std::vector<std::string>& paths, const SideOptions& o) {
       if (io::IsLasFamily(format)) out.las = meta;
       first = false;
     } else {
-      if (!SameCrs(part.crs, out.cloud.crs)) {
-        if (part.crs.Empty() || out.cloud.crs.Empty()) {
-          throw std::invalid_argument("the files of one side disagree on the CRS: '" + f +
-                                      "' has " + (part.crs.Empty() ? "none" : part.crs.Describe()) +
-                                      ", the first file " +
-                                      (out.cloud.crs.Empty() ? "none" : out.cloud.crs.Describe()));
-        }
-        // Into the first file's CRS and units (UnifyCrs works in metres).
-        cloud::PointCloud anchor;
-        anchor.crs = out.cloud.crs;
-        anchor.xyz.push_back(out.cloud.xyz.front());
-        const UnifyReport u = UnifyCrs(part, anchor);
-        FromMetres(part, u.target_units);
-        part.crs = out.cloud.crs;
-      }
-      out.cloud.Append(part);
+      AppendToSide(out.cloud, std::move(part), f);
     }
     out.files.push_back(f);
   }
@@ -122,6 +107,29 @@ SideRead ReadSide(const std::vector<std::string>& paths, const SideOptions& o) {
                                 " files overlaps the other side's footprint");
   }
   return out;
+}
+
+void AppendToSide(cloud::PointCloud& side, cloud::PointCloud part, const std::string& name) {
+  if (side.empty()) {
+    side = std::move(part);
+    return;
+  }
+  if (!SameCrs(part.crs, side.crs)) {
+    if (part.crs.Empty() || side.crs.Empty()) {
+      throw std::invalid_argument("the files of one side disagree on the CRS: '" + name + "' has " +
+                                  (part.crs.Empty() ? "none" : part.crs.Describe()) +
+                                  ", the first file " +
+                                  (side.crs.Empty() ? "none" : side.crs.Describe()));
+    }
+    // Into the side's CRS and units (UnifyCrs works in metres).
+    cloud::PointCloud anchor;
+    anchor.crs = side.crs;
+    anchor.xyz.push_back(side.xyz.front());
+    const UnifyReport u = UnifyCrs(part, anchor);
+    FromMetres(part, u.target_units);
+    part.crs = side.crs;
+  }
+  side.Append(part);
 }
 
 std::array<double, 4> ReadWindow(const cloud::PointCloud& c, double margin_m) {

@@ -39,6 +39,11 @@ std::vector<std::string> ExpandCloudPaths(const std::vector<std::string>& paths)
 /// when one file has a CRS and another none.
 SideRead ReadSide(const std::vector<std::string>& paths, const SideOptions& options = {});
 
+/// Appends `part` (read from `name`) to a side's cloud, reprojecting it into the side's CRS and
+/// units first when they differ; throws std::invalid_argument when one has a CRS and the other
+/// none. An empty side takes the part as it is.
+void AppendToSide(cloud::PointCloud& side, cloud::PointCloud part, const std::string& name);
+
 /// The box a side's counterpart is read within: `c`'s bounds grown by `margin_m` metres (at
 /// least) or half its larger extent, in `c`'s coordinates.
 std::array<double, 4> ReadWindow(const cloud::PointCloud& c, double margin_m = 100);
