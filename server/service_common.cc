@@ -178,6 +178,12 @@ std::string CloudInput::Open(Shared& shared, const v1::CloudHeader& header, v1::
     if (shared.options.data_root.empty()) {
       return "this server has no --data-root: clouds must be streamed, not named by path";
     }
+    // A bound on the files one request opens (a national block is a few hundred tiles).
+    constexpr int kMaxServerFiles = 1024;
+    if (header.more_server_paths_size() >= kMaxServerFiles) {
+      return "at most " + std::to_string(kMaxServerFiles) + " server files make one cloud (" +
+             std::to_string(header.more_server_paths_size() + 1) + " named)";
+    }
     std::vector<std::string> names = {header.server_path()};
     names.insert(names.end(), header.more_server_paths().begin(), header.more_server_paths().end());
     for (const std::string& asked : names) {

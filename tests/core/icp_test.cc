@@ -90,6 +90,12 @@ TEST(Icp, SimilarityRecoversAScaleError) {
   EXPECT_NEAR(eval::ScaleOf(r.transform), 1 / 1.003, 100e-6);
   EXPECT_LT(eval::RotationErrorDeg(r.transform, m.truth), 0.05);
   EXPECT_LT(eval::TranslationErrorM(r.transform, m.truth, c), 0.02);
+  // Point-to-point takes the same bounded scale step.
+  IcpSettings point = s;
+  point.metric = IcpMetric::kPoint;
+  const IcpResult p = RefineIcp(m.source, m.target, Eigen::Matrix4d::Identity(), point);
+  EXPECT_NEAR(eval::ScaleOf(p.transform), 1 / 1.003, 100e-6);
+  EXPECT_LT(eval::TranslationErrorM(p.transform, m.truth, c), 0.02);
   s.estimate_scale = false;
   const IcpResult rigid = RefineIcp(m.source, m.target, Eigen::Matrix4d::Identity(), s);
   EXPECT_NEAR(eval::ScaleOf(rigid.transform), 1.0, 1e-12);

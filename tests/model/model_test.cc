@@ -95,6 +95,8 @@ TEST(Network, PaperPresetHasThePaperSizes) {
   EXPECT_DOUBLE_EQ(c.mask_ratio, 0.6);
   EXPECT_EQ(ModelConfig::FromJson(c.ToJson()).ToJson(), c.ToJson());
   EXPECT_THROW(ModelConfig::FromJson("{\"grouping\": \"voxels\"}"), std::invalid_argument);
+  EXPECT_THROW(ModelConfig::FromJson("{\"input_points\": 100000000}"), std::invalid_argument);
+  EXPECT_THROW(ModelConfig::FromJson("{\"levels\": 2}"), std::invalid_argument);  // not soft
 }
 
 TEST(Network, MotionsEqualMovedBlocks) {

@@ -357,6 +357,15 @@ TEST(Service, ServerFilesOnlyBelowTheDataRoot) {
     EXPECT_NE(outside.error_message().find("is not a readable file below the data root"),
               std::string::npos);
     EXPECT_EQ(tiles("", "east.las").error_code(), grpc::StatusCode::INVALID_ARGUMENT);
+    v1::RegisterRequest many;
+    many.mutable_header()->mutable_source()->set_server_path("photo.las");
+    many.mutable_header()->mutable_target()->set_server_path("west.las");
+    for (int i = 0; i < 1024; ++i)
+      many.mutable_header()->mutable_target()->add_more_server_paths("east.las");
+    const grpc::Status refused = RawRegister(Address(server), {many});
+    EXPECT_EQ(refused.error_code(), grpc::StatusCode::INVALID_ARGUMENT);
+    EXPECT_NE(refused.error_message().find("at most 1024 server files"), std::string::npos)
+        << refused.error_message();
   }
   // A text file outside the root, and a FIFO inside it (a blocking open would hang the call).
   testing::WriteText((dir.path() / "secret" / "leak.csv").string(), "x,y,z\nSECRET-LINE\n");

@@ -114,6 +114,9 @@ void ModelConfig::Validate() const {
   if (groups < 2 || group_size < 2 || input_points < groups || input_points < group_size) {
     fail("need groups >= 2, group_size >= 2 and input_points >= both");
   }
+  // A config file sizes every batch and FPS run: bounds no useful network comes near.
+  if (input_points > 65536 || groups > 4096 || group_size > 1024)
+    fail("need input_points <= 65536, groups <= 4096 and group_size <= 1024");
   if (width < 8 || heads < 1 || width % heads != 0) fail("width must be a multiple of heads");
   if (encoder_depth < 1 || decoder_depth < 1 || embed_dim < 8 || mlp_ratio <= 0)
     fail("sizes must be positive");

@@ -24,8 +24,9 @@ ProbeResult Probe(const Model& model, const cloud::PointCloud& c, uint64_t seed)
       soft ? patch::SoftGroup(a_levels.back().pool, patch::FpsCentres(a_points, g.groups),
                               g.group_size, a_levels.back().radius)
            : patch::Group(a_points, g);
-  const patch::PatchSet bb = soft ? a : patch::Group(b_points, g);
   const bool anchored = config.centres == "anchored";
+  // Own-centre models move the second view's patches; anchored ones regroup it per motion.
+  const patch::PatchSet bb = anchored ? patch::PatchSet{} : patch::Group(b_points, g);
   const Eigen::VectorXf fa = model.CompareFeatures({a})[0];
   const double norm = std::max(1e-12, static_cast<double>(fa.norm()));
 

@@ -576,7 +576,6 @@ const char* SurfaceMatchName(SurfaceMatch m) { return NameOf(SurfaceMatchNames()
 TransformKind ParseTransformKind(const std::string& name) {
   return Parse(TransformNames(), name, "transform");
 }
-const char* TransformKindName(TransformKind k) { return NameOf(TransformNames(), k); }
 
 bool LooksLikeSurfaceModel(const cloud::PointCloud& source) {
   const bool intensity = std::any_of(source.intensity.begin(), source.intensity.end(),

@@ -269,12 +269,14 @@ IcpResult RefineIcp(const cloud::PointCloud& source, const IcpTarget& prepared,
           plane_n[k] = normals.At(match[i]);
         }
         PlaneStep(plane_src, b, plane_n, &new_rot, &new_trans);
-        if (scaled) ScaleStep(a, b, s.max_scale_step, &new_rot, &new_trans);
       } else {
-        const Eigen::Matrix4d u = Eigen::umeyama(a, b, scaled);
-        new_rot = u.topLeftCorner<3, 3>();
-        new_trans = u.topRightCorner<3, 1>();
+        // The best rotation does not depend on the scale; the pose's scale is kept and only
+        // ScaleStep changes it (bounded per iteration, as for planes).
+        const Eigen::Matrix4d u = Eigen::umeyama(a, b, false);
+        new_rot = u.topLeftCorner<3, 3>() * std::cbrt(rot.determinant());
+        new_trans = b.rowwise().mean() - new_rot * a.rowwise().mean();
       }
+      if (scaled) ScaleStep(a, b, s.max_scale_step, &new_rot, &new_trans);
       // Largest displacement of the sample caused by this update.
       double moved = 0;
       for (const Eigen::Vector3d& p :

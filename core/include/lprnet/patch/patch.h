@@ -37,7 +37,7 @@ struct GroupSettings {
   /// those beyond it repeat the nearest point, so a patch's extent no longer follows density.
   float ball_radius = 0.15f;
   float soft_radius = 2.5f;  ///< kSoft: patch radius in pool spacings.
-  std::size_t levels = 1;    ///< Anchored comparisons: coarse-to-fine levels.
+  std::size_t levels = 1;    ///< kSoft: coarse-to-fine levels (SoftLevels).
 };
 
 /// Patches of one block: centres and member points relative to their centre.

@@ -59,7 +59,6 @@ const char* IcpMetricName(solve::IcpMetric metric);
 SurfaceMatch ParseSurfaceMatch(const std::string& name);
 const char* SurfaceMatchName(SurfaceMatch mode);
 TransformKind ParseTransformKind(const std::string& name);
-const char* TransformKindName(TransformKind kind);
 /// A source without LiDAR's signature: no intensity and no point with several returns
 /// (photogrammetric clouds carry colour, not returns; attributes that are absent count as such).
 bool LooksLikeSurfaceModel(const cloud::PointCloud& source);
