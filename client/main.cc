@@ -2,6 +2,7 @@
 // jobs, watch, cancel, models, set-default). Several --server addresses are used round robin.
 #include <google/protobuf/util/json_util.h>
 
+#include <unistd.h>
 #include <CLI/CLI.hpp>
 #include <cctype>
 #include <cmath>
@@ -10,11 +11,14 @@
 #include <fstream>
 #include <iostream>
 #include <nlohmann/json.hpp>
+#include <optional>
 #include <sstream>
 
 #include "lprnet/client/client.h"
+#include "lprnet/client/fanout.h"
 #include "lprnet/io/atomic_file.h"
 #include "lprnet/io/formats.h"
+#include "lprnet/pipeline/report.h"
 #include "lprnet/preprocess/side.h"
 
 namespace {
@@ -83,6 +87,82 @@ void Bar(const char* what, double fraction, const std::string& tail) {
                std::string(width - filled, ' ').c_str(), 100 * fraction, tail.c_str());
 }
 
+// register --piecewise: the cells fanned out over every address of the connection.
+int RegisterPiecewise(const lprnet::preprocess::PairRead& sides,
+                      const lprnet::client::RegisterOptions& ro, double cell_m, bool force_crs,
+                      const std::string& accept, const std::string& fused,
+                      const std::string& report, bool as_json,
+                      const lprnet::client::ClientOptions& connection) {
+  namespace pipeline = lprnet::pipeline;
+  lprnet::client::FanOutOptions fo;
+  fo.connection = connection;
+  fo.settings = ro.settings;
+  fo.model = ro.model;
+  pipeline::RegisterSettings local;
+  local.unify.force = force_crs;
+  fo.piecewise = pipeline::PiecewiseSettings::From(local, cell_m);
+  const bool bar = !as_json && isatty(STDERR_FILENO);
+  fo.progress = [&](std::size_t done, std::size_t total) {
+    if (bar && total > 0)
+      Bar("cells", static_cast<double>(done) / total,
+          std::to_string(done) + "/" + std::to_string(total));
+  };
+  const auto& src = sides.source.cloud;
+  const auto& dst = sides.target.cloud;
+  const lprnet::client::FanOutResult fr = lprnet::client::RegisterPiecewiseFanOut(src, dst, fo);
+  if (bar) std::fprintf(stderr, "\n");
+  const pipeline::PiecewiseResult& r = fr.result;
+  json j = json::parse(fr.global_report_json);
+  j["transform"] = pipeline::MatrixJson(r.global.transform);  // in the files' units
+  std::optional<lprnet::cloud::PointCloud> warped;
+  j["piecewise"] = pipeline::PiecewiseReport(src, dst, r, local, &warped);
+  j["servers"] = {{"addresses", connection.addresses},
+                  {"cells", fr.cells_per_server},
+                  {"lost", fr.lost_servers},
+                  {"retries", fr.retries}};
+  j["inputs"] = {{"source", sides.source.files},
+                 {"target", sides.target.files},
+                 {"target_skipped", sides.target.skipped}};
+  const pipeline::Verdict verdict = r.global.quality.verdict;
+  const bool accepted = pipeline::AtLeast(verdict, pipeline::ParseVerdict(accept));
+  if (!fused.empty() && accepted && warped) {
+    lprnet::cloud::PointCloud out = dst;
+    out.Append(*warped);
+    out.crs = dst.crs;
+    lprnet::io::WriteCloud(fused, out, sides.target.las ? &*sides.target.las : nullptr);
+    j["output"] = fused;
+  } else if (!fused.empty()) {
+    j["output_withheld"] = r.global.quality.solved
+                               ? std::string("verdict ") + pipeline::VerdictName(verdict) +
+                                     " is below --accept " + accept
+                               : std::string("nothing was solved");
+  }
+  if (!report.empty()) WriteAtomically(report, j.dump(2));
+  const int status = verdict == pipeline::Verdict::kFailed && accept != "failed" ? 3 : 0;
+  if (as_json) {
+    std::cout << j.dump() << "\n";
+    return status;
+  }
+  const json& pw = j["piecewise"];
+  const auto m = [&](const char* key) {
+    char t[32];
+    std::snprintf(t, sizeof t, pw.contains(key) && pw[key].is_number() ? "%.3f m" : "n/a",
+                  pw.value(key, 0.0));
+    return std::string(t);
+  };
+  std::printf("verdict of the whole block: %s\n", pipeline::VerdictName(verdict));
+  std::printf(
+      "piecewise: %zu cells (%d solved, %d rejected, %d empty) on %zu servers (%zu lost, %zu "
+      "retried); median |DSM difference| rigid %s -> piecewise %s, worst cell %s -> %s\n",
+      r.cells.size(), r.solved, r.rejected, r.empty, connection.addresses.size(),
+      fr.lost_servers.size(), fr.retries, m("dsm_median_abs_m_rigid").c_str(),
+      m("dsm_median_abs_m").c_str(), m("dsm_worst_cell_m_rigid").c_str(),
+      m("dsm_worst_cell_m").c_str());
+  if (j.contains("output_withheld"))
+    std::printf("fused output not written: %s\n", j["output_withheld"].get<std::string>().c_str());
+  return status;
+}
+
 }  // namespace
 
 int main(int argc, char** argv) {
@@ -99,11 +179,12 @@ int main(int argc, char** argv) {
   app.add_option("--timeout", timeout_s, "Seconds per call")->capture_default_str();
   app.require_subcommand(1);
   int code = 0;
-  const auto make = [&] {
+  const auto connection = [&] {
     o.addresses = lprnet::client::SplitAddresses(servers);
     o.timeout = std::chrono::milliseconds(static_cast<long>(timeout_s * 1000));
-    return Client(o);
+    return o;
   };
+  const auto make = [&] { return Client(connection()); };
 
   auto* health = app.add_subcommand("health", "Exit 0 when the server reports SERVING");
   std::string service;
@@ -164,6 +245,11 @@ int main(int argc, char** argv) {
   bool require_good = false;
   reg->add_flag("--require-good", require_good,
                 "Ask the server to refuse (FAILED_PRECONDITION) any verdict but good");
+  double piecewise = 0;
+  reg->add_option("--piecewise", piecewise,
+                  "Blocks that bend, as lprnet register --piecewise CELL_M, with the cells sent "
+                  "to every --server at once (a cell whose server fails goes to another)")
+      ->check(CLI::Range(0.0, 1e5));
   reg->callback([&] {
     if (refine && no_refine)
       throw CLI::ValidationError("--refine and --no-refine exclude each other");
@@ -198,6 +284,13 @@ int main(int argc, char** argv) {
     ro.fused = !fused.empty();
     const auto sides = lprnet::preprocess::ReadPair(
         sources, targets, !ro.settings.source_crs().empty() || !ro.settings.target_crs().empty());
+    if (piecewise > 0) {
+      if (require_good)
+        throw CLI::ValidationError("--require-good: cells are judged by their neighbours here");
+      code = RegisterPiecewise(sides, ro, piecewise, force_crs, accept, fused, report, as_json,
+                               connection());
+      return;
+    }
     Client client = make();
     const auto out = client.Register(sides.source.cloud, sides.target.cloud, ro);
     json j = json::parse(out.response.report_json());

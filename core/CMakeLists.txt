@@ -64,7 +64,7 @@ lprnet_set_warnings(lprnet_solve)
 # The chain, its reports and the benchmark harness. Torch-free: the learned stage arrives as a
 # solve::LearnedSolver.
 add_library(lprnet_pipeline src/pipeline/register.cc src/pipeline/quality.cc src/pipeline/report.cc
-            src/pipeline/bench.cc src/pipeline/quality_bench.cc)
+            src/pipeline/bench.cc src/pipeline/quality_bench.cc src/pipeline/piecewise.cc)
 add_library(lprnet::pipeline ALIAS lprnet_pipeline)
 target_link_libraries(lprnet_pipeline PUBLIC lprnet_solve lprnet_preprocess lprnet_io lprnet_cloud
                                              nlohmann_json::nlohmann_json

@@ -76,6 +76,18 @@ pipeline::RegisterSettings ToCore(const v1::RegisterSettings& p) {
   if (p.target_surface_m() != 0 && !(p.target_surface_m() >= 0.1 && p.target_surface_m() <= 10))
     throw std::invalid_argument("target_surface_m must be 0 (off) or 0.1..10 m");
   s.target_surface_m = p.target_surface_m();
+  if (p.icp_gates_m_size() > 12) throw std::invalid_argument("icp_gates_m holds at most 12 gates");
+  for (int i = 0; i < p.icp_gates_m_size(); ++i) {
+    const double g = p.icp_gates_m(i);
+    if (!(g >= 0.01 && g <= 100))
+      throw std::invalid_argument("icp_gates_m: each gate must be 0.01..100 m");
+    if (i > 0 && g > p.icp_gates_m(i - 1))
+      throw std::invalid_argument(
+          "icp_gates_m: gates run coarse to fine (none larger than the "
+          "one before)");
+  }
+  if (p.icp_gates_m_size() > 0)
+    s.icp.max_distance_m.assign(p.icp_gates_m().begin(), p.icp_gates_m().end());
   s.unify.force = p.force_crs();
   s.unify.source_crs = p.source_crs();
   s.unify.target_crs = p.target_crs();

@@ -25,6 +25,7 @@ add_executable(lprnet_core_tests
   core/baseline_test.cc
   core/coarse_test.cc
   core/register_test.cc
+  core/piecewise_test.cc
   core/quality_test.cc
   core/laz_test.cc)
 target_link_libraries(lprnet_core_tests PRIVATE lprnet::core GTest::gtest_main

@@ -140,6 +140,12 @@ void AddScene(CLI::App& app) {
       ->capture_default_str();
   cmd->add_option("--max-translation", s->misalignment.max_translation_m, "Metres")
       ->capture_default_str();
+  cmd->add_option("--doming", s->doming_m,
+                  "Bend the photogrammetry: a bowl this deep from the centre to the corners (m)")
+      ->capture_default_str();
+  cmd->add_option("--drift", s->drift_deg_per_km,
+                  "Bend the photogrammetry: heading drift along x (degrees per km from the centre)")
+      ->capture_default_str();
   cmd->add_option("OUTDIR", *dir, "Folder for lidar.las, photo.las and gt.txt")->required();
   cmd->callback([=] {
     const sim::Scene scene = sim::MakeScene(*s);

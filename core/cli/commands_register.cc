@@ -6,11 +6,13 @@
 #include <iostream>
 #include <memory>
 #include <nlohmann/json.hpp>
+#include <optional>
 
 #include "cli_util.h"
 #include "commands.h"
 #include "lprnet/io/atomic_file.h"
 #include "lprnet/io/formats.h"
+#include "lprnet/pipeline/piecewise.h"
 #include "lprnet/pipeline/register.h"
 #include "lprnet/pipeline/report.h"
 #include "lprnet/preprocess/side.h"
@@ -94,6 +96,13 @@ void AddRegisterCommand(CLI::App& app) {
                   "ground control); reported as scale and scale_ppm")
       ->check(CLI::IsMember({"rigid", "similarity"}))
       ->capture_default_str();
+  auto piecewise = std::make_shared<double>(0);
+  cmd->add_option("--piecewise", *piecewise,
+                  "Blocks that bend: solve a transform per cell of about CELL_M metres (after "
+                  "one for the whole block), reject cells that disagree with their neighbours, "
+                  "and warp the source by the field blended between cell centres (0: off)")
+      ->check(CLI::Range(0.0, 1e5))
+      ->capture_default_str();
   cmd->add_option("-o,--output", *fused, "Write the fused cloud (registered source + target)");
   cmd->add_option("--report", *report, "Write the JSON report to this file");
   cmd->add_option("--source-crs", s->unify.source_crs, "Override the source CRS");
@@ -133,16 +142,33 @@ void AddRegisterCommand(CLI::App& app) {
         *source, *target, !s->unify.source_crs.empty() || !s->unify.target_crs.empty());
     const preprocess::SideRead &source_side = sides.source, &target_side = sides.target;
     const cloud::PointCloud &src = source_side.cloud, &dst = target_side.cloud;
-    const pipeline::RegisterResult r = pipeline::Register(src, dst, *s, solver.get());
+    std::optional<pipeline::PiecewiseResult> pieces;
+    pipeline::RegisterResult r;
+    if (*piecewise > 0) {
+      pieces = pipeline::RegisterPiecewise(
+          src, dst, pipeline::PiecewiseSettings::From(*s, *piecewise), solver.get());
+      r = pieces->global;
+    } else {
+      r = pipeline::Register(src, dst, *s, solver.get());
+    }
     json j = pipeline::RegisterJson(r);
+    std::optional<cloud::PointCloud> warped;
+    if (pieces) j["piecewise"] = pipeline::PiecewiseReport(src, dst, *pieces, *s, &warped);
     j["inputs"] = {{"source", source_side.files},
                    {"target", target_side.files},
                    {"target_skipped", target_side.skipped}};
     const pipeline::Verdict floor = pipeline::ParseVerdict(*accept);
     const bool accepted = pipeline::AtLeast(r.quality.verdict, floor);
     if (!fused->empty() && accepted && r.quality.solved) {
-      io::WriteCloud(*fused, pipeline::Fuse(src, dst, r.transform, *s),
-                     target_side.las ? &*target_side.las : nullptr);
+      cloud::PointCloud out;
+      if (warped) {
+        out = dst;
+        out.Append(*warped);
+        out.crs = dst.crs;
+      } else {
+        out = pipeline::Fuse(src, dst, r.transform, *s);
+      }
+      io::WriteCloud(*fused, out, target_side.las ? &*target_side.las : nullptr);
       j["output"] = *fused;
     } else if (!fused->empty()) {
       j["output_withheld"] = r.quality.solved ? std::string("verdict ") +
@@ -169,6 +195,19 @@ void AddRegisterCommand(CLI::App& app) {
           Metres(r.rmse_initial).c_str(), Metres(r.rmse).c_str(), 100 * r.inliers_initial,
           100 * r.inliers, Metres(r.rmse_unrefined).c_str(),
           r.converged ? "converged" : "not converged", r.iterations, r.ms);
+    }
+    if (pieces && j.contains("piecewise")) {
+      const json& pw = j["piecewise"];
+      const auto m = [&](const char* key) {
+        return pw.contains(key) && pw[key].is_number() ? Metres(pw[key].get<double>())
+                                                       : std::string("n/a");
+      };
+      std::printf(
+          "piecewise: %zu cells (%d solved, %d rejected, %d empty); median |DSM difference| "
+          "rigid %s -> piecewise %s, worst cell %s -> %s\n",
+          pieces->cells.size(), pieces->solved, pieces->rejected, pieces->empty,
+          m("dsm_median_abs_m_rigid").c_str(), m("dsm_median_abs_m").c_str(),
+          m("dsm_worst_cell_m_rigid").c_str(), m("dsm_worst_cell_m").c_str());
     }
     std::printf("%s", VerdictLines(r.quality).c_str());
     if (j.contains("output_withheld"))

@@ -216,6 +216,77 @@ json RegisterJson(const RegisterResult& r) {
           {"ms", r.ms}};
 }
 
+json PiecewiseJson(const PiecewiseResult& r, const DsmSummary* rigid, const DsmSummary* warped) {
+  const CellGrid& g = r.grid;
+  json cells = json::array();
+  for (const CellResult& c : r.cells) {
+    const Eigen::Vector2d centre = g.Centre(c.ix, c.iy);
+    json cell = {{"ix", c.ix},
+                 {"iy", c.iy},
+                 {"centre", {centre.x(), centre.y()}},
+                 {"status", CellStatusName(c.status)},
+                 {"source_points", c.source_points},
+                 {"target_points", c.target_points},
+                 {"transform", MatrixJson(c.transform)},
+                 {"ms", c.ms}};
+    if (!c.reason.empty()) cell["reason"] = c.reason;
+    if (c.ran) {
+      cell["solved_transform"] = MatrixJson(c.solved);
+      cell["verdict"] = VerdictName(c.verdict);
+      cell["rmse"] = Number(c.rmse);
+      cell["disagreement_m"] = c.disagreement_m;
+    }
+    const std::size_t k = static_cast<std::size_t>(c.iy) * g.nx + c.ix;
+    if (rigid && k < rigid->cell_median_abs_m.size())
+      cell["dsm_median_abs_m_rigid"] = Number(rigid->cell_median_abs_m[k]);
+    if (warped && k < warped->cell_median_abs_m.size())
+      cell["dsm_median_abs_m"] = Number(warped->cell_median_abs_m[k]);
+    cells.push_back(cell);
+  }
+  json j = {{"grid",
+             {{"x0", g.x0},
+              {"y0", g.y0},
+              {"cell_x", g.cell_x},
+              {"cell_y", g.cell_y},
+              {"nx", g.nx},
+              {"ny", g.ny},
+              {"margin_m", g.margin_m}}},
+            {"solved", r.solved},
+            {"rejected", r.rejected},
+            {"empty", r.empty},
+            {"cells", cells},
+            {"ms", r.ms}};
+  json stages = json::object();
+  for (const auto& [name, ms] : r.stage_ms) stages[name] = ms;
+  j["stage_ms"] = stages;
+  const auto worst = [](const DsmSummary& d) {
+    double w = std::nan("");
+    for (double v : d.cell_median_abs_m)
+      if (std::isfinite(v) && !(w >= v)) w = v;
+    return w;
+  };
+  if (rigid) {
+    j["dsm_median_abs_m_rigid"] = Number(rigid->median_abs_m);
+    j["dsm_worst_cell_m_rigid"] = Number(worst(*rigid));
+  }
+  if (warped) {
+    j["dsm_median_abs_m"] = Number(warped->median_abs_m);
+    j["dsm_worst_cell_m"] = Number(worst(*warped));
+  }
+  return j;
+}
+
+json PiecewiseReport(const cloud::PointCloud& source, const cloud::PointCloud& target,
+                     const PiecewiseResult& r, const RegisterSettings& s,
+                     std::optional<cloud::PointCloud>* warped) {
+  if (!r.global.quality.solved) return PiecewiseJson(r);
+  *warped = WarpSource(source, target, r, s);
+  const DsmSummary bent = SummariseDsm(**warped, target, r.grid, r.units);
+  const DsmSummary rigid =
+      SummariseDsm(WarpSource(source, target, RigidOf(r), s), target, r.grid, r.units);
+  return PiecewiseJson(r, &rigid, &bent);
+}
+
 json BenchJson(const BenchResult& r) {
   json rows = json::array(), runs = json::array(), cross = json::array();
   for (const auto& m : r.methods) {

@@ -1,5 +1,6 @@
 #include "lprnet/sim/scene.h"
 
+#include <Eigen/Geometry>
 #include <Eigen/LU>
 
 #include <algorithm>
@@ -113,6 +114,16 @@ class World {
 
 }  // namespace
 
+Eigen::Vector3d Deform(const Eigen::Vector3d& p, const SceneSettings& s) {
+  const double half = 0.5 * s.size_m;
+  const Eigen::Vector2d c(s.origin_x + half, s.origin_y + half);
+  const Eigen::Vector2d d = p.head<2>() - c;
+  const double z = p.z() + s.doming_m * d.squaredNorm() / (2 * half * half);
+  const double angle = s.drift_deg_per_km * (d.x() / 1000.0) * M_PI / 180.0;
+  const Eigen::Vector2d turned = Eigen::Rotation2Dd(angle) * d + c;
+  return {turned.x(), turned.y(), z};
+}
+
 Scene MakeScene(const SceneSettings& s) {
   std::mt19937_64 rng(s.seed);
   std::uniform_real_distribution<double> u(0.0, 1.0);
@@ -181,6 +192,8 @@ Scene MakeScene(const SceneSettings& s) {
     photo_model.top_band_m = 0.3;
     scene.photo = detail::PhotogrammetryLike(surface, photo_model, rng, nullptr);
     scene.photo.crs.epsg = s.epsg;
+    if (s.doming_m != 0 || s.drift_deg_per_km != 0)
+      for (auto& p : scene.photo.xyz) p = Deform(p, s);
     const Eigen::Matrix4d m = RandomMisalignment(s.seed, cloud::Centroid(lidar), s.misalignment);
     cloud::TransformInPlace(scene.photo, m);
     scene.gt = m.inverse();

@@ -11,6 +11,7 @@
 #include "lprnet/cloud/point_cloud.h"
 #include "lprnet/io/formats.h"
 #include "lprnet/pipeline/bench.h"
+#include "lprnet/pipeline/piecewise.h"
 #include "lprnet/pipeline/register.h"
 #include "lprnet/preprocess/unify.h"
 
@@ -61,6 +62,17 @@ nlohmann::json MetricsJson(const PairMetrics& metrics);
 
 /// The JSON of a registration (the `lprnet register --json` contract).
 nlohmann::json RegisterJson(const RegisterResult& result);
+
+/// The "piecewise" object of `lprnet register --piecewise --json`: the grid, every cell's
+/// status and transform, and (when given) the DSM figures of the rigid and the warped source.
+nlohmann::json PiecewiseJson(const PiecewiseResult& result, const DsmSummary* rigid = nullptr,
+                             const DsmSummary* warped = nullptr);
+
+/// PiecewiseJson with the DSM figures measured: the source warped by the field (into
+/// `warped`, when the whole block was solved) and moved rigidly, each against the target.
+nlohmann::json PiecewiseReport(const cloud::PointCloud& source, const cloud::PointCloud& target,
+                               const PiecewiseResult& result, const RegisterSettings& settings,
+                               std::optional<cloud::PointCloud>* warped);
 
 /// The JSON of a benchmark (the `lprnet bench` bench.json contract).
 nlohmann::json BenchJson(const BenchResult& result);

@@ -28,6 +28,12 @@ struct SceneSettings {
   double photo_density = 8.0;       ///< Surface samples per m^2 before photogrammetric thinning.
   bool make_photo = true;
   Misalignment misalignment{10.0, 2.0};  ///< Of the photogrammetry cloud.
+  /// A bending photogrammetry block (issue 13), applied before the misalignment: a bowl this
+  /// many metres deep from the block's centre to its corners (z += M r^2 / r_corner^2) ...
+  double doming_m = 0;
+  /// ... and a heading that drifts along the flight lines (x): points turn about the vertical
+  /// through the centre by this many degrees per km of x from the centre.
+  double drift_deg_per_km = 0;
 };
 
 /// Both observations and the transform that maps photo onto lidar.
@@ -36,6 +42,9 @@ struct Scene {
   cloud::PointCloud photo;  ///< RGB, no returns; misaligned.
   Eigen::Matrix4d gt = Eigen::Matrix4d::Identity();
 };
+
+/// The smooth deformation of SceneSettings (doming, drift) at a point of the block.
+Eigen::Vector3d Deform(const Eigen::Vector3d& p, const SceneSettings& settings);
 
 /// Generates the scene; the same settings always give the same clouds.
 Scene MakeScene(const SceneSettings& settings = {});
