@@ -122,6 +122,7 @@ FanOutResult RegisterPiecewiseFanOut(const cloud::PointCloud& source,
         last = addresses[i] + ": " + e.what();
         lost[i] = true;
         out.lost_servers.push_back(addresses[i]);
+        out.lost_reasons.push_back(e.what());
       }
     }
     if (!got)
@@ -214,6 +215,7 @@ FanOutResult RegisterPiecewiseFanOut(const cloud::PointCloud& source,
           }
           lost[i] = true;
           out.lost_servers.push_back(addresses[i]);
+          out.lost_reasons.push_back(std::to_string(e.code) + " " + e.what());
           if (--alive == 0 && fatal.empty())
             fatal = "every server failed; the last, " + addresses[i] + ": " + e.what();
           lock.unlock();

@@ -69,7 +69,8 @@ set_tests_properties(lprnet_model_tests PROPERTIES TIMEOUT 900)
 
 if(LPRNET_BUILD_SERVICE)
   add_executable(lprnet_server_tests server/server_process_test.cc server/service_test.cc)
-  target_link_libraries(lprnet_server_tests PRIVATE lprnet_service lprnet::client lprnet::core
+  target_link_libraries(lprnet_server_tests PRIVATE lprnet_service lprnet::client
+                                                    lprnet::client_fanout lprnet::core
                                                     lprnet::learned
                                                     nlohmann_json::nlohmann_json GTest::gtest_main)
   target_include_directories(lprnet_server_tests PRIVATE ${CMAKE_CURRENT_SOURCE_DIR})

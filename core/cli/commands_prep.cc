@@ -136,6 +136,9 @@ void AddScene(CLI::App& app) {
   cmd->add_option("--buildings", s->buildings, "Number of buildings")->capture_default_str();
   cmd->add_option("--trees", s->trees, "Number of trees")->capture_default_str();
   cmd->add_option("--density", s->lidar_density, "LiDAR pulses per m^2")->capture_default_str();
+  cmd->add_option("--photo-density", s->photo_density,
+                  "Photogrammetric surface samples per m^2 (before thinning)")
+      ->capture_default_str();
   cmd->add_option("--max-rotation", s->misalignment.max_rotation_deg, "Degrees")
       ->capture_default_str();
   cmd->add_option("--max-translation", s->misalignment.max_translation_m, "Metres")

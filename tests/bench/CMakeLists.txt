@@ -48,3 +48,8 @@ endforeach()
 add_executable(lprnet_scale_bench scale_bench.cc)
 target_link_libraries(lprnet_scale_bench PRIVATE lprnet::core)
 lprnet_set_warnings(lprnet_scale_bench)
+
+# Piecewise against rigid on bending generated blocks (issue 13), with the truth's errors.
+add_executable(lprnet_piecewise_bench piecewise_bench.cc)
+target_link_libraries(lprnet_piecewise_bench PRIVATE lprnet::core)
+lprnet_set_warnings(lprnet_piecewise_bench)

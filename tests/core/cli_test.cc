@@ -435,6 +435,48 @@ TEST(Cli, SimilarityRegistrationReportsTheScale) {
   for (const auto& run : b["runs"]) EXPECT_LT(run["scale_error_ppm"].get<double>(), 300.0);
 }
 
+// Issue 13: a bending block cell by cell; every cell is reported and -o holds the warped source
+// fused with the target.
+TEST(Cli, PiecewiseRegistrationReportsEveryCellAndWritesTheWarpedFusion) {
+  lprnet::testing::TempDir dir;
+  const std::string block = dir.File("block");
+  const CliRun scene = RunCli(
+      "scene --seed 5 --size 160 --buildings 4 --trees 30 --density 2 --photo-density 1.5 "
+      "--doming 0.5 --drift 2 --max-rotation 2 --max-translation 1 " +
+          block,
+      dir);
+  ASSERT_EQ(scene.code, 0) << scene.err;
+  const std::string files = " --source " + block + "/photo.las --target " + block + "/lidar.las";
+  const std::string fused = dir.File("fused.las");
+  const CliRun run = RunCli("register --json --piecewise 80 -o " + fused + files, dir);
+  ASSERT_EQ(run.code, 0) << run.err;
+  const auto j = nlohmann::json::parse(run.out);
+  ASSERT_TRUE(j.contains("piecewise"));
+  const auto& p = j["piecewise"];
+  EXPECT_EQ(p["grid"]["nx"], 2);
+  EXPECT_EQ(p["grid"]["ny"], 2);
+  ASSERT_EQ(p["cells"].size(), 4u);
+  int counted = 0;
+  for (const auto& c : p["cells"]) {
+    const std::string status = c["status"];
+    EXPECT_TRUE(status == "solved" || status == "rejected" || status == "empty") << status;
+    counted += status == "solved";
+    EXPECT_EQ(c["transform"].size(), 4u);
+    EXPECT_GT(c["source_points"].get<int>(), 0);
+  }
+  EXPECT_EQ(p["solved"], counted);
+  EXPECT_GE(counted, 3);
+  EXPECT_LT(p["dsm_median_abs_m"].get<double>(), p["dsm_median_abs_m_rigid"].get<double>());
+  EXPECT_EQ(j["output"], fused);
+  const auto photo = lprnet::io::ReadCloud(block + "/photo.las");
+  const auto lidar = lprnet::io::ReadCloud(block + "/lidar.las");
+  EXPECT_EQ(lprnet::io::ReadCloud(fused).size(), photo.size() + lidar.size());
+  const CliRun text = RunCli("register --piecewise 80" + files, dir);
+  ASSERT_EQ(text.code, 0) << text.err;
+  EXPECT_NE(text.out.find("piecewise: 4 cells"), std::string::npos) << text.out;
+  EXPECT_NE(RunCli("register --piecewise -5" + files, dir).code, 0);
+}
+
 // A seeded mini-bench: the JSON schema scripts rely on, the Markdown and the chart.
 TEST(Cli, BenchJsonSchemaIsStable) {
   lprnet::testing::TempDir dir;

@@ -3,6 +3,7 @@
 #include <signal.h>
 #include <sys/wait.h>
 #include <unistd.h>
+#include <Eigen/Geometry>
 
 #include <algorithm>
 #include <atomic>
@@ -18,6 +19,8 @@
 #include <thread>
 
 #include "lprnet/client/client.h"
+#include "lprnet/client/fanout.h"
+#include "lprnet/io/formats.h"
 #include "lprnet/io/las.h"
 #include "lprnet/sim/scene.h"
 #include "server/server_process.h"
@@ -118,6 +121,89 @@ TEST(ServerProcess, ClientRegisterJsonIsTheCliRegisterJson) {
     EXPECT_NEAR(moved(tiled, r), moved(local, r), 0.01) << "tiles, row " << r;
   }
   EXPECT_EQ(remote["converged"], local["converged"]);
+}
+
+// Where a 4x4 transform of a JSON report sends a point.
+Eigen::Vector3d Moved(const nlohmann::json& t, const Eigen::Vector3d& p) {
+  Eigen::Vector3d out;
+  for (int r = 0; r < 3; ++r) {
+    out[r] = t[r][3].get<double>();
+    for (int c = 0; c < 3; ++c) out[r] += t[r][c].get<double>() * p[c];
+  }
+  return out;
+}
+
+// Issue 13: the cells of a bending block on three replicas, one killed (SIGKILL) once the first
+// cells are in: the run completes, the killed replica's cell goes to another, and the field
+// equals a single replica's and the local `lprnet register --piecewise` within millimetres.
+TEST(ServerProcess, PiecewiseFansOutOverReplicasAndSurvivesOneKilled) {
+  Folder dir;
+  const std::string d = dir.path.string();
+  Output(std::string(LPRNET_CLI) +
+         " scene --seed 11 --size 240 --buildings 8 --trees 60 --density 2 --photo-density 1.5 "
+         "--doming 1 --drift 3 --max-rotation 3 --max-translation 1 " +
+         d + " 2>/dev/null");
+  const std::string pair = " --source " + d + "/photo.las --target " + d + "/lidar.las";
+  const auto local = nlohmann::json::parse(
+      Output(std::string(LPRNET_CLI) + " register --piecewise 80 --json" + pair));
+  ASSERT_TRUE(local.contains("piecewise"));
+  const auto& local_cells = local["piecewise"]["cells"];
+  ASSERT_EQ(local_cells.size(), 9u);
+
+  std::vector<ServerProcess> servers;
+  for (int i = 0; i < 3; ++i) {
+    servers.push_back(Start());
+    ASSERT_FALSE(servers.back().address.empty());
+  }
+  lprnet::client::FanOutOptions fo;
+  fo.connection.addresses.clear();
+  for (const auto& s : servers) fo.connection.addresses.push_back(s.address);
+  fo.piecewise = lprnet::pipeline::PiecewiseSettings::From({}, 80);
+  std::atomic<bool> killed{false};
+  fo.progress = [&](std::size_t done, std::size_t) {
+    if (done >= 2 && !killed.exchange(true)) servers[1].Kill();
+  };
+  const lprnet::cloud::PointCloud source = lprnet::io::ReadCloud(d + "/photo.las"),
+                                  target = lprnet::io::ReadCloud(d + "/lidar.las");
+  const lprnet::client::FanOutResult spread =
+      lprnet::client::RegisterPiecewiseFanOut(source, target, fo);
+  EXPECT_TRUE(killed);
+  for (const auto& why : spread.lost_reasons) std::fprintf(stderr, "lost: %s\n", why.c_str());
+  ASSERT_EQ(spread.lost_servers.size(), 1u);
+  EXPECT_EQ(spread.lost_servers[0], servers[1].address);
+  ASSERT_EQ(spread.result.cells.size(), 9u);
+  std::size_t answered = 0;
+  for (std::size_t n : spread.cells_per_server) answered += n;
+  EXPECT_EQ(answered, 9u);  // every cell answered once, none lost with the killed replica
+
+  // One replica through the command-line client.
+  const auto single =
+      nlohmann::json::parse(Output(std::string(LPRNET_CLIENT) + " --server " + servers[0].address +
+                                   " register --piecewise 80 --json" + pair));
+  ASSERT_TRUE(single.contains("servers"));
+  EXPECT_EQ(single["piecewise"]["cells"].size(), 9u);
+  std::set<std::string> local_keys, single_keys;
+  for (const auto& [k, v] : local["piecewise"].items()) local_keys.insert(k);
+  for (const auto& [k, v] : single["piecewise"].items()) single_keys.insert(k);
+  EXPECT_EQ(local_keys, single_keys);
+  for (std::size_t k = 0; k < 9; ++k) {
+    const auto& lc = local_cells[k];
+    const Eigen::Vector3d centre(lc["centre"][0].get<double>(), lc["centre"][1].get<double>(), 100);
+    const Eigen::Vector3d want = Moved(lc["transform"], centre);
+    const lprnet::pipeline::CellResult& sc = spread.result.cells[k];
+    EXPECT_EQ(lprnet::pipeline::CellStatusName(sc.status), lc["status"].get<std::string>()) << k;
+    EXPECT_EQ(single["piecewise"]["cells"][k]["status"], lc["status"]) << k;
+    const Eigen::Vector3d got = (sc.transform * centre.homogeneous()).head<3>();
+    EXPECT_LT((got - want).norm(), 0.005) << "cell " << k;
+    EXPECT_LT((Moved(single["piecewise"]["cells"][k]["transform"], centre) - want).norm(), 0.005)
+        << "cell " << k;
+  }
+  for (auto& s : servers) {
+    if (s.pid > 0) kill(s.pid, SIGTERM);
+  }
+  for (auto& s : servers) {
+    if (s.pid > 0) s.WaitExit(std::chrono::seconds(20));
+  }
 }
 
 TEST(ServerProcess, UnreachableServerIsNotHealthy) {

@@ -77,6 +77,14 @@ preprocess::UnitScale InverseUnits(const preprocess::UnitScale& u) {
   return {1 / u.horizontal, 1 / u.vertical};
 }
 
+// Coordinates on a grid of 1/1024 m: such a value is exact as a float32 offset from any whole
+// metre within 16 km, which is how the wire carries points (offsets from a chunk's rounded
+// centre), so a replica solves exactly what a local run solves (and the two fields agree to
+// the last bit, not only to ICP's tolerance: a cell may have two minima a few cm apart).
+void SnapToWireGrid(cloud::PointCloud& c) {
+  for (auto& p : c.xyz) p = (p * 1024.0).array().round() / 1024.0;
+}
+
 void ToFileUnits(RegisterResult& r, const preprocess::UnitScale& u) {
   for (Eigen::Matrix4d* t :
        {&r.transform, &r.transform_unrefined, &r.transform_learned, &r.transform_coarse}) {
@@ -330,6 +338,8 @@ UnifiedPair UnifyPair(const cloud::PointCloud& source, const cloud::PointCloud& 
   p.units = preprocess::UnifyCrs(p.source, p.target, s.unify).target_units;
   preprocess::CheckCoordinates(p.source, "source", s.limits);
   preprocess::CheckCoordinates(p.target, "target", s.limits);
+  SnapToWireGrid(p.source);
+  SnapToWireGrid(p.target);
   return p;
 }
 
@@ -343,8 +353,12 @@ RegisterSettings ForUnified(const RegisterSettings& s) {
 std::pair<cloud::PointCloud, cloud::PointCloud> GlobalClouds(const UnifiedPair& p,
                                                              const PiecewiseSettings& s) {
   if (!(s.global_voxel_m > 0)) return {p.source, p.target};
-  return {preprocess::VoxelDownsample(p.source, s.global_voxel_m),
-          preprocess::VoxelDownsample(p.target, s.global_voxel_m)};
+  std::pair<cloud::PointCloud, cloud::PointCloud> out{
+      preprocess::VoxelDownsample(p.source, s.global_voxel_m),
+      preprocess::VoxelDownsample(p.target, s.global_voxel_m)};
+  SnapToWireGrid(out.first);
+  SnapToWireGrid(out.second);
+  return out;
 }
 
 CellPlan PlanCellsOf(const UnifiedPair& p, const Eigen::Matrix4d& global,
@@ -352,6 +366,7 @@ CellPlan PlanCellsOf(const UnifiedPair& p, const Eigen::Matrix4d& global,
   CellPlan plan;
   plan.moved = p.source;
   cloud::TransformInPlace(plan.moved, global);
+  SnapToWireGrid(plan.moved);
   plan.grid = PlanCells(plan.moved.ComputeBounds(), s.cell_m, s.margin_fraction * s.cell_m);
   plan.source_members = CellMembers(plan.moved, plan.grid);
   plan.target_members = CellMembers(p.target, plan.grid);
@@ -375,6 +390,7 @@ bool CellClouds(const CellPlan& plan, const UnifiedPair& p, std::size_t k,
   }
   *source = preprocess::Subset(plan.moved, sm);
   *target = preprocess::Subset(p.target, tm);
+
   source->crs = target->crs = cloud::Crs{};
   return true;
 }

@@ -30,7 +30,8 @@ struct FanOutResult {
   pipeline::PiecewiseResult result;
   std::string global_report_json;             ///< The replica's report of the whole-block solve.
   std::vector<std::size_t> cells_per_server;  ///< Cells each address solved or refused.
-  std::vector<std::string> lost_servers;      ///< Addresses given up on (failed or died).
+  std::vector<std::string> lost_servers;      ///< Addresses given up on (failed or died),
+  std::vector<std::string> lost_reasons;      ///< each with its failing call's status.
   std::size_t retries = 0;                    ///< Cells sent again after a replica failed.
 };
 

@@ -126,7 +126,8 @@ void CombineCells(const CellGrid& grid, const Eigen::Matrix4d& global,
 std::vector<std::vector<std::size_t>> CellMembers(const cloud::PointCloud& cloud,
                                                   const CellGrid& grid);
 
-/// Both sides in one frame, the target's CRS in metres (as the chain unifies them).
+/// Both sides in one frame, the target's CRS in metres (as the chain unifies them), snapped to
+/// 1/1024 m: the wire carries such coordinates exactly, so replicas solve what a local run does.
 struct UnifiedPair {
   cloud::PointCloud source, target;
   preprocess::UnitScale units;  ///< Of the target's CRS.
