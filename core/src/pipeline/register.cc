@@ -12,6 +12,7 @@
 
 #include "../common/centred_kdtree.h"
 #include "../eval/nn_tree.h"
+#include "../solve/icp_tree.h"
 #include "lprnet/cloud/parallel.h"
 #include "lprnet/cloud/transform.h"
 #include "lprnet/eval/metrics.h"
@@ -443,12 +444,12 @@ class Chain {
     solve::IcpSettings icp = s_.icp;
     icp.cancel = s_.cancel;
     icp.estimate_scale = s_.transform == TransformKind::kSimilarity;
-    solve::IcpResult out = solve::RefineIcp(source_, target_, start_, icp);
+    solve::IcpResult out = solve::RefineIcp(source_, Prepared(), start_, icp);
     r_.iterations += out.iterations;
     if (!source_all_.empty()) {
       Check();
       icp.max_distance_m = s_.ground_gates_m;
-      out = solve::RefineIcp(source_all_, target_all_, out.transform, icp);
+      out = solve::RefineIcp(source_all_, PreparedAll(), out.transform, icp);
       r_.iterations += out.iterations;
     }
     Check();
@@ -487,12 +488,11 @@ class Chain {
     q.inlier_distance_m = d;
     const bool all = !source_all_.empty();
     const cloud::PointCloud& src = all ? source_all_ : source_;
-    const cloud::PointCloud& dst = all ? target_all_ : target_;
     // Wider neighbourhoods than ICP's: the planes' noise would otherwise lift the smallest
     // eigenvalue of a single roof to that of a weakly pinned scene. The figures below are on
     // the same evenly strided points (at most 20 000, as ICP's); the constraint, an average
     // over pairs, on every fourth of them (their planes' PCA is most of this stage's cost).
-    const solve::IcpTarget fitted(dst, kConstraintNeighbours);
+    const solve::IcpTarget fitted(all ? PreparedAll() : Prepared(), kConstraintNeighbours);
     q.inliers_before = solve::ShareWithin(src, fitted, coarse_.inverse(), d);
     const solve::Inliers after = solve::InliersWithin(src, fitted, *final_, d);
     q.inliers_after = after.share;
@@ -540,8 +540,7 @@ class Chain {
     moved.xyz = source_.xyz;
     cloud::TransformInPlace(moved, t);
     // target_ no longer changes once the solve begins: one tree serves every measurement.
-    if (!nn_tree_) nn_tree_ = std::make_unique<detail::CentredKdTree>(target_);
-    return eval::NearestNeighbourRmse(moved, target_, *nn_tree_, 1.0);
+    return eval::NearestNeighbourRmse(moved, target_, solve::TreeOf(Prepared()), 1.0);
   }
 
   const RegisterSettings& s_;
@@ -556,7 +555,18 @@ class Chain {
   Eigen::Matrix4d start_ = Eigen::Matrix4d::Identity();
   std::optional<Eigen::Matrix4d> final_;
   bool converged_ = false;
-  mutable std::unique_ptr<detail::CentredKdTree> nn_tree_;  // on target_, built on first use
+  // target_ and target_all_ no longer change once the solve begins: one k-d tree each serves
+  // ICP, the NN-RMSE figures and the verdict (on a survey block the trees are most of the
+  // cost of those stages). Built on first use.
+  const solve::IcpTarget& Prepared() const {
+    if (!prepared_) prepared_ = std::make_unique<solve::IcpTarget>(target_);
+    return *prepared_;
+  }
+  const solve::IcpTarget& PreparedAll() const {
+    if (!prepared_all_) prepared_all_ = std::make_unique<solve::IcpTarget>(target_all_);
+    return *prepared_all_;
+  }
+  mutable std::unique_ptr<solve::IcpTarget> prepared_, prepared_all_;
 };
 
 }  // namespace

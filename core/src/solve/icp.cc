@@ -8,6 +8,7 @@
 #include <limits>
 
 #include "../common/centred_kdtree.h"
+#include "icp_tree.h"
 #include "lprnet/cloud/transform.h"
 
 namespace lprnet::solve {
@@ -100,13 +101,19 @@ void ScaleStep(const Eigen::Matrix3Xd& src, const Eigen::Matrix3Xd& dst, double 
 }  // namespace
 
 struct IcpTarget::Impl {
-  Impl(const cloud::PointCloud& target, int k) : tree(target), normals(tree, target.size(), k) {}
-  detail::CentredKdTree tree;
+  Impl(std::shared_ptr<const detail::CentredKdTree> shared, int k)
+      : owner(std::move(shared)), tree(*owner), normals(tree, tree.size(), k) {}
+  std::shared_ptr<const detail::CentredKdTree> owner;
+  const detail::CentredKdTree& tree;
   LazyNormals normals;
 };
 
 IcpTarget::IcpTarget(const cloud::PointCloud& target, int normal_neighbours)
-    : impl_(std::make_unique<Impl>(target, normal_neighbours)) {}
+    : impl_(std::make_unique<Impl>(std::make_shared<const detail::CentredKdTree>(target),
+                                   normal_neighbours)) {}
+
+IcpTarget::IcpTarget(const IcpTarget& other, int normal_neighbours)
+    : impl_(std::make_unique<Impl>(other.impl_->owner, normal_neighbours)) {}
 
 IcpTarget::~IcpTarget() = default;
 
@@ -115,6 +122,8 @@ std::size_t IcpTarget::size() const { return impl_->tree.size(); }
 struct IcpAccess {
   static IcpTarget::Impl& Of(const IcpTarget& t) { return *t.impl_; }
 };
+
+const detail::CentredKdTree& TreeOf(const IcpTarget& target) { return IcpAccess::Of(target).tree; }
 
 double ShareWithin(const cloud::PointCloud& source, const IcpTarget& target,
                    const Eigen::Matrix4d& transform, double distance, std::size_t max_points) {

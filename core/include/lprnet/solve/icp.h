@@ -56,6 +56,9 @@ struct IcpResult {
 class IcpTarget {
  public:
   explicit IcpTarget(const cloud::PointCloud& target, int normal_neighbours = 12);
+  /// The same target with normals of another neighbourhood, sharing `other`'s k-d tree (on a
+  /// survey block the tree is most of the cost); `other` may go first.
+  IcpTarget(const IcpTarget& other, int normal_neighbours);
   ~IcpTarget();
   IcpTarget(const IcpTarget&) = delete;
   IcpTarget& operator=(const IcpTarget&) = delete;
