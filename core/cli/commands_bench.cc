@@ -68,10 +68,20 @@ void AddBenchCommand(CLI::App& app) {
   o->data_dir = LPRNET_BENCH_DATA;
   cmd->add_option("--data", o->data_dir, "Folder of the real clouds (lidar/, cross_source/)")
       ->capture_default_str();
+  cmd->add_option("--source", o->cross_source,
+                  "cross: the source's files or folders, read as one cloud (default: the "
+                  "shipped DSM)")
+      ->expected(1, -1);
+  cmd->add_option("--target", o->cross_target,
+                  "cross: the target's files or folders, e.g. LiDAR tiles (default: the shipped "
+                  "pc.las)")
+      ->expected(1, -1);
   cmd->add_option("--model", *model_dir, "Model directory (default: the embedded model)");
   cmd->add_flag("--json", *as_json, "Print the JSON result");
   cmd->callback([=] {
     o->transform = pipeline::ParseTransformKind(*transform_kind);
+    if ((!o->cross_source.empty() || !o->cross_target.empty()) && o->protocol != "cross")
+      throw std::invalid_argument("--source / --target name the pair of --protocol cross");
     o->methods.clear();
     std::stringstream list(*methods);
     for (std::string m; std::getline(list, m, ',');)

@@ -396,6 +396,35 @@ TEST(Cli, RegisterReadsAFolderOfTargetTiles) {
             0);
 }
 
+// The cross-source bench reads its pair as register does (issue 13): the LiDAR as two tiles in
+// a folder gives the figures of the single file.
+TEST(Cli, CrossBenchReadsTheTargetAsTiles) {
+  lprnet::testing::TempDir dir;
+  const std::string pc = lprnet::testing::DataFile("cross_source/pc.las");
+  std::filesystem::create_directories(dir.File("tiles"));
+  ASSERT_EQ(
+      RunCli("convert " + pc + " " + dir.File("tiles/w.las") + " --crop 0,0,627150,1e8", dir).code,
+      0);
+  ASSERT_EQ(
+      RunCli("convert " + pc + " " + dir.File("tiles/e.las") + " --crop 627150,0,1e7,1e8", dir)
+          .code,
+      0);
+  const std::string common = "bench --protocol cross --methods default --json --data " +
+                             lprnet::testing::DataDir().string() + " --out ";
+  const CliRun one = RunCli(common + dir.File("one"), dir);
+  const CliRun tiles =
+      RunCli(common + dir.File("tiles_out") + " --target " + dir.File("tiles"), dir);
+  ASSERT_EQ(one.code, 0) << one.err;
+  ASSERT_EQ(tiles.code, 0) << tiles.err;
+  const auto a = nlohmann::json::parse(one.out), b = nlohmann::json::parse(tiles.out);
+  EXPECT_EQ(a["inputs"]["target"].size(), 1u);
+  EXPECT_EQ(b["inputs"]["target"].size(), 2u);
+  EXPECT_NEAR(a["cross"][0]["within_1m"].get<double>(), b["cross"][0]["within_1m"].get<double>(),
+              0.02);
+  EXPECT_NE(RunCli("bench --protocol paper --target " + pc + " --out " + dir.File("x"), dir).code,
+            0);
+}
+
 // --transform similarity (issue 13): a simulated pair with a scale error is registered with
 // its scale, reported as scale / scale_ppm; rigid reports exactly 1. The simulator and the
 // bench take --scale-ppm and score the scale.

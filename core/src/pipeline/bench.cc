@@ -8,9 +8,11 @@
 
 #include "lprnet/cloud/transform.h"
 #include "lprnet/eval/metrics.h"
+#include "lprnet/io/crs.h"
 #include "lprnet/io/formats.h"
 #include "lprnet/model/blocks.h"
 #include "lprnet/preprocess/filters.h"
+#include "lprnet/preprocess/side.h"
 #include "lprnet/preprocess/unify.h"
 #include "lprnet/sim/pairs.h"
 #include "lprnet/sim/scene.h"
@@ -121,9 +123,17 @@ BenchResult RunCross(const BenchOptions& o,
   out.protocol = o.protocol;
   out.seed = o.seed;
   out.pairs = 1;
-  const cloud::PointCloud src =
-      io::ReadCloud(o.data_dir + "/cross_source/AOI-DigitalSurfaceModel.tif");
-  const cloud::PointCloud dst = io::ReadCloud(o.data_dir + "/cross_source/pc.las");
+  const preprocess::PairRead sides = preprocess::ReadPair(
+      o.cross_source.empty()
+          ? std::vector<std::string>{o.data_dir + "/cross_source/AOI-DigitalSurfaceModel.tif"}
+          : o.cross_source,
+      o.cross_target.empty() ? std::vector<std::string>{o.data_dir + "/cross_source/pc.las"}
+                             : o.cross_target,
+      false);
+  out.cross_source = sides.source.files;
+  out.cross_target = sides.target.files;
+  const cloud::PointCloud& src = sides.source.cloud;
+  const cloud::PointCloud& dst = sides.target.cloud;
   const cloud::Bounds b = dst.ComputeBounds();
   const double mx = 0.5 * (b.min.x() + b.max.x()), my = 0.5 * (b.min.y() + b.max.y());
   for (std::size_t m = 0; m < o.methods.size(); ++m) {
@@ -142,6 +152,9 @@ BenchResult RunCross(const BenchOptions& o,
       }
     }
     cloud::PointCloud moved = src;
+    // Transforms are defined after the source's reprojection into the target's CRS.
+    if (!src.crs.Empty() && !dst.crs.Empty() && !io::CrsEquivalent(src.crs, dst.crs))
+      io::Reproject(moved, dst.crs);
     cloud::TransformInPlace(moved, r.transform);
     moved.crs = dst.crs;
     const eval::NnStats nn = eval::NearestNeighbourRmse(moved, dst, 1.0);

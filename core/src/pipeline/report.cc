@@ -330,7 +330,10 @@ json BenchJson(const BenchResult& r) {
               {"seed", r.seed},
               {"methods", rows},
               {"runs", runs}};
-  if (r.protocol == "cross") out["cross"] = cross;
+  if (r.protocol == "cross") {
+    out["cross"] = cross;
+    out["inputs"] = {{"source", r.cross_source}, {"target", r.cross_target}};
+  }
   if (r.protocol != "cross" && r.protocol != "scene") {
     out["max_rotation_deg"] = r.max_rotation_deg;
     out["max_translation_m"] = r.max_translation_m;

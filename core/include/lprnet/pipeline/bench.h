@@ -25,6 +25,9 @@ struct BenchOptions {
   uint64_t seed = 1000;                 ///< First pair's seed.
   std::string data_dir = "tests/data";  ///< Holds lidar/ and cross_source/ (not for scene).
   double scene_size_m = 100;            ///< Edge of the generated scenes (protocol scene).
+  /// cross: the pair's files or folders a side, each side read as one cloud (as `register`
+  /// reads them); empty: the shipped pair (data_dir/cross_source).
+  std::vector<std::string> cross_source, cross_target;
   /// paper / hetero / surface: the misalignment's range (the protocols' 30 deg / 2 m); smaller
   /// ranges measure a solver's basin.
   double max_rotation_deg = 30, max_translation_m = 2;
@@ -84,6 +87,7 @@ struct BenchResult {
   double max_scale_ppm = 0;
   std::vector<BenchRow> methods;
   std::vector<CrossRow> cross;
+  std::vector<std::string> cross_source, cross_target;  ///< cross: the files read a side.
   std::vector<BenchRun> runs;
 };
 
