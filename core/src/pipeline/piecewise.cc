@@ -435,12 +435,15 @@ PiecewiseResult RegisterPiecewise(const cloud::PointCloud& source, const cloud::
     CellPlan plan;
     timed("plan", [&] { plan = PlanCellsOf(pair, whole.transform, s); });
     std::vector<CellSolve> solves(plan.source_members.size());
+    // Cells side by side, one per core: a cell's chain keeps the cores only partly busy (two
+    // replicas on two cores solved a 500 m block's cells 1.7x faster than one), and results do
+    // not depend on the order.
     timed("cells", [&] {
-      for (std::size_t k = 0; k < solves.size(); ++k) {
+      cloud::ParallelFor(solves.size(), cloud::DefaultThreads(), [&](std::size_t k) {
         if (s.global.cancel && s.global.cancel->load()) throw Cancelled();
         CellSolve& cs = solves[k];
         cloud::PointCloud src, dst;
-        if (!CellClouds(plan, pair, k, s, &src, &dst, &cs)) continue;
+        if (!CellClouds(plan, pair, k, s, &src, &dst, &cs)) return;
         const auto t = Clock::now();
         try {
           cs.result = Register(src, dst, cell, learned);
@@ -449,7 +452,7 @@ PiecewiseResult RegisterPiecewise(const cloud::PointCloud& source, const cloud::
           cs.reason = e.what();
         }
         cs.ms = MsSince(t);
-      }
+      });
     });
     timed("combine",
           [&] { out = FinishPiecewise(std::move(whole), &plan, solves, s, pair.units); });

@@ -82,11 +82,12 @@ struct VerifySettings {
 };
 
 /// Every stage's switches, with the defaults the CLI uses.
-/// The chain's CSF: the published settings, with the cloth coarsened beyond 1.5 M particles
-/// (a block of ~600 m at 0.5 m) so ground removal costs the same for any larger block.
+/// The chain's CSF: the published settings, with the cloth coarsened beyond 0.5 M particles
+/// (a block of ~350 m at 0.5 m) so ground removal costs the same for any larger block (1 km:
+/// 11 -> 3.7 s, the pose within 1 mm of the 1.5 M-particle cloth's; docs/BENCHMARKS.md).
 inline preprocess::CsfSettings ChainCsf() {
   preprocess::CsfSettings c;
-  c.max_particles = 1500000;
+  c.max_particles = 500000;
   return c;
 }
 
