@@ -6,6 +6,7 @@
 #include <algorithm>
 #include <random>
 
+#include "common/centred_kdtree.h"
 #include "lprnet/cloud/transform.h"
 #include "lprnet/eval/metrics.h"
 #include "lprnet/solve/icp.h"
@@ -13,6 +14,39 @@
 
 namespace lprnet::solve {
 namespace {
+
+// Above a million points the tree is a forest of x slabs built in parallel: its nearest and k
+// nearest points are still exactly the brute force's, near slab edges too.
+TEST(KdTree, AForestOfSlabsAnswersAsOneTree) {
+  std::mt19937_64 rng(4);
+  std::uniform_real_distribution<double> u(0, 1);
+  cloud::PointCloud c;
+  const std::size_t n = detail::CentredKdTree::kForestPoints + 200000;
+  for (std::size_t i = 0; i < n; ++i)
+    c.xyz.emplace_back(500000 + 1000 * u(rng), 5.8e6 + 1000 * u(rng), 100 + 30 * u(rng));
+  const detail::CentredKdTree tree(c);
+  ASSERT_EQ(tree.size(), n);
+  std::vector<uint32_t> index;
+  std::vector<float> squared;
+  for (int q = 0; q < 60; ++q) {
+    // Half the queries at a random place, half where slabs meet (x of a quantile).
+    const Eigen::Vector3d p(q % 2 ? 1000 * u(rng) : 1000.0 * (q % 8) / 8, 1000 * u(rng),
+                            30 * u(rng));
+    const Eigen::Vector3d centred = p + Eigen::Vector3d(500000, 5.8e6, 100) - tree.origin();
+    std::vector<std::pair<double, std::size_t>> brute(n);
+    for (std::size_t i = 0; i < n; ++i) brute[i] = {(tree.Centred(i) - centred).squaredNorm(), i};
+    std::partial_sort(brute.begin(), brute.begin() + 8, brute.end());
+    std::size_t nearest;
+    float d;
+    ASSERT_TRUE(tree.NearestCentred(centred, &nearest, &d));
+    EXPECT_EQ(nearest, brute[0].second) << q;
+    ASSERT_EQ(tree.KNearestCentred(centred, 8, &index, &squared), 8u);
+    for (int k = 0; k < 8; ++k) {
+      EXPECT_EQ(index[k], brute[k].second) << q << " " << k;
+      EXPECT_NEAR(squared[k], brute[k].first, 1e-3 * (1 + brute[k].first));
+    }
+  }
+}
 
 // A regular scan lattice (0.42 m along x, 0.25 m along y, like one ALS strip) over gable-roofed
 // houses at UTM magnitude; the source is the same lattice, thinned and jittered, moved by one

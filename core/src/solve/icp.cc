@@ -9,6 +9,7 @@
 
 #include "../common/centred_kdtree.h"
 #include "icp_tree.h"
+#include "lprnet/cloud/parallel.h"
 #include "lprnet/cloud/transform.h"
 
 namespace lprnet::solve {
@@ -19,34 +20,54 @@ namespace {
 class LazyNormals {
  public:
   LazyNormals(const detail::CentredKdTree& tree, std::size_t n, int k)
-      : tree_(tree), k_(k), normal_(n), done_(n, false) {}
+      : tree_(tree), k_(k), normal_(n), done_(n, 0) {}
   LazyNormals(const LazyNormals&) = delete;
   const Eigen::Vector3d& At(std::size_t i) {
-    if (done_[i]) return normal_[i];
-    done_[i] = true;
-    normal_[i].setZero();
-    const std::size_t n =
-        tree_.KNearestCentred(tree_.Centred(i), static_cast<std::size_t>(k_), &index_, &squared_);
-    if (n < 5) return normal_[i];
-    Eigen::Vector3d mean = Eigen::Vector3d::Zero();
-    for (std::size_t j = 0; j < n; ++j) mean += tree_.Centred(static_cast<std::size_t>(index_[j]));
-    mean /= static_cast<double>(n);
-    Eigen::Matrix3d cov = Eigen::Matrix3d::Zero();
-    for (std::size_t j = 0; j < n; ++j) {
-      const Eigen::Vector3d d = tree_.Centred(static_cast<std::size_t>(index_[j])) - mean;
-      cov += d * d.transpose();
-    }
-    const Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d> es(cov);
-    if (es.eigenvalues()(1) < 1e-6 * std::max(1e-12, es.eigenvalues()(2))) return normal_[i];
-    normal_[i] = es.eigenvectors().col(0);
+    if (!done_[i]) Compute(i, &index_, &squared_);
     return normal_[i];
+  }
+  /// Computes those of `points` not computed yet, on every core when there are many (each is
+  /// independent, the same arithmetic as At); `points` is sorted and deduplicated here.
+  void Ensure(std::vector<std::size_t>* points) {
+    std::vector<std::size_t>& p = *points;
+    p.erase(std::remove_if(p.begin(), p.end(), [&](std::size_t i) { return done_[i] != 0; }),
+            p.end());
+    std::sort(p.begin(), p.end());
+    p.erase(std::unique(p.begin(), p.end()), p.end());
+    const unsigned threads = p.size() >= 512 ? cloud::DefaultThreads() : 1;
+    cloud::ParallelFor(threads, threads, [&](std::size_t part) {
+      std::vector<uint32_t> index;
+      std::vector<float> squared;
+      for (std::size_t j = p.size() * part / threads; j < p.size() * (part + 1) / threads; ++j)
+        Compute(p[j], &index, &squared);
+    });
   }
 
  private:
+  void Compute(std::size_t i, std::vector<uint32_t>* index, std::vector<float>* squared) {
+    done_[i] = 1;
+    normal_[i].setZero();
+    const std::size_t n =
+        tree_.KNearestCentred(tree_.Centred(i), static_cast<std::size_t>(k_), index, squared);
+    if (n < 5) return;
+    Eigen::Vector3d mean = Eigen::Vector3d::Zero();
+    for (std::size_t j = 0; j < n; ++j)
+      mean += tree_.Centred(static_cast<std::size_t>((*index)[j]));
+    mean /= static_cast<double>(n);
+    Eigen::Matrix3d cov = Eigen::Matrix3d::Zero();
+    for (std::size_t j = 0; j < n; ++j) {
+      const Eigen::Vector3d d = tree_.Centred(static_cast<std::size_t>((*index)[j])) - mean;
+      cov += d * d.transpose();
+    }
+    const Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d> es(cov);
+    if (es.eigenvalues()(1) < 1e-6 * std::max(1e-12, es.eigenvalues()(2))) return;
+    normal_[i] = es.eigenvectors().col(0);
+  }
+
   const detail::CentredKdTree& tree_;
   int k_;
   std::vector<Eigen::Vector3d> normal_;
-  std::vector<bool> done_;
+  std::vector<uint8_t> done_;  // bytes, not bits: Ensure writes them from several threads
   std::vector<uint32_t> index_;
   std::vector<float> squared_;
 };
@@ -54,6 +75,28 @@ class LazyNormals {
 // Every stride-th point keeps at most about `max_points` of `n`.
 std::size_t Stride(std::size_t n, std::size_t max_points) {
   return std::max<std::size_t>(1, n / std::max<std::size_t>(1, max_points));
+}
+
+// The nearest target point of every stride-th source point moved by (rot, trans) (centred
+// frame), on every core when there are many; entries in the order of the strided points.
+struct Nearest {
+  std::vector<std::size_t> index;
+  std::vector<float> squared;
+  std::vector<uint8_t> found;
+};
+Nearest NearestOfStrided(const cloud::PointCloud& source, std::size_t stride,
+                         const detail::CentredKdTree& tree, const Eigen::Matrix3d& rot,
+                         const Eigen::Vector3d& trans) {
+  const std::size_t m = (source.size() + stride - 1) / stride;
+  Nearest out{std::vector<std::size_t>(m), std::vector<float>(m), std::vector<uint8_t>(m)};
+  const unsigned threads = m >= 2000 ? cloud::DefaultThreads() : 1;
+  cloud::ParallelFor(threads, threads, [&](std::size_t part) {
+    for (std::size_t k = m * part / threads; k < m * (part + 1) / threads; ++k) {
+      out.found[k] =
+          tree.NearestCentred(rot * source.xyz[k * stride] + trans, &out.index[k], &out.squared[k]);
+    }
+  });
+  return out;
 }
 
 // Linearised point-to-plane step (small rotation w, translation d) about the current pose,
@@ -139,15 +182,14 @@ Inliers InliersWithin(const cloud::PointCloud& source, const IcpTarget& target,
   const std::size_t stride = Stride(source.size(), max_points);
   const Eigen::Matrix3d rot = transform.topLeftCorner<3, 3>();
   const Eigen::Vector3d trans = transform.topRightCorner<3, 1>() - tree.origin();
-  std::size_t near = 0, total = 0;
+  const Nearest nn = NearestOfStrided(source, stride, tree, rot, trans);
+  std::size_t near = 0;
+  const std::size_t total = nn.found.size();
   double sum = 0;
-  for (std::size_t i = 0; i < source.size(); i += stride, ++total) {
-    std::size_t index;
-    float squared;
-    if (tree.NearestCentred(rot * source.xyz[i] + trans, &index, &squared) &&
-        squared <= distance * distance) {
+  for (std::size_t k = 0; k < total; ++k) {
+    if (nn.found[k] && nn.squared[k] <= distance * distance) {
       ++near;
-      sum += squared;
+      sum += nn.squared[k];
     }
   }
   out.share = static_cast<double>(near) / static_cast<double>(total);
@@ -167,11 +209,15 @@ PoseConstraint ConstrainPose(const cloud::PointCloud& source, const IcpTarget& t
   const Eigen::Vector3d trans = transform.topRightCorner<3, 1>() - tree.origin();
   std::vector<Eigen::Vector3d> at, n;
   double plane = 0;
-  for (std::size_t i = 0; i < source.size(); i += stride) {
-    const Eigen::Vector3d q = rot * source.xyz[i] + trans;
-    std::size_t index;
-    float squared;
-    if (!tree.NearestCentred(q, &index, &squared) || squared > distance * distance) continue;
+  const Nearest nn = NearestOfStrided(source, stride, tree, rot, trans);
+  std::vector<std::size_t> wanted;
+  for (std::size_t k = 0; k < nn.found.size(); ++k)
+    if (nn.found[k] && nn.squared[k] <= distance * distance) wanted.push_back(nn.index[k]);
+  normals.Ensure(&wanted);
+  for (std::size_t k = 0; k < nn.found.size(); ++k) {
+    if (!nn.found[k] || nn.squared[k] > distance * distance) continue;
+    const Eigen::Vector3d q = rot * source.xyz[k * stride] + trans;
+    const std::size_t index = nn.index[k];
     const Eigen::Vector3d& normal = normals.At(index);
     if (normal.squaredNorm() < 0.5) continue;  // no plane there (too few or collinear points)
     const double r = normal.dot(q - tree.Centred(index));
@@ -227,7 +273,9 @@ IcpResult RefineIcp(const cloud::PointCloud& source, const IcpTarget& prepared,
   Eigen::Matrix3d rot = initial.topLeftCorner<3, 3>();
   Eigen::Vector3d trans = rot * origin + initial.topRightCorner<3, 1>() - origin;
   std::vector<std::pair<double, std::size_t>> pairs;
-  std::vector<std::size_t> match(src.size());
+  std::vector<std::size_t> match(src.size()), near_index(src.size()), wanted;
+  std::vector<float> near_squared(src.size());
+  std::vector<uint8_t> near(src.size());
   std::vector<Eigen::Vector3d> plane_src, plane_n;
   for (double gate : s.max_distance_m) {
     const bool scaled = s.estimate_scale && gate <= s.scale_gate_m;
@@ -236,15 +284,30 @@ IcpResult RefineIcp(const cloud::PointCloud& source, const IcpTarget& prepared,
     r.converged = false;
     for (int it = 0; it < s.iterations_per_stage; ++it) {
       if (s.cancel && s.cancel->load()) break;
+      // The nearest target points of the sample on every core (on a survey block these
+      // queries and the planes' normals are ICP's cost); pairs are gathered below in index
+      // order, so the result does not depend on the threads.
+      const unsigned threads = src.size() >= 2000 ? cloud::DefaultThreads() : 1;
+      cloud::ParallelFor(threads, threads, [&](std::size_t part) {
+        for (std::size_t i = src.size() * part / threads; i < src.size() * (part + 1) / threads;
+             ++i) {
+          near[i] = tree.NearestCentred(rot * src[i] + trans, &near_index[i], &near_squared[i]) &&
+                    std::sqrt(static_cast<double>(near_squared[i])) <= gate;
+        }
+      });
+      if (s.metric == IcpMetric::kPlane) {
+        wanted.clear();
+        for (std::size_t i = 0; i < src.size(); ++i)
+          if (near[i]) wanted.push_back(near_index[i]);
+        normals.Ensure(&wanted);
+      }
       // Pairs keyed by what is minimised: the distance to the matched point or to its plane.
       pairs.clear();
       for (std::size_t i = 0; i < src.size(); ++i) {
-        std::size_t index;
-        float squared;
+        if (!near[i]) continue;
+        const std::size_t index = near_index[i];
         const Eigen::Vector3d q = rot * src[i] + trans;
-        if (!tree.NearestCentred(q, &index, &squared)) continue;
-        double d = std::sqrt(static_cast<double>(squared));
-        if (d > gate) continue;
+        double d = std::sqrt(static_cast<double>(near_squared[i]));
         if (s.metric == IcpMetric::kPlane) {
           const Eigen::Vector3d& n = normals.At(index);
           if (n.squaredNorm() == 0) continue;
