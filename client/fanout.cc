@@ -165,8 +165,10 @@ FanOutResult RegisterPiecewiseFanOut(const cloud::PointCloud& source,
   std::condition_variable changed;
   std::vector<int> attempts(n, 0);
   std::size_t pending = queue.size();
+  if (o.in_flight < 1 || o.in_flight > 64)
+    throw std::invalid_argument("cells in flight per server must be 1..64");
   std::size_t alive = 0;
-  for (bool l : lost) alive += l ? 0 : 1;
+  for (bool l : lost) alive += l ? 0 : static_cast<std::size_t>(o.in_flight);
   std::string fatal;
   int fatal_code = grpc::StatusCode::UNAVAILABLE;
   const auto worker = [&](std::size_t i) {
@@ -213,14 +215,16 @@ FanOutResult RegisterPiecewiseFanOut(const cloud::PointCloud& source,
             queue.push_front(k);
             ++out.retries;
           }
-          lost[i] = true;
-          out.lost_servers.push_back(addresses[i]);
-          out.lost_reasons.push_back(std::to_string(e.code) + " " + e.what());
+          if (!lost[i]) {
+            lost[i] = true;
+            out.lost_servers.push_back(addresses[i]);
+            out.lost_reasons.push_back(std::to_string(e.code) + " " + e.what());
+          }
           if (--alive == 0 && fatal.empty())
             fatal = "every server failed; the last, " + addresses[i] + ": " + e.what();
           lock.unlock();
           changed.notify_all();
-          return;  // this replica is given up on
+          return;  // this worker is given up on (the address's others go on)
         }
       }
       {
@@ -236,7 +240,7 @@ FanOutResult RegisterPiecewiseFanOut(const cloud::PointCloud& source,
   };
   std::vector<std::thread> threads;
   for (std::size_t i = 0; i < clients.size(); ++i)
-    if (!lost[i]) threads.emplace_back(worker, i);
+    for (int w = 0; w < o.in_flight && !lost[i]; ++w) threads.emplace_back(worker, i);
   for (auto& t : threads) t.join();
   if (!fatal.empty()) throw RpcError(fatal_code, fatal);
   out.result = pipeline::FinishPiecewise(std::move(global), &plan, solves, ps, pair.units);

@@ -89,8 +89,8 @@ void Bar(const char* what, double fraction, const std::string& tail) {
 
 // register --piecewise: the cells fanned out over every address of the connection.
 int RegisterPiecewise(const lprnet::preprocess::PairRead& sides,
-                      const lprnet::client::RegisterOptions& ro, double cell_m, bool force_crs,
-                      const std::string& accept, const std::string& fused,
+                      const lprnet::client::RegisterOptions& ro, double cell_m, int in_flight,
+                      bool force_crs, const std::string& accept, const std::string& fused,
                       const std::string& report, bool as_json,
                       const lprnet::client::ClientOptions& connection) {
   namespace pipeline = lprnet::pipeline;
@@ -98,6 +98,7 @@ int RegisterPiecewise(const lprnet::preprocess::PairRead& sides,
   fo.connection = connection;
   fo.settings = ro.settings;
   fo.model = ro.model;
+  fo.in_flight = in_flight;
   pipeline::RegisterSettings local;
   local.unify.force = force_crs;
   fo.piecewise = pipeline::PiecewiseSettings::From(local, cell_m);
@@ -250,6 +251,12 @@ int main(int argc, char** argv) {
                   "Blocks that bend, as lprnet register --piecewise CELL_M, with the cells sent "
                   "to every --server at once (a cell whose server fails goes to another)")
       ->check(CLI::Range(0.0, 1e5));
+  int in_flight = 1;
+  reg->add_option("--in-flight", in_flight,
+                  "--piecewise: cells in flight per --server (a dns:/// name of a headless "
+                  "Service balances them over its pods)")
+      ->check(CLI::Range(1, 64))
+      ->capture_default_str();
   reg->callback([&] {
     if (refine && no_refine)
       throw CLI::ValidationError("--refine and --no-refine exclude each other");
@@ -287,8 +294,8 @@ int main(int argc, char** argv) {
     if (piecewise > 0) {
       if (require_good)
         throw CLI::ValidationError("--require-good: cells are judged by their neighbours here");
-      code = RegisterPiecewise(sides, ro, piecewise, force_crs, accept, fused, report, as_json,
-                               connection());
+      code = RegisterPiecewise(sides, ro, piecewise, in_flight, force_crs, accept, fused, report,
+                               as_json, connection());
       return;
     }
     Client client = make();

@@ -176,11 +176,13 @@ TEST(ServerProcess, PiecewiseFansOutOverReplicasAndSurvivesOneKilled) {
   for (std::size_t n : spread.cells_per_server) answered += n;
   EXPECT_EQ(answered, 9u);  // every cell answered once, none lost with the killed replica
 
-  // One replica through the command-line client.
+  // One replica through the command-line client, three cells in flight against its two slots
+  // (--max-concurrent 2): the busy answers are sent again, nothing is lost.
   const auto single =
       nlohmann::json::parse(Output(std::string(LPRNET_CLIENT) + " --server " + servers[0].address +
-                                   " register --piecewise 80 --json" + pair));
+                                   " register --piecewise 80 --in-flight 3 --json" + pair));
   ASSERT_TRUE(single.contains("servers"));
+  EXPECT_EQ(single["servers"]["cells"][0], 9);
   EXPECT_EQ(single["piecewise"]["cells"].size(), 9u);
   std::set<std::string> local_keys, single_keys;
   for (const auto& [k, v] : local["piecewise"].items()) local_keys.insert(k);

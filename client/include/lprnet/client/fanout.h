@@ -21,6 +21,10 @@ struct FanOutOptions {
   /// `global.unify` unifies the pair here; the chain settings themselves come from `settings`.
   pipeline::PiecewiseSettings piecewise;
   int max_attempts = 3;  ///< Tries per cell (on different replicas when there are several).
+  /// Cells in flight per address: a `dns:///` name of a headless Service balances its calls
+  /// over the Service's pods, so one such address with as many cells in flight as pods spreads
+  /// the block (a worker whose call fails is given up; the others go on).
+  int in_flight = 1;
   /// Cells done so far (solved or refused) of all, after each.
   std::function<void(std::size_t done, std::size_t total)> progress;
 };
@@ -30,7 +34,7 @@ struct FanOutResult {
   pipeline::PiecewiseResult result;
   std::string global_report_json;             ///< The replica's report of the whole-block solve.
   std::vector<std::size_t> cells_per_server;  ///< Cells each address solved or refused.
-  std::vector<std::string> lost_servers;      ///< Addresses given up on (failed or died),
+  std::vector<std::string> lost_servers;      ///< Addresses a call failed on (failed or died),
   std::vector<std::string> lost_reasons;      ///< each with its failing call's status.
   std::size_t retries = 0;                    ///< Cells sent again after a replica failed.
 };
