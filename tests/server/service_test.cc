@@ -257,6 +257,14 @@ TEST(Service, EveryBadInputGetsInvalidArgumentWithItsReason) {
   }
   expect(Concat({{HeaderMessage(scene.photo, scene.lidar, "nosuch")}, source, target}),
          "unknown model 'nosuch'");
+  for (const auto& [gates, words] : std::vector<std::pair<std::vector<double>, std::string>>{
+           {{2, 1, 0.001}, "each gate must be 0.01..100 m"},
+           {{1, 2}, "gates run coarse to fine"},
+           {std::vector<double>(13, 1.0), "at most 12 gates"}}) {
+    auto h = header;
+    for (double g : gates) h.mutable_header()->mutable_settings()->add_icp_gates_m(g);
+    expect(Concat({{h}, source, target}), words);
+  }
   {
     cloud::PointCloud no_crs = scene.photo;
     no_crs.crs = {};
