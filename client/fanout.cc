@@ -2,6 +2,7 @@
 
 #include <grpcpp/grpcpp.h>
 
+#include <chrono>
 #include <condition_variable>
 #include <deque>
 #include <memory>
@@ -93,7 +94,22 @@ FanOutResult RegisterPiecewiseFanOut(const cloud::PointCloud& source,
   const std::vector<std::string>& addresses = o.connection.addresses;
   if (addresses.empty()) throw std::invalid_argument("no server address");
   const pipeline::PiecewiseSettings& ps = o.piecewise;
+  const auto started = std::chrono::steady_clock::now();
+  auto mark = started;
+  std::vector<std::pair<std::string, double>> stages;
+  const auto stage = [&](const char* name) {  // the time since the previous mark
+    const auto now = std::chrono::steady_clock::now();
+    stages.emplace_back(name, std::chrono::duration<double, std::milli>(now - mark).count());
+    mark = now;
+  };
+  const auto finish = [&](pipeline::PiecewiseResult r) {
+    r.stage_ms = stages;
+    r.ms = std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - started)
+               .count();
+    return r;
+  };
   const pipeline::UnifiedPair pair = pipeline::UnifyPair(source, target, ps.global);
+  stage("unify");
   std::vector<std::unique_ptr<Client>> clients;
   for (const std::string& a : addresses) {
     ClientOptions c = o.connection;
@@ -129,13 +145,15 @@ FanOutResult RegisterPiecewiseFanOut(const cloud::PointCloud& source,
       throw RpcError(grpc::StatusCode::UNAVAILABLE,
                      "the whole-block solve failed on every server (last: " + last + ")");
   }
+  stage("global");
   out.global_report_json = whole.report_json();
   pipeline::RegisterResult global = FromResponse(whole);
   if (!global.quality.solved) {
-    out.result = pipeline::FinishPiecewise(std::move(global), nullptr, {}, ps, pair.units);
+    out.result = finish(pipeline::FinishPiecewise(std::move(global), nullptr, {}, ps, pair.units));
     return out;
   }
   const pipeline::CellPlan plan = pipeline::PlanCellsOf(pair, global.transform, ps);
+  stage("plan");
   const std::size_t n = plan.source_members.size();
   std::vector<pipeline::CellSolve> solves(n);
   std::deque<std::size_t> queue;
@@ -243,7 +261,11 @@ FanOutResult RegisterPiecewiseFanOut(const cloud::PointCloud& source,
     for (int w = 0; w < o.in_flight && !lost[i]; ++w) threads.emplace_back(worker, i);
   for (auto& t : threads) t.join();
   if (!fatal.empty()) throw RpcError(fatal_code, fatal);
-  out.result = pipeline::FinishPiecewise(std::move(global), &plan, solves, ps, pair.units);
+  stage("cells");
+  pipeline::PiecewiseResult combined =
+      pipeline::FinishPiecewise(std::move(global), &plan, solves, ps, pair.units);
+  stage("combine");
+  out.result = finish(std::move(combined));
   return out;
 }
 

@@ -182,6 +182,8 @@ TEST(ServerProcess, PiecewiseFansOutOverReplicasAndSurvivesOneKilled) {
       nlohmann::json::parse(Output(std::string(LPRNET_CLIENT) + " --server " + servers[0].address +
                                    " register --piecewise 80 --in-flight 3 --json" + pair));
   ASSERT_TRUE(single.contains("servers"));
+  EXPECT_GT(single["piecewise"]["stage_ms"]["cells"].get<double>(), 0);
+  EXPECT_GT(spread.result.ms, 0);
   EXPECT_EQ(single["servers"]["cells"][0], 9);
   EXPECT_EQ(single["piecewise"]["cells"].size(), 9u);
   std::set<std::string> local_keys, single_keys;
