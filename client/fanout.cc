@@ -108,7 +108,12 @@ FanOutResult RegisterPiecewiseFanOut(const cloud::PointCloud& source,
                .count();
     return r;
   };
-  const pipeline::UnifiedPair pair = pipeline::UnifyPair(source, target, ps.global);
+  // The wire settings' CRS overrides act here: cells and samples travel unified, without one.
+  pipeline::RegisterSettings unify = ps.global;
+  if (!o.settings.source_crs().empty()) unify.unify.source_crs = o.settings.source_crs();
+  if (!o.settings.target_crs().empty()) unify.unify.target_crs = o.settings.target_crs();
+  unify.unify.force = unify.unify.force || o.settings.force_crs();
+  const pipeline::UnifiedPair pair = pipeline::UnifyPair(source, target, unify);
   stage("unify");
   std::vector<std::unique_ptr<Client>> clients;
   for (const std::string& a : addresses) {

@@ -114,7 +114,11 @@ int RegisterPiecewise(const lprnet::preprocess::PairRead& sides,
   if (bar) std::fprintf(stderr, "\n");
   const pipeline::PiecewiseResult& r = fr.result;
   json j = json::parse(fr.global_report_json);
-  j["transform"] = pipeline::MatrixJson(r.global.transform);  // in the files' units
+  // The replica solved in the unified frame (metres); the report gives the files' units.
+  j["transform"] = pipeline::MatrixJson(r.global.transform);
+  j["transform_unrefined"] = pipeline::MatrixJson(r.global.transform_unrefined);
+  j["transform_learned"] = pipeline::MatrixJson(r.global.transform_learned);
+  j["transform_coarse"] = pipeline::MatrixJson(r.global.transform_coarse);
   std::optional<lprnet::cloud::PointCloud> warped;
   j["piecewise"] = pipeline::PiecewiseReport(src, dst, r, local, &warped);
   j["servers"] = {{"addresses", connection.addresses},
@@ -127,10 +131,8 @@ int RegisterPiecewise(const lprnet::preprocess::PairRead& sides,
   const pipeline::Verdict verdict = r.global.quality.verdict;
   const bool accepted = pipeline::AtLeast(verdict, pipeline::ParseVerdict(accept));
   if (!fused.empty() && accepted && warped) {
-    lprnet::cloud::PointCloud out = dst;
-    out.Append(*warped);
-    out.crs = dst.crs;
-    lprnet::io::WriteCloud(fused, out, sides.target.las ? &*sides.target.las : nullptr);
+    lprnet::io::WriteCloud(fused, pipeline::FuseMoved(*warped, dst),
+                           sides.target.las ? &*sides.target.las : nullptr);
     j["output"] = fused;
   } else if (!fused.empty()) {
     j["output_withheld"] = r.global.quality.solved
@@ -144,21 +146,10 @@ int RegisterPiecewise(const lprnet::preprocess::PairRead& sides,
     std::cout << j.dump() << "\n";
     return status;
   }
-  const json& pw = j["piecewise"];
-  const auto m = [&](const char* key) {
-    char t[32];
-    std::snprintf(t, sizeof t, pw.contains(key) && pw[key].is_number() ? "%.3f m" : "n/a",
-                  pw.value(key, 0.0));
-    return std::string(t);
-  };
   std::printf("verdict of the whole block: %s\n", pipeline::VerdictName(verdict));
-  std::printf(
-      "piecewise: %zu cells (%d solved, %d rejected, %d empty) on %zu servers (%zu lost, %zu "
-      "retried); median |DSM difference| rigid %s -> piecewise %s, worst cell %s -> %s\n",
-      r.cells.size(), r.solved, r.rejected, r.empty, connection.addresses.size(),
-      fr.lost_servers.size(), fr.retries, m("dsm_median_abs_m_rigid").c_str(),
-      m("dsm_median_abs_m").c_str(), m("dsm_worst_cell_m_rigid").c_str(),
-      m("dsm_worst_cell_m").c_str());
+  std::printf("piecewise: %s; on %zu servers (%zu lost, %zu cells retried)\n",
+              pipeline::PiecewiseSummary(j["piecewise"]).c_str(), connection.addresses.size(),
+              fr.lost_servers.size(), fr.retries);
   if (j.contains("output_withheld"))
     std::printf("fused output not written: %s\n", j["output_withheld"].get<std::string>().c_str());
   return status;

@@ -160,15 +160,10 @@ void AddRegisterCommand(CLI::App& app) {
     const pipeline::Verdict floor = pipeline::ParseVerdict(*accept);
     const bool accepted = pipeline::AtLeast(r.quality.verdict, floor);
     if (!fused->empty() && accepted && r.quality.solved) {
-      cloud::PointCloud out;
-      if (warped) {
-        out = dst;
-        out.Append(*warped);
-        out.crs = dst.crs;
-      } else {
-        out = pipeline::Fuse(src, dst, r.transform, *s);
-      }
-      io::WriteCloud(*fused, out, target_side.las ? &*target_side.las : nullptr);
+      io::WriteCloud(
+          *fused,
+          warped ? pipeline::FuseMoved(*warped, dst) : pipeline::Fuse(src, dst, r.transform, *s),
+          target_side.las ? &*target_side.las : nullptr);
       j["output"] = *fused;
     } else if (!fused->empty()) {
       j["output_withheld"] = r.quality.solved ? std::string("verdict ") +
@@ -196,19 +191,7 @@ void AddRegisterCommand(CLI::App& app) {
           100 * r.inliers, Metres(r.rmse_unrefined).c_str(),
           r.converged ? "converged" : "not converged", r.iterations, r.ms);
     }
-    if (pieces && j.contains("piecewise")) {
-      const json& pw = j["piecewise"];
-      const auto m = [&](const char* key) {
-        return pw.contains(key) && pw[key].is_number() ? Metres(pw[key].get<double>())
-                                                       : std::string("n/a");
-      };
-      std::printf(
-          "piecewise: %zu cells (%d solved, %d rejected, %d empty); median |DSM difference| "
-          "rigid %s -> piecewise %s, worst cell %s -> %s\n",
-          pieces->cells.size(), pieces->solved, pieces->rejected, pieces->empty,
-          m("dsm_median_abs_m_rigid").c_str(), m("dsm_median_abs_m").c_str(),
-          m("dsm_worst_cell_m_rigid").c_str(), m("dsm_worst_cell_m").c_str());
-    }
+    if (pieces) std::printf("piecewise: %s\n", pipeline::PiecewiseSummary(j["piecewise"]).c_str());
     std::printf("%s", VerdictLines(r.quality).c_str());
     if (j.contains("output_withheld"))
       std::printf("fused output not written: %s\n",

@@ -36,6 +36,7 @@ TEST(Piecewise, CellsOfAboutTheAskedSizeCoverTheFootprint) {
   EXPECT_EQ(PlanCells(Box(0, 0, 50, 50), 200, 0).nx, 1);  // smaller than a cell: one cell
   EXPECT_THROW(PlanCells(Box(0, 0, 50, 50), 0, 0), std::invalid_argument);
   EXPECT_THROW(PlanCells(Box(0, 0, 1e6, 1e6), 1, 0), std::invalid_argument);
+  EXPECT_THROW(PlanCells(Box(0, 0, 1e6, 10), 1e-9, 0), std::invalid_argument);  // > INT_MAX
   // Members with the margin: a point near a border belongs to both cells.
   cloud::PointCloud c;
   c.xyz = {{1010, 2010, 0}, {1205, 2100, 0}, {1300, 2100, 0}};
@@ -130,6 +131,28 @@ TEST(Piecewise, NothingKeptFallsBackToTheWholeBlock) {
   CombineCells(g, global, {CellSolve{}, CellSolve{}}, PiecewiseSettings{}, &r);
   EXPECT_EQ(r.empty, 2);
   for (const CellResult& c : r.cells) EXPECT_LT((c.transform - global).norm(), 1e-12);
+}
+
+// The field works in metres; files in feet are warped in feet, by the same motion.
+TEST(Piecewise, TheSourceIsWarpedInItsFilesUnits) {
+  PiecewiseResult r;
+  r.units = {0.3048, 0.3048};
+  const Eigen::Matrix4d metres =
+      Shift(1.0, -0.5, 0.2) * cloud::RigidAboutPivot(Eigen::Vector3d::UnitZ(), 0.01,
+                                                     Eigen::Vector3d(1000, 2000, 0),
+                                                     Eigen::Vector3d::Zero());
+  r.field = CellField(metres);
+  cloud::PointCloud source, target;
+  source.xyz = {{3000, 6500, 30}, {3300, 6600, 40}};
+  RegisterSettings s;
+  s.unify.force = true;
+  const cloud::PointCloud warped = WarpSource(source, target, r, s);
+  const Eigen::Matrix4d feet = preprocess::TransformFromMetres(metres, r.units);
+  for (std::size_t i = 0; i < source.size(); ++i)
+    EXPECT_LT((warped.xyz[i] - (feet * source.xyz[i].homogeneous()).head<3>()).norm(), 1e-9);
+  // Without --force-crs a CRS on one side only is refused.
+  target.crs.epsg = 32633;
+  EXPECT_THROW(WarpSource(source, target, r, RegisterSettings{}), std::invalid_argument);
 }
 
 TEST(Piecewise, TheSceneBendsAsAsked) {

@@ -8,7 +8,6 @@
 
 #include "lprnet/cloud/transform.h"
 #include "lprnet/eval/metrics.h"
-#include "lprnet/io/crs.h"
 #include "lprnet/io/formats.h"
 #include "lprnet/model/blocks.h"
 #include "lprnet/preprocess/filters.h"
@@ -151,10 +150,9 @@ BenchResult RunCross(const BenchOptions& o,
         row.error = e.what();  // reported as the delivered pose (identity)
       }
     }
-    cloud::PointCloud moved = src;
-    // Transforms are defined after the source's reprojection into the target's CRS.
-    if (!src.crs.Empty() && !dst.crs.Empty() && !io::CrsEquivalent(src.crs, dst.crs))
-      io::Reproject(moved, dst.crs);
+    RegisterSettings measure;  // scored as delivered when one side has no CRS
+    measure.unify.force = true;
+    cloud::PointCloud moved = SourceInTargetCrs(src, dst, measure);
     cloud::TransformInPlace(moved, r.transform);
     moved.crs = dst.crs;
     const eval::NnStats nn = eval::NearestNeighbourRmse(moved, dst, 1.0);

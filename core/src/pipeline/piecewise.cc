@@ -113,12 +113,15 @@ CellGrid PlanCells(const cloud::Bounds& footprint, double cell_m, double margin_
   if (footprint.Empty()) throw std::invalid_argument("no points to lay cells over");
   CellGrid g;
   const double w = footprint.max.x() - footprint.min.x(), h = footprint.max.y() - footprint.min.y();
-  g.nx = std::max(1, static_cast<int>(std::lround(w / cell_m)));
-  g.ny = std::max(1, static_cast<int>(std::lround(h / cell_m)));
-  if (static_cast<double>(g.nx) * g.ny > 1e5) {
+  // Counted in double first: a tiny cell over a wide block must not overflow an int.
+  const double nx = std::max(1.0, std::round(w / cell_m)),
+               ny = std::max(1.0, std::round(h / cell_m));
+  if (!(nx * ny <= 1e5)) {
     throw std::invalid_argument("piecewise cells of " + std::to_string(cell_m) +
                                 " m would make more than 100000 cells");
   }
+  g.nx = static_cast<int>(nx);
+  g.ny = static_cast<int>(ny);
   g.x0 = footprint.min.x();
   g.y0 = footprint.min.y();
   g.cell_x = std::max(w / g.nx, 1e-6);
@@ -210,7 +213,6 @@ void CombineCells(const CellGrid& g, const Eigen::Matrix4d& global,
     c.source_points = cs.source_points;
     c.target_points = cs.target_points;
     c.ms = cs.ms;
-    c.ran = cs.ran;
     height[k] = cs.height;
     if (!cs.ran) {
       c.status = CellStatus::kEmpty;
@@ -240,6 +242,7 @@ void CombineCells(const CellGrid& g, const Eigen::Matrix4d& global,
       }
     return nb;
   };
+  const Eigen::Matrix4d back = global.inverse();  // target frame -> the delivered source
   const auto disagreement = [&](std::size_t k) {
     std::vector<double> d;
     const int i = static_cast<int>(k % g.nx), j = static_cast<int>(k / g.nx);
@@ -250,7 +253,7 @@ void CombineCells(const CellGrid& g, const Eigen::Matrix4d& global,
                       0.5 * (height[k] + height[m]));
       // The point as the globally registered source has it: both transforms act on the
       // delivered source, so pull it back through the global pose first.
-      const Eigen::Vector3d src = Move(global.inverse(), p);
+      const Eigen::Vector3d src = Move(back, p);
       d.push_back((Move(full[k], src) - Move(full[m], src)).norm());
     }
     return d.empty() ? 0.0 : Median(d);
@@ -304,8 +307,7 @@ void CombineCells(const CellGrid& g, const Eigen::Matrix4d& global,
       if (around.empty()) continue;
       // About the cell's centre as the delivered source has it.
       const Eigen::Vector2d c = g.Centre(static_cast<int>(k % g.nx), static_cast<int>(k / g.nx));
-      const Eigen::Vector3d pivot =
-          Move(global.inverse(), Eigen::Vector3d(c.x(), c.y(), height[k]));
+      const Eigen::Vector3d pivot = Move(back, Eigen::Vector3d(c.x(), c.y(), height[k]));
       filled.emplace_back(k, MeanTransform(around, pivot));
     }
     if (filled.empty()) break;
@@ -464,21 +466,10 @@ PiecewiseResult RegisterPiecewise(const cloud::PointCloud& source, const cloud::
 
 cloud::PointCloud WarpSource(const cloud::PointCloud& source, const cloud::PointCloud& target,
                              const PiecewiseResult& r, const RegisterSettings& s) {
-  cloud::PointCloud moved = source;
-  if (!source.crs.Empty() && !target.crs.Empty() && !io::CrsEquivalent(source.crs, target.crs)) {
-    io::Reproject(moved, target.crs);  // the field is defined after reprojection
-  } else if (!s.unify.force && source.crs.Empty() != target.crs.Empty()) {
-    throw std::invalid_argument("one cloud has no CRS; warping needs both or --force-crs");
-  }
-  const preprocess::UnitScale& u = r.units;
-  const bool scaled = u.horizontal != 1 || u.vertical != 1;
-  if (scaled) {
-    for (auto& p : moved.xyz) p = {p.x() * u.horizontal, p.y() * u.horizontal, p.z() * u.vertical};
-  }
+  cloud::PointCloud moved = SourceInTargetCrs(source, target, s);  // the field's frame
+  preprocess::FromMetres(moved, InverseUnits(r.units));            // to metres
   r.field.ApplyInPlace(moved);
-  if (scaled) {
-    for (auto& p : moved.xyz) p = {p.x() / u.horizontal, p.y() / u.horizontal, p.z() / u.vertical};
-  }
+  preprocess::FromMetres(moved, r.units);
   moved.crs = target.crs;
   return moved;
 }
@@ -501,9 +492,8 @@ DsmSummary SummariseDsm(const cloud::PointCloud& a, const cloud::PointCloud& b, 
     cloud::PointCloud am, bm;
     am.xyz = a.xyz;
     bm.xyz = b.xyz;
-    preprocess::UnitScale inverse = InverseUnits(u);
-    preprocess::FromMetres(am, inverse);
-    preprocess::FromMetres(bm, inverse);
+    preprocess::FromMetres(am, InverseUnits(u));
+    preprocess::FromMetres(bm, InverseUnits(u));
     eval::DsmDifference(am, bm, raster_m, &diff);
   } else {
     eval::DsmDifference(a, b, raster_m, &diff);

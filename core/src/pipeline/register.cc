@@ -665,20 +665,31 @@ RegisterResult Register(const cloud::PointCloud& source, const cloud::PointCloud
   return chain.Run(source, target);
 }
 
-cloud::PointCloud Fuse(const cloud::PointCloud& source, const cloud::PointCloud& target,
-                       const Eigen::Matrix4d& transform, const RegisterSettings& s) {
+cloud::PointCloud SourceInTargetCrs(const cloud::PointCloud& source,
+                                    const cloud::PointCloud& target, const RegisterSettings& s) {
   cloud::PointCloud moved = source;
   if (!source.crs.Empty() && !target.crs.Empty() && !io::CrsEquivalent(source.crs, target.crs)) {
-    io::Reproject(moved, target.crs);  // the transform is defined after reprojection
+    io::Reproject(moved, target.crs);
   } else if (!s.unify.force && source.crs.Empty() != target.crs.Empty()) {
-    throw std::invalid_argument("one cloud has no CRS; fusing needs both or --force-crs");
+    throw std::invalid_argument(
+        "one cloud has no CRS; moving it onto the other needs both or "
+        "--force-crs");
   }
-  cloud::TransformInPlace(moved, transform);
-  moved.crs = target.crs;
+  return moved;
+}
+
+cloud::PointCloud FuseMoved(const cloud::PointCloud& moved, const cloud::PointCloud& target) {
   cloud::PointCloud fused = target;
   fused.Append(moved);  // ground points were never removed from these copies
   fused.crs = target.crs;
   return fused;
+}
+
+cloud::PointCloud Fuse(const cloud::PointCloud& source, const cloud::PointCloud& target,
+                       const Eigen::Matrix4d& transform, const RegisterSettings& s) {
+  cloud::PointCloud moved = SourceInTargetCrs(source, target, s);
+  cloud::TransformInPlace(moved, transform);
+  return FuseMoved(moved, target);
 }
 
 }  // namespace lprnet::pipeline

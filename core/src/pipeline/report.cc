@@ -1,6 +1,7 @@
 #include "lprnet/pipeline/report.h"
 
 #include <cmath>
+#include <cstdio>
 #include <vector>
 
 #include "lprnet/cloud/transform.h"
@@ -230,7 +231,7 @@ json PiecewiseJson(const PiecewiseResult& r, const DsmSummary* rigid, const DsmS
                  {"transform", MatrixJson(c.transform)},
                  {"ms", c.ms}};
     if (!c.reason.empty()) cell["reason"] = c.reason;
-    if (c.ran) {
+    if (c.status != CellStatus::kEmpty) {  // its solve ran
       cell["solved_transform"] = MatrixJson(c.solved);
       cell["verdict"] = VerdictName(c.verdict);
       cell["rmse"] = Number(c.rmse);
@@ -285,6 +286,26 @@ json PiecewiseReport(const cloud::PointCloud& source, const cloud::PointCloud& t
   const DsmSummary rigid =
       SummariseDsm(WarpSource(source, target, RigidOf(r), s), target, r.grid, r.units);
   return PiecewiseJson(r, &rigid, &bent);
+}
+
+std::string PiecewiseSummary(const json& p) {
+  const auto metres = [&](const char* key) {
+    char t[32];
+    if (p.contains(key) && p[key].is_number()) {
+      std::snprintf(t, sizeof t, "%.3f m", p[key].get<double>());
+      return std::string(t);
+    }
+    return std::string("n/a");
+  };
+  char line[320];
+  std::snprintf(line, sizeof line,
+                "%zu cells (%d solved, %d rejected, %d empty); median |DSM difference| rigid %s "
+                "-> piecewise %s, worst cell %s -> %s",
+                p.value("cells", json::array()).size(), p.value("solved", 0),
+                p.value("rejected", 0), p.value("empty", 0),
+                metres("dsm_median_abs_m_rigid").c_str(), metres("dsm_median_abs_m").c_str(),
+                metres("dsm_worst_cell_m_rigid").c_str(), metres("dsm_worst_cell_m").c_str());
+  return line;
 }
 
 json BenchJson(const BenchResult& r) {

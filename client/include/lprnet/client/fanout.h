@@ -14,8 +14,10 @@
 namespace lprnet::client {
 
 struct FanOutOptions {
-  ClientOptions connection;       ///< connection.addresses: the replicas, one worker each.
-  v1::RegisterSettings settings;  ///< The chain's settings (CRS overrides are applied here).
+  ClientOptions connection;  ///< connection.addresses: the replicas, one worker each.
+  /// The chain's settings; its CRS overrides and force_crs unify the pair here (with
+  /// piecewise.global.unify), and the replicas get clouds already unified.
+  v1::RegisterSettings settings;
   std::string model;
   /// The plan: cell size, margin, cell points, whole-block voxel, disagreement bound. Its
   /// `global.unify` unifies the pair here; the chain settings themselves come from `settings`.

@@ -67,8 +67,8 @@ struct CellResult {
   /// Where the field sits: the solved transform (kSolved) or the neighbours' mean (otherwise),
   /// files' coordinates like RegisterResult::transform.
   Eigen::Matrix4d transform = Eigen::Matrix4d::Identity();
-  Eigen::Matrix4d solved = Eigen::Matrix4d::Identity();  ///< The cell's own solve, if it ran.
-  bool ran = false;
+  /// The cell's own solve (kSolved and kRejected cells: those whose solve ran).
+  Eigen::Matrix4d solved = Eigen::Matrix4d::Identity();
   Verdict verdict = Verdict::kFailed;
   double rmse = 0;  ///< The cell solve's NN-RMSE after registration.
   /// Median over solved neighbours of how far the two transforms put the shared border apart.

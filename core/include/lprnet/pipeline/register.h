@@ -209,6 +209,16 @@ RegisterResult Register(const cloud::PointCloud& source, const cloud::PointCloud
                         const RegisterSettings& settings = {},
                         const solve::LearnedSolver* learned = nullptr);
 
+/// The source in the target's CRS (reprojected when they differ), the frame transforms are
+/// defined in; throws std::invalid_argument when one side has no CRS and settings.unify.force
+/// is false.
+cloud::PointCloud SourceInTargetCrs(const cloud::PointCloud& source,
+                                    const cloud::PointCloud& target,
+                                    const RegisterSettings& settings = {});
+
+/// The target with the already registered source appended, in the target's CRS.
+cloud::PointCloud FuseMoved(const cloud::PointCloud& moved, const cloud::PointCloud& target);
+
 /// The fused cloud: the registered source and the target (their ground included), in the
 /// target's CRS, with the attributes both carry.
 cloud::PointCloud Fuse(const cloud::PointCloud& source, const cloud::PointCloud& target,

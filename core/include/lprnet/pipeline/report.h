@@ -74,6 +74,10 @@ nlohmann::json PiecewiseReport(const cloud::PointCloud& source, const cloud::Poi
                                const PiecewiseResult& result, const RegisterSettings& settings,
                                std::optional<cloud::PointCloud>* warped);
 
+/// One line of a "piecewise" object for people: "N cells (s solved, r rejected, e empty);
+/// median |DSM difference| rigid X -> piecewise Y, worst cell A -> B".
+std::string PiecewiseSummary(const nlohmann::json& piecewise);
+
 /// The JSON of a benchmark (the `lprnet bench` bench.json contract).
 nlohmann::json BenchJson(const BenchResult& result);
 
