@@ -29,17 +29,16 @@ pcl::PointCloud<pcl::PointXYZ>::Ptr Centred(const cloud::PointCloud& c, const Ei
   return out;
 }
 
-cloud::PointCloud SceneAtUtm() {
+cloud::PointCloud SceneAtUtm(double size) {
   sim::SceneSettings s;
   s.seed = 11;
-  s.size_m = 60;
+  s.size_m = size;
   return sim::MakeScene(s).lidar;
 }
 
-TEST(PclOracle, VoxelGridMatchesPclCellForCell) {
-  const cloud::PointCloud c = SceneAtUtm();
+void ExpectVoxelsOfPcl(const cloud::PointCloud& c, const std::vector<double>& leaves) {
   const Eigen::Vector3d o = cloud::Centroid(c);
-  for (double leaf : {0.5, 1.0, 2.0}) {
+  for (double leaf : leaves) {
     pcl::VoxelGrid<pcl::PointXYZ> grid;
     grid.setInputCloud(Centred(c, o));
     grid.setLeafSize(float(leaf), float(leaf), float(leaf));
@@ -54,8 +53,20 @@ TEST(PclOracle, VoxelGridMatchesPclCellForCell) {
   }
 }
 
+TEST(PclOracle, VoxelGridMatchesPclCellForCell) {
+  ExpectVoxelsOfPcl(SceneAtUtm(60), {0.5, 1.0, 2.0});
+}
+
+// Above 200 000 points the grid runs on every core and radix-sorts its keys: still PCL's cells
+// in PCL's order.
+TEST(PclOracle, AVoxelGridOnEveryCoreMatchesPclCellForCell) {
+  const cloud::PointCloud c = SceneAtUtm(160);
+  ASSERT_GT(c.size(), 200000u);
+  ExpectVoxelsOfPcl(c, {0.25, 1.0});
+}
+
 TEST(PclOracle, OutlierMaskMatchesPcl) {
-  cloud::PointCloud c = SceneAtUtm();
+  cloud::PointCloud c = SceneAtUtm(60);
   for (int k = 0; k < 40; ++k) c.xyz[static_cast<std::size_t>(k) * 97].z() += 30;  // birds
   pcl::StatisticalOutlierRemoval<pcl::PointXYZ> sor;
   sor.setInputCloud(Centred(c, cloud::Centroid(c)));

@@ -4,6 +4,7 @@
 #include <Eigen/LU>
 #include <cmath>
 #include <random>
+#include <set>
 
 #include "lprnet/cloud/transform.h"
 #include "lprnet/eval/metrics.h"
@@ -97,6 +98,28 @@ TEST(Surface, AStrayFarTargetPointDoesNotSizeTheGrid) {
   target.xyz.emplace_back(kE + 1e6, kN + 1e6, 100);
   const SurfaceMatchResult r = MatchSurface(source, target, Eigen::Matrix4d::Identity());
   EXPECT_LT(eval::TranslationErrorM(r.transform, motion.inverse(), pivot), 0.08);
+}
+
+// Points over occupied 1 m cells: counted in a bitmap over a compact cloud, by sorting cell keys
+// over a sparse wide one; both against a set of the cells.
+TEST(Surface, PointsPerSquareMetreCountsOccupiedCellsOfCompactAndSparseClouds) {
+  std::mt19937 rng(3);
+  std::uniform_real_distribution<double> u(0, 40);
+  cloud::PointCloud compact, sparse;
+  for (int i = 0; i < 6000; ++i) {
+    const Eigen::Vector3d p(500000 + u(rng), 4000000 + u(rng) * 0.5, u(rng));
+    compact.xyz.push_back(p);
+    // Two clusters 30 km apart: a bitmap over their bounds would be a billion cells.
+    sparse.xyz.push_back(p + Eigen::Vector3d(i % 2 ? 30000 : 0, i % 2 ? 30000 : 0, 0));
+  }
+  for (const cloud::PointCloud* c : {&compact, &sparse}) {
+    std::set<std::pair<long long, long long>> cells;
+    for (const auto& p : c->xyz)
+      cells.emplace(static_cast<long long>(std::floor(p.x())),
+                    static_cast<long long>(std::floor(p.y())));
+    EXPECT_DOUBLE_EQ(PointsPerSquareMetre(*c), 6000.0 / static_cast<double>(cells.size()));
+  }
+  EXPECT_EQ(PointsPerSquareMetre(cloud::PointCloud{}), 0.0);
 }
 
 TEST(Surface, OnlyASourceWithoutLidarsSignatureLooksLikeASurfaceModel) {

@@ -5,7 +5,19 @@
 #include <cstdint>
 #include <stdexcept>
 
+#include "lprnet/cloud/large_buffer.h"
+
 namespace lprnet::cloud {
+
+void AdviseHugePages(const void* data, std::size_t bytes) {
+  constexpr std::size_t kHuge = std::size_t{2} << 20;
+  if (bytes < 4 * kHuge) return;
+  const auto begin = reinterpret_cast<std::uintptr_t>(data);
+  const std::uintptr_t aligned = (begin + kHuge - 1) & ~(kHuge - 1);
+  const std::uintptr_t end = (begin + bytes) & ~(kHuge - 1);
+  if (end > aligned) ::madvise(reinterpret_cast<void*>(aligned), end - aligned, MADV_HUGEPAGE);
+}
+
 namespace {
 
 // Visits every per-point attribute as a member pointer with its values per point (0 = the
@@ -32,24 +44,6 @@ std::size_t Stride(const PointCloud& c, std::size_t stride) {
   return stride ? stride : c.extra_bytes_stride;
 }
 
-// Fresh, zeroed storage of n elements. Large buffers come from mmap in glibc; asking for huge
-// pages before the first touch turns ~250k page faults per GB into ~500.
-template <typename V>
-void AllocateLarge(V& v, std::size_t n) {
-  V fresh;
-  fresh.reserve(n);
-  const std::size_t bytes = n * sizeof(typename V::value_type);
-  constexpr std::size_t kHuge = std::size_t{2} << 20;
-  if (bytes >= 4 * kHuge) {
-    const auto begin = reinterpret_cast<std::uintptr_t>(fresh.data());
-    const std::uintptr_t aligned = (begin + kHuge - 1) & ~(kHuge - 1);
-    const std::uintptr_t end = (begin + bytes) & ~(kHuge - 1);
-    if (end > aligned) ::madvise(reinterpret_cast<void*>(aligned), end - aligned, MADV_HUGEPAGE);
-  }
-  fresh.resize(n);
-  v.swap(fresh);
-}
-
 }  // namespace
 
 std::string Crs::Describe() const {
@@ -67,11 +61,11 @@ uint32_t PointCloud::Attributes() const {
 
 void PointCloud::Allocate(std::size_t n, uint32_t attributes, std::size_t extra_stride) {
   extra_bytes_stride = (attributes & kAttrExtraBytes) ? extra_stride : 0;
-  AllocateLarge(xyz, n);
+  ResizeLarge(xyz, n);
   ForEachAttribute([&](const char*, auto member, std::size_t stride, uint32_t bit) {
     auto& v = this->*member;
     if (attributes & bit) {
-      AllocateLarge(v, n * Stride(*this, stride));
+      ResizeLarge(v, n * Stride(*this, stride));
     } else {
       v.clear();
       v.shrink_to_fit();

@@ -13,6 +13,7 @@
 #include "../common/centred_kdtree.h"
 #include "../eval/nn_tree.h"
 #include "../solve/icp_tree.h"
+#include "lprnet/cloud/large_buffer.h"
 #include "lprnet/cloud/parallel.h"
 #include "lprnet/cloud/transform.h"
 #include "lprnet/eval/metrics.h"
@@ -85,6 +86,9 @@ constexpr double kDistinctDeg = 2.0, kDistinctM = 1.0;
 constexpr int kConstraintNeighbours = 30;
 constexpr std::size_t kConstraintPoints = 5000;
 constexpr double kPeakShiftM = 2.0, kPeakYawDeg = 3.0;
+
+// The NN-RMSE figures' sample (every bench tile is smaller: all its points count).
+constexpr std::size_t kNnPoints = 250000;
 
 // Shifts of +-shift along x and y, and +-yaw about the vertical through the pivot.
 std::vector<Eigen::Matrix4d> PeakMoves(const Eigen::Vector3d& pivot, double shift, double yaw_deg) {
@@ -163,13 +167,17 @@ std::optional<solve::Baseline> BaselineOf(Method m) {
   }
 }
 
-// Keeps the non-ground points (CSF); returns how many were ground.
-std::size_t RemoveGround(cloud::PointCloud& c, const preprocess::CsfSettings& s) {
+// The non-ground points (CSF) of a cloud of coordinates; `ground` counts the others.
+cloud::PointCloud NonGround(const cloud::PointCloud& c, const preprocess::CsfSettings& s,
+                            std::size_t* ground) {
   const preprocess::CsfResult r = preprocess::ClothSimulationFilter(c, s);
-  std::vector<bool> keep(c.size());
-  for (std::size_t i = 0; i < c.size(); ++i) keep[i] = !r.ground[i];
-  c.Filter(keep);
-  return r.ground_count;
+  cloud::PointCloud out;
+  out.crs = c.crs;
+  out.xyz.reserve(c.size() - r.ground_count);
+  for (std::size_t i = 0; i < c.size(); ++i)
+    if (!r.ground[i]) out.xyz.push_back(c.xyz[i]);
+  *ground = r.ground_count;
+  return out;
 }
 
 // The state the stages hand on. Clouds are unified (one CRS, metres); `source` has been moved
@@ -221,23 +229,19 @@ class Chain {
   }
   // Coordinates only: attributes are not needed to solve.
   void Unify(const cloud::PointCloud& source, const cloud::PointCloud& target) {
-    source_.xyz = source.xyz;
+    cloud::CopyLarge(source.xyz, source_.xyz);
     source_.crs = source.crs;
-    target_.xyz = target.xyz;
+    cloud::CopyLarge(target.xyz, target_.xyz);
     target_.crs = target.crs;
     const preprocess::UnifyReport u = preprocess::UnifyCrs(source_, target_, s_.unify);
     preprocess::CheckCoordinates(source_, "source", s_.limits);
     preprocess::CheckCoordinates(target_, "target", s_.limits);
     r_.reprojected = u.reprojected;
     units_ = u.target_units;
-    // The samples the coarse stage searches on and the footprint overlap is measured on.
-    cloud::ParallelFor(2, cloud::DefaultThreads(), [&](std::size_t side) {
-      if (side == 0) {
-        sd_ = preprocess::VoxelDownsample(source_, s_.verify.voxel_m);
-      } else {
-        td_ = preprocess::VoxelDownsample(target_, s_.verify.voxel_m);
-      }
-    });
+    // The samples the coarse stage searches on and the footprint overlap is measured on (each
+    // on every core).
+    sd_ = preprocess::VoxelDownsample(source_, s_.verify.voxel_m);
+    td_ = preprocess::VoxelDownsample(target_, s_.verify.voxel_m);
   }
 
   // Both clouds carry a CRS, so coordinates are places: a gap wider than the clouds themselves
@@ -335,20 +339,19 @@ class Chain {
   }
 
   void Ground() {
-    // The fine ICP gates may use the ground the solve does without.
-    if (s_.refine_with_ground) {
-      source_all_ = source_;
-      target_all_ = target_;
-    }
-    cloud::PointCloud source_ng = source_, target_ng = target_;
-    const std::size_t gs = RemoveGround(source_ng, s_.csf);
+    std::size_t gs = 0, gt = 0;
+    cloud::PointCloud source_ng = NonGround(source_, s_.csf, &gs);
     Check();
-    const std::size_t gt = RemoveGround(target_ng, s_.csf);
+    cloud::PointCloud target_ng = NonGround(target_, s_.csf, &gt);
     if (source_ng.size() < s_.min_points_without_ground ||
         target_ng.size() < s_.min_points_without_ground) {
       r_.ground_kept = true;
-      source_all_ = target_all_ = cloud::PointCloud{};
       return;
+    }
+    // The fine ICP gates may use the ground the solve does without.
+    if (s_.refine_with_ground) {
+      source_all_ = std::move(source_);
+      target_all_ = std::move(target_);
     }
     source_ = std::move(source_ng);
     target_ = std::move(target_ng);
@@ -534,10 +537,14 @@ class Chain {
     r_.transform_coarse = preprocess::TransformFromMetres(coarse_, units_);
   }
 
-  // NN-RMSE (1 m cap) of the solved source moved by `t` against the solved target.
+  // NN-RMSE (1 m cap) of the solved source moved by `t` against the solved target, on an evenly
+  // strided sample of at most kNnPoints (the same points for every figure): on a survey block
+  // each figure over every point was a second of queries and the RMSE moves by well under 1 %.
   eval::NnStats Nn(const Eigen::Matrix4d& t) const {
     cloud::PointCloud moved;
-    moved.xyz = source_.xyz;
+    const std::size_t stride = std::max<std::size_t>(1, source_.size() / kNnPoints);
+    moved.xyz.reserve(source_.size() / stride + 1);
+    for (std::size_t i = 0; i < source_.size(); i += stride) moved.xyz.push_back(source_.xyz[i]);
     cloud::TransformInPlace(moved, t);
     // target_ no longer changes once the solve begins: one tree serves every measurement.
     return eval::NearestNeighbourRmse(moved, target_, solve::TreeOf(Prepared()), 1.0);

@@ -8,8 +8,11 @@
 #include <stdexcept>
 #include <unordered_map>
 #include <unordered_set>
+#include <utility>
 
 #include "../common/centred_kdtree.h"
+#include "lprnet/cloud/large_buffer.h"
+#include "lprnet/cloud/parallel.h"
 #include "lprnet/cloud/raster.h"
 #include "lprnet/cloud/transform.h"
 
@@ -20,6 +23,27 @@ int64_t CellKey(double x, double y, double x0, double y0, double cell) {
   const auto i = static_cast<int64_t>(std::floor((x - x0) / cell));
   const auto j = static_cast<int64_t>(std::floor((y - y0) / cell));
   return cloud::PackCell(i, j);
+}
+
+// Pairs in index order sorted by key, stably (equal keys keep their index order: the order of
+// sorting the pairs themselves), by LSD radix passes of 11 bits, only as many as the largest key
+// needs: a survey block's 10 M keys take three passes instead of a comparison sort's ~20.
+void SortByKey(std::vector<std::pair<uint64_t, uint32_t>>& v) {
+  uint64_t max_key = 0;
+  for (const auto& e : v) max_key = std::max(max_key, e.first);
+  constexpr int kBits = 11;
+  constexpr uint64_t kMask = (uint64_t{1} << kBits) - 1;
+  std::vector<std::pair<uint64_t, uint32_t>> scratch;
+  cloud::ResizeLarge(scratch, v.size());
+  std::vector<std::size_t> start(kMask + 1);
+  for (int shift = 0; shift < 64 && (max_key >> shift) != 0; shift += kBits) {
+    std::fill(start.begin(), start.end(), 0);
+    for (const auto& e : v) ++start[(e.first >> shift) & kMask];
+    std::size_t sum = 0;
+    for (std::size_t& s : start) sum += std::exchange(s, sum);
+    for (const auto& e : v) scratch[start[(e.first >> shift) & kMask]++] = e;
+    v.swap(scratch);
+  }
 }
 
 }  // namespace
@@ -58,37 +82,78 @@ cloud::PointCloud VoxelDownsample(const cloud::PointCloud& c, double leaf) {
   if (c.empty()) return out;
   const Eigen::Vector3d origin = cloud::Centroid(c);
   const float inverse = 1.0f / static_cast<float>(leaf);
-  std::vector<Eigen::Vector3f> p(c.size());
-  std::vector<std::array<int64_t, 3>> cell(c.size());
-  std::array<int64_t, 3> lo{INT64_MAX, INT64_MAX, INT64_MAX}, hi{INT64_MIN, INT64_MIN, INT64_MIN};
-  for (std::size_t i = 0; i < c.size(); ++i) {
-    p[i] = (c.xyz[i] - origin).cast<float>();
-    // A cell index must fit its integer (a tiny leaf over a wide cloud would not).
-    if (!(p[i].cwiseAbs().maxCoeff() * inverse < 1e15f))
-      throw std::invalid_argument("voxel leaf too small for the cloud's extent");
+  const std::size_t n = c.size();
+  // The passes over the points run on contiguous slices, one per core, and the keys are radix
+  // sorted: the same order, sums and output as one thread's sort (a survey block's 10 M points
+  // took ~3 s, 1.6 s of it a comparison sort).
+  const unsigned parts = n >= 200000 ? cloud::DefaultThreads() : 1;
+  const auto first = [&](std::size_t part) { return n * part / parts; };
+  // The float32 offset of a point and its cell, computed again wherever needed (buffers of
+  // them cost more in fresh pages than the arithmetic).
+  const auto offset = [&](std::size_t i) -> Eigen::Vector3f {
+    return (c.xyz[i] - origin).cast<float>();
+  };
+  const auto cell_of = [&](const Eigen::Vector3f& q, int k) {
+    return static_cast<int64_t>(std::floor(q[k] * inverse));
+  };
+  using Range = std::array<std::array<int64_t, 3>, 2>;
+  std::vector<Range> ranges(
+      parts, Range{{{INT64_MAX, INT64_MAX, INT64_MAX}, {INT64_MIN, INT64_MIN, INT64_MIN}}});
+  cloud::ParallelFor(parts, parts, [&](std::size_t part) {
+    auto& [lo, hi] = ranges[part];
+    for (std::size_t i = first(part); i < first(part + 1); ++i) {
+      const Eigen::Vector3f q = offset(i);
+      // A cell index must fit its integer (a tiny leaf over a wide cloud would not).
+      if (!(q.cwiseAbs().maxCoeff() * inverse < 1e15f))
+        throw std::invalid_argument("voxel leaf too small for the cloud's extent");
+      for (int k = 0; k < 3; ++k) {
+        lo[k] = std::min(lo[k], cell_of(q, k));
+        hi[k] = std::max(hi[k], cell_of(q, k));
+      }
+    }
+  });
+  std::array<int64_t, 3> lo = ranges[0][0], hi = ranges[0][1];
+  for (const auto& r : ranges) {
     for (int k = 0; k < 3; ++k) {
-      cell[i][k] = static_cast<int64_t>(std::floor(p[i][k] * inverse));
-      lo[k] = std::min(lo[k], cell[i][k]);
-      hi[k] = std::max(hi[k], cell[i][k]);
+      lo[k] = std::min(lo[k], r[0][k]);
+      hi[k] = std::max(hi[k], r[1][k]);
     }
   }
   const auto nx = static_cast<uint64_t>(hi[0] - lo[0] + 1);
   const auto ny = static_cast<uint64_t>(hi[1] - lo[1] + 1);
-  std::vector<std::pair<uint64_t, uint32_t>> order(c.size());
-  for (std::size_t i = 0; i < c.size(); ++i) {
-    const auto x = static_cast<uint64_t>(cell[i][0] - lo[0]);
-    const auto y = static_cast<uint64_t>(cell[i][1] - lo[1]);
-    const auto z = static_cast<uint64_t>(cell[i][2] - lo[2]);
-    order[i] = {x + nx * (y + ny * z), static_cast<uint32_t>(i)};
+  std::vector<std::pair<uint64_t, uint32_t>> order;
+  cloud::ResizeLarge(order, n);
+  cloud::ParallelFor(parts, parts, [&](std::size_t part) {
+    for (std::size_t i = first(part); i < first(part + 1); ++i) {
+      const Eigen::Vector3f q = offset(i);
+      const auto x = static_cast<uint64_t>(cell_of(q, 0) - lo[0]);
+      const auto y = static_cast<uint64_t>(cell_of(q, 1) - lo[1]);
+      const auto z = static_cast<uint64_t>(cell_of(q, 2) - lo[2]);
+      order[i] = {x + nx * (y + ny * z), static_cast<uint32_t>(i)};
+    }
+  });
+  SortByKey(order);
+  // Each slice of cells starts where a cell starts, so no cell is split between two.
+  std::vector<std::size_t> from(parts + 1, n);
+  for (unsigned part = 0; part < parts; ++part) {
+    std::size_t a = first(part);
+    while (a > 0 && a < n && order[a].first == order[a - 1].first) ++a;
+    from[part] = std::max(a, part ? from[part - 1] : 0);
   }
-  std::sort(order.begin(), order.end());
-  for (std::size_t a = 0; a < order.size();) {
-    std::size_t b = a;
-    Eigen::Vector3f sum = Eigen::Vector3f::Zero();
-    for (; b < order.size() && order[b].first == order[a].first; ++b) sum += p[order[b].second];
-    out.xyz.push_back(origin + (sum / static_cast<float>(b - a)).cast<double>());
-    a = b;
-  }
+  std::vector<std::vector<Eigen::Vector3d>> centres(parts);
+  cloud::ParallelFor(parts, parts, [&](std::size_t part) {
+    for (std::size_t a = from[part]; a < from[part + 1];) {
+      std::size_t b = a;
+      Eigen::Vector3f sum = Eigen::Vector3f::Zero();
+      for (; b < n && order[b].first == order[a].first; ++b) sum += offset(order[b].second);
+      centres[part].push_back(origin + (sum / static_cast<float>(b - a)).cast<double>());
+      a = b;
+    }
+  });
+  std::size_t total = 0;
+  for (const auto& v : centres) total += v.size();
+  out.xyz.reserve(total);
+  for (const auto& v : centres) out.xyz.insert(out.xyz.end(), v.begin(), v.end());
   return out;
 }
 

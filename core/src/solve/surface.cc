@@ -4,9 +4,12 @@
 #include <Eigen/Geometry>
 #include <algorithm>
 #include <cmath>
+#include <cstdint>
 #include <stdexcept>
 #include <vector>
 
+#include "lprnet/cloud/large_buffer.h"
+#include "lprnet/cloud/parallel.h"
 #include "lprnet/cloud/raster.h"
 #include "lprnet/cloud/transform.h"
 #include "lprnet/solve/se3.h"
@@ -66,17 +69,14 @@ constexpr double kMaxCells = 2e7;
 // Gauss-Newton on one DSM: updates d (centred frame) in place. The DSM covers only where the
 // source can land (its footprint at `initial` plus a margin, inside the target's), so a stray
 // target point far away does not size the grid.
-void MatchLevel(const std::vector<Eigen::Vector3d>& dst, const std::vector<Eigen::Vector3d>& q,
-                double cell, double gate, double reach, const SurfaceMatchSettings& s,
-                Eigen::Matrix4d& d, SurfaceMatchResult& out) {
-  Eigen::Vector2d lo(1e300, 1e300), hi(-1e300, -1e300), tlo = lo, thi = hi;
+void MatchLevel(const std::vector<Eigen::Vector3d>& dst, const Eigen::Vector2d& tlo,
+                const Eigen::Vector2d& thi, const std::vector<Eigen::Vector3d>& q, double cell,
+                double gate, double reach, const SurfaceMatchSettings& s, Eigen::Matrix4d& d,
+                SurfaceMatchResult& out) {
+  Eigen::Vector2d lo(1e300, 1e300), hi(-1e300, -1e300);
   for (const auto& p : q) {
     lo = lo.cwiseMin(p.head<2>());
     hi = hi.cwiseMax(p.head<2>());
-  }
-  for (const auto& p : dst) {
-    tlo = tlo.cwiseMin(p.head<2>());
-    thi = thi.cwiseMax(p.head<2>());
   }
   const double margin = 4 * gate + 4 * cell;
   lo = (lo.array() - margin).max(tlo.array());
@@ -131,6 +131,24 @@ void MatchLevel(const std::vector<Eigen::Vector3d>& dst, const std::vector<Eigen
 }  // namespace
 
 double PointsPerSquareMetre(const cloud::PointCloud& c) {
+  if (c.empty()) return 0.0;
+  // Occupied 1 m cells: marked in a bitmap over the bounds where it is small next to the cloud
+  // (a sort of every point's key took ~0.5 s on a survey block), else counted by sorting.
+  const cloud::Bounds b = c.ComputeBounds();
+  const double x0 = std::floor(b.min.x()), y0 = std::floor(b.min.y());
+  const double w = std::floor(b.max.x()) - x0 + 1, h = std::floor(b.max.y()) - y0 + 1;
+  if (w * h <= 4.0 * static_cast<double>(c.size()) + 1e6) {
+    const auto width = static_cast<std::size_t>(w);
+    std::vector<uint8_t> seen(width * static_cast<std::size_t>(h), 0);
+    std::size_t cells = 0;
+    for (const auto& p : c.xyz) {
+      uint8_t& s = seen[static_cast<std::size_t>(std::floor(p.y()) - y0) * width +
+                        static_cast<std::size_t>(std::floor(p.x()) - x0)];
+      cells += s == 0;
+      s = 1;
+    }
+    return static_cast<double>(c.size()) / static_cast<double>(cells);
+  }
   std::vector<int64_t> keys;
   keys.reserve(c.size());
   for (const auto& p : c.xyz)
@@ -149,9 +167,25 @@ SurfaceMatchResult MatchSurface(const cloud::PointCloud& source, const cloud::Po
   if (source.empty()) return out;
   // Centred on the target: georeferenced coordinates lose nothing in the products below.
   const Eigen::Vector3d c = cloud::Centroid(target);
+  // The target's footprint (xy bounds) once for every level.
   std::vector<Eigen::Vector3d> dst;
-  dst.reserve(target.size());
-  for (const auto& p : target.xyz) dst.push_back(p - c);
+  cloud::ResizeLarge(dst, target.size());
+  const unsigned parts = target.size() >= 200000 ? cloud::DefaultThreads() : 1;
+  std::vector<Eigen::Vector4d> boxes(parts, Eigen::Vector4d(1e300, 1e300, -1e300, -1e300));
+  cloud::ParallelFor(parts, parts, [&](std::size_t part) {
+    Eigen::Vector4d& box = boxes[part];
+    for (std::size_t i = target.size() * part / parts; i < target.size() * (part + 1) / parts;
+         ++i) {
+      dst[i] = target.xyz[i] - c;
+      box.head<2>() = box.head<2>().cwiseMin(dst[i].head<2>());
+      box.tail<2>() = box.tail<2>().cwiseMax(dst[i].head<2>());
+    }
+  });
+  Eigen::Vector2d tlo(1e300, 1e300), thi(-1e300, -1e300);
+  for (const Eigen::Vector4d& box : boxes) {
+    tlo = tlo.cwiseMin(box.head<2>());
+    thi = thi.cwiseMax(box.tail<2>());
+  }
   const std::size_t stride =
       std::max<std::size_t>(1, source.size() / std::max<std::size_t>(1, s.max_points));
   const Eigen::Matrix3d r0 = initial.topLeftCorner<3, 3>();
@@ -164,7 +198,7 @@ SurfaceMatchResult MatchSurface(const cloud::PointCloud& source, const cloud::Po
   // or so off, finer cells then resolve edges.
   Eigen::Matrix4d d = Eigen::Matrix4d::Identity();  // the refinement, centred frame
   for (int l = std::max(1, s.levels) - 1; l >= 0; --l) {
-    MatchLevel(dst, q, s.cell_m * (1 << l), s.gate_m * (1 << l), reach, s, d, out);
+    MatchLevel(dst, tlo, thi, q, s.cell_m * (1 << l), s.gate_m * (1 << l), reach, s, d, out);
   }
   Eigen::Matrix4d to = Eigen::Matrix4d::Identity(), from = Eigen::Matrix4d::Identity();
   to.topRightCorner<3, 1>() = c;
