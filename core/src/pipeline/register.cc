@@ -446,11 +446,16 @@ class Chain {
   void Refine() {
     solve::IcpSettings icp = s_.icp;
     icp.cancel = s_.cancel;
-    icp.estimate_scale = s_.transform == TransformKind::kSimilarity;
+    // The scale only where the ground is matched too: the non-ground points alone (often a few
+    // thousand canopy points) let it run away, each tree's nearest points lying inside it
+    // (traced: one pair to -2.2 % from a true +0.26 %; docs/BENCHMARKS.md).
+    const bool similarity = s_.transform == TransformKind::kSimilarity;
+    icp.estimate_scale = similarity && source_all_.empty();
     solve::IcpResult out = solve::RefineIcp(source_, Prepared(), start_, icp);
     r_.iterations += out.iterations;
     if (!source_all_.empty()) {
       Check();
+      icp.estimate_scale = similarity;
       icp.max_distance_m = s_.ground_gates_m;
       out = solve::RefineIcp(source_all_, PreparedAll(), out.transform, icp);
       r_.iterations += out.iterations;
