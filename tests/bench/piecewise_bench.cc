@@ -3,9 +3,12 @@
 // Prints a Markdown table per block: the median |DSM difference| (1 m max-z cells) overall and
 // in the worst cell, the error of the registered photogrammetry against the scene's truth
 // (the deformation and the misalignment undone), and the time; the "truth" row is the DSM
-// figure of the perfectly registered source, the floor that noise and blur leave.
+// figure of the perfectly registered source, the floor that noise and blur leave. The "mean-z"
+// columns take the photogrammetry's cells by their mean height (what the report uses for a
+// surface-model source), the others by their highest point; the LiDAR's are always the highest.
 // Run: build/tests/bench/lprnet_piecewise_bench [--edge M] [--cell M] [--doming M] [--drift D]
 //      [--seed N] [--density PULSES_PER_M2] [--photo-density SAMPLES_PER_M2]
+#include <algorithm>
 #include <chrono>
 #include <cmath>
 #include <cstdio>
@@ -48,19 +51,26 @@ struct Row {
   std::string name;
   pl::DsmSummary dsm;
   double median_h = 0, median_v = 0, p95 = 0, seconds = 0;
+  pl::DsmSummary mean;  // the source's cells by mean height
 };
 
-void Print(const Row& r) {
+double Worst(const pl::DsmSummary& d) {
   double worst = 0;
-  for (double v : r.dsm.cell_median_abs_m)
+  for (double v : d.cell_median_abs_m)
     if (std::isfinite(v)) worst = std::max(worst, v);
+  return worst;
+}
+
+void Print(const Row& r) {
+  const double worst = Worst(r.dsm);
   if (r.name == "truth") {
-    std::printf("| %s | %.3f | %.3f | 0 | 0 | 0 | - |\n", r.name.c_str(), r.dsm.median_abs_m,
-                worst);
+    std::printf("| %s | %.3f | %.3f | 0 | 0 | 0 | - | %.3f | %.3f |\n", r.name.c_str(),
+                r.dsm.median_abs_m, worst, r.mean.median_abs_m, Worst(r.mean));
     return;
   }
-  std::printf("| %s | %.3f | %.3f | %.3f | %.3f | %.3f | %.1f |\n", r.name.c_str(),
-              r.dsm.median_abs_m, worst, r.median_h, r.median_v, r.p95, r.seconds);
+  std::printf("| %s | %.3f | %.3f | %.3f | %.3f | %.3f | %.1f | %.3f | %.3f |\n", r.name.c_str(),
+              r.dsm.median_abs_m, worst, r.median_h, r.median_v, r.p95, r.seconds,
+              r.mean.median_abs_m, Worst(r.mean));
 }
 
 // Errors of a registered source against the truth (every 10th point).
@@ -91,7 +101,8 @@ void Block(lprnet::sim::SceneSettings s, double cell) {
       scene.lidar.size(), scene.photo.size());
   std::printf(
       "| registration | median abs DSM diff m | worst cell m | median error horizontal m | "
-      "median error vertical m | 95th pct error m | s |\n|---|---|---|---|---|---|---|\n");
+      "median error vertical m | 95th pct error m | s | mean-z source: median m | mean-z source: "
+      "worst cell m |\n|---|---|---|---|---|---|---|---|---|\n");
   const pl::RegisterSettings chain;
   auto t = Clock::now();
   const pl::PiecewiseResult pieces =
@@ -104,21 +115,29 @@ void Block(lprnet::sim::SceneSettings s, double cell) {
   lprnet::cloud::TransformInPlace(moved, rigid.transform);
   r.dsm = pl::SummariseDsm(moved, scene.lidar, pieces.grid, pieces.units);
   Score(moved, truth, &r);
+  r.mean = pl::SummariseDsm(moved, scene.lidar, pieces.grid, pieces.units, 1.0,
+                            lprnet::eval::DsmCells::kMean);
   Print(r);
   Row g{"whole-block stage of --piecewise", {}, 0, 0, 0, 0};
   moved = pl::WarpSource(scene.photo, scene.lidar, pl::RigidOf(pieces), chain);
   g.dsm = pl::SummariseDsm(moved, scene.lidar, pieces.grid, pieces.units);
   Score(moved, truth, &g);
+  g.mean = pl::SummariseDsm(moved, scene.lidar, pieces.grid, pieces.units, 1.0,
+                            lprnet::eval::DsmCells::kMean);
   Print(g);
   Row p{"--piecewise " + std::to_string(static_cast<int>(cell)), {}, 0, 0, 0, piecewise_s};
   moved = pl::WarpSource(scene.photo, scene.lidar, pieces, chain);
   p.dsm = pl::SummariseDsm(moved, scene.lidar, pieces.grid, pieces.units);
   Score(moved, truth, &p);
+  p.mean = pl::SummariseDsm(moved, scene.lidar, pieces.grid, pieces.units, 1.0,
+                            lprnet::eval::DsmCells::kMean);
   Print(p);
   Row f{"truth", {}, 0, 0, 0, 0};
   lprnet::cloud::PointCloud exact = scene.photo;
   exact.xyz = truth;
   f.dsm = pl::SummariseDsm(exact, scene.lidar, pieces.grid, pieces.units);
+  f.mean = pl::SummariseDsm(exact, scene.lidar, pieces.grid, pieces.units, 1.0,
+                            lprnet::eval::DsmCells::kMean);
   Print(f);
   std::printf("\ncells: %d solved, %d rejected, %d empty\n", pieces.solved, pieces.rejected,
               pieces.empty);

@@ -496,6 +496,7 @@ TEST(Cli, PiecewiseRegistrationReportsEveryCellAndWritesTheWarpedFusion) {
   EXPECT_EQ(p["solved"], counted);
   EXPECT_GE(counted, 3);
   EXPECT_LT(p["dsm_median_abs_m"].get<double>(), p["dsm_median_abs_m_rigid"].get<double>());
+  EXPECT_EQ(p["dsm_source_cells"], "mean");  // the scene's photogrammetry is a surface model
   EXPECT_EQ(j["output"], fused);
   const auto photo = lprnet::io::ReadCloud(block + "/photo.las");
   const auto lidar = lprnet::io::ReadCloud(block + "/lidar.las");

@@ -2,6 +2,8 @@
 #include <gtest/gtest.h>
 
 #include <Eigen/Geometry>
+#include <cmath>
+#include <random>
 
 #include "lprnet/cloud/transform.h"
 #include "lprnet/eval/metrics.h"
@@ -41,6 +43,36 @@ TEST(Metrics, DsmDifferenceByHand) {
   EXPECT_DOUBLE_EQ(diff.z[0], 1.0);
   EXPECT_DOUBLE_EQ(diff.z[1], -3.0);
   EXPECT_TRUE(std::isnan(diff.z[2]));
+}
+
+// A surface model's DSM by cell means: eight noisy samples per cell of a flat surface against
+// a LiDAR's exact one. The highest sample sits ~1.4 sigma high; the mean stays on the surface.
+TEST(Metrics, AMeanCellDsmLeavesASurfaceModelsNoiseOut) {
+  std::mt19937 rng(9);
+  std::normal_distribution<double> noise(0, 0.15);
+  std::uniform_real_distribution<double> u(0, 1);
+  cloud::PointCloud photo, lidar;
+  for (int i = 0; i < 20; ++i) {
+    for (int j = 0; j < 20; ++j) {
+      lidar.xyz.emplace_back(i + 0.5, j + 0.5, 10.0);
+      for (int k = 0; k < 8; ++k) photo.xyz.emplace_back(i + u(rng), j + u(rng), 10 + noise(rng));
+    }
+  }
+  const double highest = DsmDifference(photo, lidar, 1.0);
+  const double mean = DsmDifference(photo, lidar, 1.0, nullptr, nullptr, DsmCells::kMean);
+  EXPECT_GT(highest, 0.15);
+  EXPECT_LT(mean, 0.06);
+  DsmGrid frame = CommonFrame(photo, lidar, 1.0);
+  const DsmGrid m = RasterizeMeanZ(photo, frame);
+  double sum = 0;
+  int n = 0;
+  for (const auto& p : photo.xyz) {
+    if (p.x() < 1 && p.y() < 1) {
+      sum += p.z();
+      ++n;
+    }
+  }
+  EXPECT_NEAR(m.z[0], sum / n, 1e-12);
 }
 
 TEST(Metrics, RotationTranslationAndRmseT) {

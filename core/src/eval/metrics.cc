@@ -3,8 +3,10 @@
 #include <Eigen/LU>
 #include <algorithm>
 #include <cmath>
+#include <cstdint>
 #include <limits>
 #include <stdexcept>
+#include <vector>
 
 #include "../common/centred_kdtree.h"
 #include "lprnet/cloud/parallel.h"
@@ -83,10 +85,32 @@ DsmGrid RasterizeMaxZ(const cloud::PointCloud& c, const DsmGrid& frame) {
   return g;
 }
 
+DsmGrid RasterizeMeanZ(const cloud::PointCloud& c, const DsmGrid& frame) {
+  DsmGrid g = frame;
+  const std::size_t cells = static_cast<std::size_t>(g.width) * static_cast<std::size_t>(g.height);
+  std::vector<double> sum(cells, 0.0);
+  std::vector<uint32_t> count(cells, 0);
+  for (const auto& p : c.xyz) {
+    const double fi = std::floor((p.x() - g.x0) / g.cell);
+    const double fj = std::floor((p.y() - g.y0) / g.cell);
+    if (!(fi >= 0 && fj >= 0 && fi < g.width && fj < g.height)) continue;
+    const std::size_t k = static_cast<std::size_t>(fj) * static_cast<std::size_t>(g.width) +
+                          static_cast<std::size_t>(fi);
+    sum[k] += p.z();
+    ++count[k];
+  }
+  g.z.assign(cells, std::nan(""));
+  for (std::size_t k = 0; k < cells; ++k)
+    if (count[k] > 0) g.z[k] = sum[k] / count[k];
+  return g;
+}
+
 double DsmDifference(const cloud::PointCloud& a, const cloud::PointCloud& b, double cell,
-                     DsmGrid* difference, std::size_t* common_cells) {
+                     DsmGrid* difference, std::size_t* common_cells, DsmCells a_cells) {
   const DsmGrid frame = CommonFrame(a, b, cell);
-  const DsmGrid ga = RasterizeMaxZ(a, frame), gb = RasterizeMaxZ(b, frame);
+  const DsmGrid ga =
+      a_cells == DsmCells::kMean ? RasterizeMeanZ(a, frame) : RasterizeMaxZ(a, frame);
+  const DsmGrid gb = RasterizeMaxZ(b, frame);
   DsmGrid diff = frame;
   diff.z.assign(ga.z.size(), std::nan(""));
   double sum = 0;

@@ -485,8 +485,9 @@ PiecewiseResult RigidOf(const PiecewiseResult& r) {
 }
 
 DsmSummary SummariseDsm(const cloud::PointCloud& a, const cloud::PointCloud& b, const CellGrid& g,
-                        const preprocess::UnitScale& u, double raster_m) {
+                        const preprocess::UnitScale& u, double raster_m, eval::DsmCells a_cells) {
   DsmSummary out;
+  out.a_cells = a_cells;
   eval::DsmGrid diff;
   if (u.horizontal != 1 || u.vertical != 1) {
     cloud::PointCloud am, bm;
@@ -494,9 +495,9 @@ DsmSummary SummariseDsm(const cloud::PointCloud& a, const cloud::PointCloud& b, 
     bm.xyz = b.xyz;
     preprocess::FromMetres(am, InverseUnits(u));
     preprocess::FromMetres(bm, InverseUnits(u));
-    eval::DsmDifference(am, bm, raster_m, &diff);
+    eval::DsmDifference(am, bm, raster_m, &diff, nullptr, a_cells);
   } else {
-    eval::DsmDifference(a, b, raster_m, &diff);
+    eval::DsmDifference(a, b, raster_m, &diff, nullptr, a_cells);
   }
   const std::size_t n = static_cast<std::size_t>(g.nx) * g.ny;
   std::vector<std::vector<double>> per(n);

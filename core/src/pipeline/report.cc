@@ -274,6 +274,10 @@ json PiecewiseJson(const PiecewiseResult& r, const DsmSummary* rigid, const DsmS
     j["dsm_median_abs_m"] = Number(warped->median_abs_m);
     j["dsm_worst_cell_m"] = Number(worst(*warped));
   }
+  if (rigid || warped) {
+    const DsmSummary& d = warped ? *warped : *rigid;
+    j["dsm_source_cells"] = d.a_cells == eval::DsmCells::kMean ? "mean" : "highest";
+  }
   return j;
 }
 
@@ -282,9 +286,13 @@ json PiecewiseReport(const cloud::PointCloud& source, const cloud::PointCloud& t
                      std::optional<cloud::PointCloud>* warped) {
   if (!r.global.quality.solved) return PiecewiseJson(r);
   *warped = WarpSource(source, target, r, s);
-  const DsmSummary bent = SummariseDsm(**warped, target, r.grid, r.units);
+  // A surface model's cells by their mean height: the highest of its noisy samples sits well
+  // above the surface, a floor that hid the registration (docs/BENCHMARKS.md, piecewise).
+  const eval::DsmCells cells =
+      LooksLikeSurfaceModel(source) ? eval::DsmCells::kMean : eval::DsmCells::kHighest;
+  const DsmSummary bent = SummariseDsm(**warped, target, r.grid, r.units, 1.0, cells);
   const DsmSummary rigid =
-      SummariseDsm(WarpSource(source, target, RigidOf(r), s), target, r.grid, r.units);
+      SummariseDsm(WarpSource(source, target, RigidOf(r), s), target, r.grid, r.units, 1.0, cells);
   return PiecewiseJson(r, &rigid, &bent);
 }
 

@@ -37,10 +37,20 @@ DsmGrid RasterizeMaxZ(const cloud::PointCloud& cloud, const DsmGrid& frame);
 /// A frame covering both clouds at the given cell size.
 DsmGrid CommonFrame(const cloud::PointCloud& a, const cloud::PointCloud& b, double cell);
 
+/// How a DSM cell's height is taken from a cloud's points: the highest (LiDAR: the top of
+/// every return), or their mean (a surface model, whose samples all lie on the surface: the
+/// highest of n samples with noise sigma sits ~1.4 sigma high at n = 8).
+enum class DsmCells { kHighest, kMean };
+
+/// Mean-z grid of a cloud over a given frame (NaN where a cell is empty).
+DsmGrid RasterizeMeanZ(const cloud::PointCloud& cloud, const DsmGrid& frame);
+
 /// DSM difference: mean |z_a - z_b| over the cells both clouds cover; `difference` (optional)
-/// receives the signed a - b grid (NaN elsewhere). Returns NaN when no cell is shared.
+/// receives the signed a - b grid (NaN elsewhere). Returns NaN when no cell is shared. `a_cells`
+/// says how a's cells are taken; b's are always the highest point.
 double DsmDifference(const cloud::PointCloud& a, const cloud::PointCloud& b, double cell,
-                     DsmGrid* difference = nullptr, std::size_t* common_cells = nullptr);
+                     DsmGrid* difference = nullptr, std::size_t* common_cells = nullptr,
+                     DsmCells a_cells = DsmCells::kHighest);
 
 /// Expresses a transform about a pivot: T' = Tr(-p) T Tr(p). Georeferenced transforms carry
 /// translations of rotation x coordinates (kilometres for a small angle), so errors are compared

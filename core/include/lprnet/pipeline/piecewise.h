@@ -9,6 +9,7 @@
 #include <Eigen/Core>
 
 #include "lprnet/cloud/point_cloud.h"
+#include "lprnet/eval/metrics.h"
 #include "lprnet/pipeline/register.h"
 #include "lprnet/preprocess/unify.h"
 
@@ -175,16 +176,18 @@ PiecewiseResult RegisterPiecewise(const cloud::PointCloud& source, const cloud::
 cloud::PointCloud WarpSource(const cloud::PointCloud& source, const cloud::PointCloud& target,
                              const PiecewiseResult& result, const RegisterSettings& settings);
 
-/// Median |DSM difference| (1 m max-z cells, shared cells only) of two clouds in one frame, over
-/// all and per grid cell (row-major; NaN where a cell shares none).
+/// Median |DSM difference| (1 m cells, shared cells only; b's by the highest point, a's as
+/// `a_cells` says) of two clouds in one frame, over all and per grid cell (row-major; NaN where
+/// a cell shares none).
 struct DsmSummary {
   double median_abs_m = 0;
   std::vector<double> cell_median_abs_m;
+  eval::DsmCells a_cells = eval::DsmCells::kHighest;
 };
 /// `a` and `b` in the files' coordinates of `units` (the grid is in metres).
 DsmSummary SummariseDsm(const cloud::PointCloud& a, const cloud::PointCloud& b,
                         const CellGrid& grid, const preprocess::UnitScale& units,
-                        double raster_m = 1.0);
+                        double raster_m = 1.0, eval::DsmCells a_cells = eval::DsmCells::kHighest);
 
 /// The rigid counterpart of a piecewise result: its whole-block transform as the field.
 PiecewiseResult RigidOf(const PiecewiseResult& result);
