@@ -543,7 +543,7 @@ class Chain {
   }
 
   // NN-RMSE (1 m cap) of the solved source moved by `t` against the solved target, on an evenly
-  // strided sample of at most kNnPoints (the same points for every figure): on a survey block
+  // strided sample, every (n / kNnPoints)-th (the same points for every figure): on a survey block
   // each figure over every point was a second of queries and the RMSE moves by well under 1 %.
   eval::NnStats Nn(const Eigen::Matrix4d& t) const {
     cloud::PointCloud moved;

@@ -170,7 +170,7 @@ struct RegisterResult {
   /// after the coarse stage (the verification's quick ICPs are not counted).
   int iterations = 0;
   /// NN-RMSE (1 m cap, metres) of the points the chain solved on (after cropping and ground
-  /// removal; an evenly strided 250 000 of more) against the target's: at the delivered pose,
+  /// removal; every k-th, k = n / 250 000, of more) against the target's: at the delivered pose,
   /// where ICP started, and registered; NaN when no point was within the cap.
   double rmse_initial = 0;
   double rmse_unrefined = 0;
