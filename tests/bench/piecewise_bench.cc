@@ -110,7 +110,7 @@ void Block(lprnet::sim::SceneSettings s, double cell) {
   const double piecewise_s = Seconds(t);
   t = Clock::now();
   const pl::RegisterResult rigid = pl::Register(scene.photo, scene.lidar, chain);
-  Row r{"rigid (lprnet register)", {}, 0, 0, 0, Seconds(t)};
+  Row r{"rigid (lprnet register)", {}, 0, 0, 0, Seconds(t), {}};
   lprnet::cloud::PointCloud moved = scene.photo;
   lprnet::cloud::TransformInPlace(moved, rigid.transform);
   r.dsm = pl::SummariseDsm(moved, scene.lidar, pieces.grid, pieces.units);
@@ -118,21 +118,21 @@ void Block(lprnet::sim::SceneSettings s, double cell) {
   r.mean = pl::SummariseDsm(moved, scene.lidar, pieces.grid, pieces.units, 1.0,
                             lprnet::eval::DsmCells::kMean);
   Print(r);
-  Row g{"whole-block stage of --piecewise", {}, 0, 0, 0, 0};
+  Row g{"whole-block stage of --piecewise", {}, 0, 0, 0, 0, {}};
   moved = pl::WarpSource(scene.photo, scene.lidar, pl::RigidOf(pieces), chain);
   g.dsm = pl::SummariseDsm(moved, scene.lidar, pieces.grid, pieces.units);
   Score(moved, truth, &g);
   g.mean = pl::SummariseDsm(moved, scene.lidar, pieces.grid, pieces.units, 1.0,
                             lprnet::eval::DsmCells::kMean);
   Print(g);
-  Row p{"--piecewise " + std::to_string(static_cast<int>(cell)), {}, 0, 0, 0, piecewise_s};
+  Row p{"--piecewise " + std::to_string(static_cast<int>(cell)), {}, 0, 0, 0, piecewise_s, {}};
   moved = pl::WarpSource(scene.photo, scene.lidar, pieces, chain);
   p.dsm = pl::SummariseDsm(moved, scene.lidar, pieces.grid, pieces.units);
   Score(moved, truth, &p);
   p.mean = pl::SummariseDsm(moved, scene.lidar, pieces.grid, pieces.units, 1.0,
                             lprnet::eval::DsmCells::kMean);
   Print(p);
-  Row f{"truth", {}, 0, 0, 0, 0};
+  Row f{"truth", {}, 0, 0, 0, 0, {}};
   lprnet::cloud::PointCloud exact = scene.photo;
   exact.xyz = truth;
   f.dsm = pl::SummariseDsm(exact, scene.lidar, pieces.grid, pieces.units);
