@@ -292,6 +292,32 @@ std::vector<std::size_t> Peaks(const std::vector<Candidate>& all) {
   return peaks;
 }
 
+// The highest point of each `cell` square (the order of the cells): a sweep on cells four
+// times as large sees nearly every coarse cell's highest point, from as many points as there are
+// small cells whatever the density (a 2 km block's sweep rotated 4 M points for each yaw).
+std::vector<Eigen::Vector3d> HighestPerCell(const std::vector<Eigen::Vector3d>& pts, double cell) {
+  Eigen::Vector2d lo(1e300, 1e300), hi(-1e300, -1e300);
+  for (const auto& p : pts) {
+    lo = lo.cwiseMin(p.head<2>());
+    hi = hi.cwiseMax(p.head<2>());
+  }
+  const double w = std::floor((hi.x() - lo.x()) / cell) + 1;
+  const double h = std::floor((hi.y() - lo.y()) / cell) + 1;
+  if (pts.empty() || !(w * h <= static_cast<double>(pts.size()))) return pts;
+  const auto width = static_cast<std::size_t>(w);
+  constexpr std::size_t kNone = ~std::size_t{0};
+  std::vector<std::size_t> top(width * static_cast<std::size_t>(h), kNone);
+  for (std::size_t i = 0; i < pts.size(); ++i) {
+    const auto k = static_cast<std::size_t>(std::floor((pts[i].y() - lo.y()) / cell)) * width +
+                   static_cast<std::size_t>(std::floor((pts[i].x() - lo.x()) / cell));
+    if (top[k] == kNone || pts[i].z() > pts[top[k]].z()) top[k] = i;
+  }
+  std::vector<Eigen::Vector3d> out;
+  for (std::size_t k : top)
+    if (k != kNone) out.push_back(pts[k]);
+  return out;
+}
+
 // Above this many padded cells the yaw sweep runs on a coarser raster and only its peaks are
 // searched at the requested cell: the sweep's cost then stays bounded as the area grows (a
 // 60-100 m tile at 2 m cells is far below it and searched as before).
@@ -340,9 +366,12 @@ CoarseResult CoarseAlign(const cloud::PointCloud& source, const cloud::PointClou
   // The sweep, yaws in parallel; a cancelled sweep keeps what it finished.
   std::vector<Candidate> swept(yaws.size());
   std::vector<char> done(yaws.size(), 0);
+  const std::vector<Eigen::Vector3d> reduced =
+      factor > 1 ? HighestPerCell(src, sweep.cell / 4) : std::vector<Eigen::Vector3d>{};
+  const std::vector<Eigen::Vector3d>& sweep_src = factor > 1 ? reduced : src;
   cloud::ParallelFor(yaws.size(), cloud::DefaultThreads(), [&](std::size_t i) {
     if (s.cancel && s.cancel->load() && i > 0) return;
-    swept[i] = SweepYaw(sweep, src, yaws[i]);
+    swept[i] = SweepYaw(sweep, sweep_src, yaws[i]);
     done[i] = 1;
   });
   std::vector<Candidate> all;
@@ -354,14 +383,18 @@ CoarseResult CoarseAlign(const cloud::PointCloud& source, const cloud::PointClou
     // then the yaws beside the best, as the coarse peak may sit a step off.
     constexpr int kWindow = 3;
     std::vector<Level> levels;
-    for (int f = factor / 2; f > 1; f /= 2)
+    std::vector<std::vector<Eigen::Vector3d>> level_src;  // as the sweep's, per level
+    for (int f = factor / 2; f > 1; f /= 2) {
       levels.push_back(MakeLevel(dst, s.cell_m * f, s.window_m, reach, false));
+      level_src.push_back(HighestPerCell(src, levels.back().cell / 4));
+    }
     std::vector<std::size_t> peaks = Peaks(all);
     peaks.resize(std::min<std::size_t>(peaks.size(), 2 * std::max(1, s.candidates)));
     std::vector<Candidate> refined(peaks.size());
     cloud::ParallelFor(peaks.size(), cloud::DefaultThreads(), [&](std::size_t k) {
       Candidate c = all[peaks[k]];
-      for (const Level& l : levels) c = RefineYaw(l, src, c.yaw, c.shift, kWindow);
+      for (std::size_t l = 0; l < levels.size(); ++l)
+        c = RefineYaw(levels[l], level_src[l], c.yaw, c.shift, kWindow);
       refined[k] = RefineYaw(fine, src, c.yaw, c.shift, kWindow);
     });
     const Candidate top =
