@@ -39,9 +39,12 @@ void AddTrain(CLI::App& app) {
   cmd->add_option("--preset", s->preset, "small | paper")
       ->capture_default_str()
       ->check(CLI::IsMember({"small", "paper"}));
-  cmd->add_option("--objective", s->objective, "mae | pose | mae+pose | anchor | mae+anchor")
+  cmd->add_option("--objective", s->objective,
+                  "mae | pose | mae+pose | anchor | mae+anchor | lk | anchor+lk (lk: soft "
+                  "models trained through unrolled IC-LK)")
       ->capture_default_str()
-      ->check(CLI::IsMember({"mae", "pose", "mae+pose", "anchor", "mae+anchor"}));
+      ->check(
+          CLI::IsMember({"mae", "pose", "mae+pose", "anchor", "mae+anchor", "lk", "anchor+lk"}));
   cmd->add_option("--ball-radius", s->ball_radius_m, "Patch radius of ball grouping (m)");
   cmd->add_option("--input-points", s->input_points,
                   "Points per block the network sees (fresh models; 0 keeps the preset's)");
@@ -66,6 +69,13 @@ void AddTrain(CLI::App& app) {
   cmd->add_option("--embedding", s->embedding, "Table V switch: pe | fe | re (fresh models)");
   cmd->add_option("--integrator", s->integrator,
                   "Table V switch: smlp | transformer (fresh models)");
+  cmd->add_option("--lk-reach", s->lk_reach,
+                  "lk objective: largest drawn misalignment, in patch radii")
+      ->capture_default_str()
+      ->check(CLI::Range(0.05, 10.0));
+  cmd->add_option("--unroll-steps", s->unroll_steps,
+                  "pose and lk objectives: IC-LK steps unrolled per sample")
+      ->capture_default_str();
   cmd->add_option("--epochs", s->epochs, "Epochs")->capture_default_str();
   cmd->add_option("--steps", s->steps, "Total steps (overrides epochs)");
   cmd->add_option("--batch", s->batch, "Blocks per step")->capture_default_str();

@@ -223,12 +223,13 @@ namespace {
 // at the true pose (identity: both views are of one block) and at `anchor_negatives` drawn
 // offsets: shifts up to 2 m in any direction, or rotations up to 20 degrees about the block
 // centre. Self-supervised: the trainer draws the offsets, no ground truth is used.
-void AnchorCandidates(const patch::Points& block, const ModelConfig& config,
-                      const patch::GroupSettings& grouping, const TrainSettings& s,
-                      std::mt19937_64& rng, std::vector<patch::PatchSet>* anchors,
-                      std::vector<patch::PatchSet>* candidates) {
-  // A view of a sparse edge block can lose most of it to the occlusion disc; such a view is
-  // drawn again (then the block itself is used) so every item has its full set of patches.
+// Two views of a block (independent subsamples, noise, occlusion). A view of a sparse edge
+// block can lose most of it to the occlusion disc; such a view is drawn again (then the block
+// itself is used) so every item has its full set of patches.
+std::pair<patch::Points, patch::Points> TwoViews(const patch::Points& block,
+                                                 const ModelConfig& config,
+                                                 const patch::GroupSettings& grouping,
+                                                 std::mt19937_64& rng) {
   auto view = [&] {
     const ViewSettings vs;
     const std::size_t least = 2 * std::max(grouping.groups, grouping.group_size);
@@ -238,25 +239,47 @@ void AnchorCandidates(const patch::Points& block, const ModelConfig& config,
     }
     return block;
   };
-  const patch::Points a = view();
-  const patch::Points b = view();
+  patch::Points a = view();
+  patch::Points b = view();
+  return {std::move(a), std::move(b)};
+}
+
+// One soft level of two views, drawn per sample: both pools, the first view's centres and
+// its radius (the second view's pool takes the first's radius, as the solver does).
+struct SoftPair {
+  patch::Points pool_a, pool_b;
+  std::vector<Eigen::Vector3f> centres;
+  float radius = 0;
+};
+
+SoftPair DrawSoftPair(const patch::Points& a, const patch::Points& b,
+                      const patch::GroupSettings& grouping, std::mt19937_64& rng) {
+  const auto levels_a =
+      patch::SoftLevels(a, grouping.input_points, grouping.levels, grouping.soft_radius);
+  const auto levels_b =
+      patch::SoftLevels(b, grouping.input_points, grouping.levels, grouping.soft_radius, &levels_a);
+  std::size_t level = 0;
+  if (grouping.levels > 1)
+    level = std::uniform_int_distribution<std::size_t>(0, grouping.levels - 1)(rng);
+  return {levels_a[level].pool, levels_b[level].pool, patch::FpsCentres(a, grouping.groups),
+          levels_a[level].radius};
+}
+
+void AnchorCandidates(const patch::Points& block, const ModelConfig& config,
+                      const patch::GroupSettings& grouping, const TrainSettings& s,
+                      std::mt19937_64& rng, std::vector<patch::PatchSet>* anchors,
+                      std::vector<patch::PatchSet>* candidates) {
+  const auto [a, b] = TwoViews(block, config, grouping, rng);
   const bool soft = grouping.grouping == patch::Grouping::kSoft;
   patch::Points pool_b;
   float radius = 0;
   if (soft) {
     // Soft patches: one level drawn per sample; offsets in units of its radius (rotations as
     // the same displacement at half the block's size), the same contrast at every level.
-    const auto levels_a =
-        patch::SoftLevels(a, grouping.input_points, grouping.levels, grouping.soft_radius);
-    const auto levels_b = patch::SoftLevels(b, grouping.input_points, grouping.levels,
-                                            grouping.soft_radius, &levels_a);
-    std::size_t level = 0;
-    if (grouping.levels > 1)
-      level = std::uniform_int_distribution<std::size_t>(0, grouping.levels - 1)(rng);
-    radius = levels_a[level].radius;
-    anchors->push_back(patch::SoftGroup(levels_a[level].pool, patch::FpsCentres(a, grouping.groups),
-                                        grouping.group_size, radius));
-    pool_b = levels_b[level].pool;
+    SoftPair pair = DrawSoftPair(a, b, grouping, rng);
+    radius = pair.radius;
+    anchors->push_back(patch::SoftGroup(pair.pool_a, pair.centres, grouping.group_size, radius));
+    pool_b = std::move(pair.pool_b);
   } else {
     anchors->push_back(patch::Group(a, grouping));
   }
@@ -305,6 +328,103 @@ torch::Tensor AnchorLoss(detail::LprNet& net, const detail::Batch& anchors,
   return (torch::logsumexp(logits, 1) - logits.select(1, 0)).mean();
 }
 
+// The lk objective (issue 12): soft anchored patches trained through the solver they serve,
+// as PointNetLK trains its feature through unrolled IC-LK. An item is a misaligned pair of
+// views (the trainer draws the misalignment: self-supervised). The target's Jacobian comes
+// from six perturbed regroupings at the solver's step (a tenth of the radius), then
+// `unroll_steps` damped Gauss-Newton steps regroup the source at the current estimate. The
+// estimate is detached between steps (truncated backpropagation: membership is a fixed
+// gather per step); the loss is the pose error after every step, in patch radii.
+struct LkItem {
+  SoftPair pair;                                        // pool_b misaligned by `truth`
+  Eigen::Matrix4f truth = Eigen::Matrix4f::Identity();  // aligned second view -> misaligned
+};
+
+LkItem DrawLkItem(const patch::Points& block, const ModelConfig& config,
+                  const patch::GroupSettings& grouping, const TrainSettings& s,
+                  std::mt19937_64& rng) {
+  const auto [a, b] = TwoViews(block, config, grouping, rng);
+  LkItem item{DrawSoftPair(a, b, grouping, rng)};
+  std::uniform_real_distribution<double> u(0, 1);
+  std::normal_distribution<float> normal(0, 1);
+  auto dir = [&] { return Eigen::Vector3f(normal(rng), normal(rng), normal(rng)).normalized(); };
+  // Log-uniform 0.02-lk_reach radii, a rotation of the same displacement at half the block's
+  // size: as many starts near the truth (the precision asked for) as at the patches' reach.
+  auto reach = [&] {
+    return static_cast<float>(0.02 * std::pow(s.lk_reach / 0.02, u(rng))) * item.pair.radius;
+  };
+  const auto half_block = static_cast<float>(config.block_size_m / (2 * config.scale_m));
+  item.truth.topLeftCorner<3, 3>() = AxisAngle(dir(), reach() / half_block);
+  item.truth.topRightCorner<3, 1>() = dir() * reach();
+  item.pair.pool_b = patch::Transformed(item.pair.pool_b, item.truth);
+  return item;
+}
+
+Eigen::Matrix4f ToMatrix(const torch::Tensor& m) {
+  const torch::Tensor c = m.detach().to(torch::kFloat).contiguous();
+  Eigen::Matrix4f out;
+  for (int r = 0; r < 4; ++r) {
+    for (int k = 0; k < 4; ++k) out(r, k) = c[r][k].item<float>();
+  }
+  return out;
+}
+
+torch::Tensor LkLoss(detail::LprNet& net, const std::vector<LkItem>& items,
+                     const ModelConfig& config, const patch::GroupSettings& grouping,
+                     const TrainSettings& s) {
+  const auto n = static_cast<int64_t>(items.size());
+  std::vector<patch::PatchSet> jacobian_sets;
+  std::vector<Eigen::Matrix4f> truths;
+  torch::Tensor step = torch::empty({n, 1, 1}, torch::kDouble);
+  torch::Tensor radius = torch::empty({n}), limit = torch::empty({n, 1});
+  for (int64_t i = 0; i < n; ++i) {
+    const SoftPair& p = items[static_cast<std::size_t>(i)].pair;
+    const float h = 0.1f * p.radius;  // RegisterIclk's soft Jacobian step
+    step[i][0][0] = h;
+    radius[i] = p.radius;
+    limit[i][0] = 2.5f * p.radius;  // RegisterIclk's step clamp (max_step x reach)
+    truths.push_back(items[static_cast<std::size_t>(i)].truth);
+    jacobian_sets.push_back(patch::SoftGroup(p.pool_a, p.centres, grouping.group_size, p.radius));
+    const torch::Tensor perturb = detail::Se3Exp(torch::eye(6) * h);
+    for (int k = 0; k < 6; ++k) {
+      jacobian_sets.push_back(patch::SoftGroup(patch::Transformed(p.pool_a, ToMatrix(perturb[k])),
+                                               p.centres, grouping.group_size, p.radius));
+    }
+  }
+  const torch::Tensor f =
+      net->Tokens(detail::ToBatch(jacobian_sets)).flatten(1).view({n, 7, -1}).to(torch::kDouble);
+  const torch::Tensor ft = f.select(1, 0);                                              // (n, D)
+  const torch::Tensor j = (f.slice(1, 1, 7) - ft.unsqueeze(1)).transpose(1, 2) / step;  // (n, D, 6)
+  const torch::Tensor jtj = torch::bmm(j.transpose(1, 2), j);
+  const torch::Tensor trace = jtj.diagonal(0, 1, 2).sum(1).view({n, 1, 1});
+  const torch::Tensor h = jtj + 1e-2 * trace / 6 * torch::eye(6, torch::kDouble).unsqueeze(0);
+  const torch::Tensor truth = MatrixTensor(truths);
+  const torch::Tensor eye4 = torch::eye(4).unsqueeze(0);
+  const auto half_block = static_cast<float>(config.block_size_m / (2 * config.scale_m));
+  torch::Tensor estimate = eye4.repeat({n, 1, 1});
+  torch::Tensor loss = torch::zeros({});
+  for (int k = 0; k < s.unroll_steps; ++k) {
+    std::vector<patch::PatchSet> sources;
+    for (int64_t i = 0; i < n; ++i) {
+      const SoftPair& p = items[static_cast<std::size_t>(i)].pair;
+      sources.push_back(patch::SoftGroup(patch::Transformed(p.pool_b, ToMatrix(estimate[i])),
+                                         p.centres, grouping.group_size, p.radius));
+    }
+    const torch::Tensor fs = net->Tokens(detail::ToBatch(sources)).flatten(1).to(torch::kDouble);
+    torch::Tensor xi =
+        torch::linalg::solve(h, torch::bmm(j.transpose(1, 2), (fs - ft).unsqueeze(2)), true)
+            .squeeze(2)
+            .to(torch::kFloat);
+    xi = xi / torch::clamp_min(xi.norm(2, 1, true) / limit, 1.0);
+    estimate = torch::bmm(detail::Se3Exp(-xi), estimate.detach());
+    const torch::Tensor d = torch::bmm(estimate, truth) - eye4;
+    const torch::Tensor rot = d.slice(1, 0, 3).slice(2, 0, 3).pow(2).sum({1, 2});
+    const torch::Tensor trans = d.slice(1, 0, 3).select(2, 3).pow(2).sum(1);
+    loss = loss + (torch::sqrt(rot * half_block * half_block + trans + 1e-12) / radius).mean();
+  }
+  return loss / s.unroll_steps;
+}
+
 // The preset with the ablation switches applied (checked by Validate).
 ModelConfig FreshConfig(const TrainSettings& s) {
   ModelConfig c = ModelConfig::Preset(s.preset);
@@ -325,8 +445,10 @@ ModelConfig FreshConfig(const TrainSettings& s) {
 
 TrainResult Train(const TrainSettings& s) {
   if (s.objective != "mae" && s.objective != "pose" && s.objective != "mae+pose" &&
-      s.objective != "anchor" && s.objective != "mae+anchor") {
-    throw std::invalid_argument("objective must be mae, pose, mae+pose, anchor or mae+anchor");
+      s.objective != "anchor" && s.objective != "mae+anchor" && s.objective != "lk" &&
+      s.objective != "anchor+lk") {
+    throw std::invalid_argument(
+        "objective must be mae, pose, mae+pose, anchor, mae+anchor, lk or anchor+lk");
   }
   if (s.out.empty()) throw std::invalid_argument("training needs an output directory");
   if (s.batch < 1 || s.epochs < 1 || s.learning_rate <= 0 || s.unroll_steps < 1) {
@@ -371,13 +493,18 @@ TrainResult Train(const TrainSettings& s) {
   const bool use_anchor = s.objective.find("anchor") != std::string::npos;
   const bool use_mae = s.objective.find("mae") != std::string::npos;
   const bool use_pose = s.objective.find("pose") != std::string::npos;
+  const bool use_lk = s.objective.find("lk") != std::string::npos;
   if (use_pose && config.centres == "anchored") {
     throw std::invalid_argument(
         "the pose objective moves self-centred patches; an anchored "
         "model trains with the anchor objective");
   }
-  if (config.grouping == "soft" && s.objective != "anchor") {
-    throw std::invalid_argument("soft patches train with the anchor objective only");
+  if (config.grouping == "soft" && s.objective != "anchor" && !use_lk) {
+    throw std::invalid_argument("soft patches train with the anchor or lk objectives only");
+  }
+  if (use_lk && config.grouping != "soft") {
+    throw std::invalid_argument(
+        "the lk objective trains soft anchored models (--centres anchored --grouping soft)");
   }
   if (use_anchor && config.centres != "anchored") {
     throw std::invalid_argument(
@@ -424,6 +551,7 @@ TrainResult Train(const TrainSettings& s) {
       std::vector<Eigen::Matrix4f> truths;
       std::vector<std::vector<bool>> masks;
       std::vector<patch::PatchSet> anchors, candidates;
+      std::vector<LkItem> lk_items;
       for (int item = from; item < from + n; ++item) {
         std::mt19937_64 rng(Mix(s.seed, static_cast<uint64_t>(step), static_cast<uint64_t>(item)));
         const patch::Points block = SampleBlock(data, config, rng);
@@ -445,6 +573,7 @@ TrainResult Train(const TrainSettings& s) {
           truths.push_back(g);
         }
         if (use_anchor) AnchorCandidates(block, config, grouping, s, rng, &anchors, &candidates);
+        if (use_lk) lk_items.push_back(DrawLkItem(block, config, grouping, s, rng));
       }
       torch::Tensor loss = torch::zeros({});
       if (use_mae) {
@@ -470,6 +599,7 @@ TrainResult Train(const TrainSettings& s) {
         loss = loss + (use_mae ? s.pose_weight : 1.0) *
                           AnchorLoss(net, detail::ToBatch(anchors), detail::ToBatch(candidates));
       }
+      if (use_lk) loss = loss + LkLoss(net, lk_items, config, grouping, s);
       loss = loss * (static_cast<double>(n) / s.batch);
       loss.backward();
       value += loss.item<double>();

@@ -32,13 +32,15 @@ struct TrainSettings {
   int input_points = 0;            ///< Fresh models; 0 keeps the preset's.
   int groups = 0, group_size = 0;  ///< Fresh models' patches and members; 0 keeps the preset's.
   int levels = 0;  ///< Fresh soft models: coarse-to-fine levels; 0 keeps the preset's (1).
-  std::string objective = "pose";  ///< mae | pose | mae+pose | anchor | mae+anchor
+  std::string objective = "pose";  ///< mae | pose | mae+pose | anchor | mae+anchor | lk | anchor+lk
   /// Fresh models: "anchored" groups compared clouds around the reference's centres (issue 12;
   /// the anchor objective needs it); "" keeps the preset's ("own").
   std::string centres;
   int anchor_negatives = 16;         ///< Offsets the anchor objective contrasts with the true pose.
   double anchor_min_shift_m = 0.05;  ///< Smallest drawn shift (log-uniform up to 2 m).
   double anchor_min_rotation_deg = 1.0;  ///< Smallest drawn rotation (log-uniform up to 20 deg).
+  /// lk objective: largest drawn misalignment, in patch radii of the level drawn.
+  double lk_reach = 1.0;
   int epochs = 300;
   long steps = 0;  ///< > 0: total steps instead of epochs x blocks / batch.
   int batch = 4;
