@@ -84,7 +84,7 @@ add_library(lprnet_learned src/model/config.cc src/model/network.cc src/model/mo
                            src/solve/iclk.cc)
 add_library(lprnet::learned ALIAS lprnet_learned)
 target_link_libraries(lprnet_learned PUBLIC lprnet_solve lprnet_patch lprnet_cloud
-                                     PRIVATE lprnet_io lprnet_preprocess ${TORCH_LIBRARIES}
+                                     PRIVATE lprnet_io lprnet_preprocess lprnet_sim ${TORCH_LIBRARIES}
                                              nlohmann_json::nlohmann_json)
 lprnet_set_warnings(lprnet_learned)
 

@@ -73,6 +73,11 @@ void AddTrain(CLI::App& app) {
                   "lk objective: largest drawn misalignment, in patch radii")
       ->capture_default_str()
       ->check(CLI::Range(0.05, 10.0));
+  cmd->add_option("--lk-surface-share", s->lk_surface_share,
+                  "lk objective: share of samples whose moving view is a simulated surface "
+                  "model (photogrammetry against LiDAR)")
+      ->capture_default_str()
+      ->check(CLI::Range(0.0, 1.0));
   cmd->add_option("--unroll-steps", s->unroll_steps,
                   "pose and lk objectives: IC-LK steps unrolled per sample")
       ->capture_default_str();

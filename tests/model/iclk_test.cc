@@ -133,8 +133,8 @@ TEST(Iclk, SoftPatchesMakeTheRegroupedFeatureContinuous) {
   EXPECT_GT(jumpy, 2 * smooth) << smooth;
 }
 
-// A soft, two-level anchored model undoes a motion of an exact copy, on its finest level (the
-// default) and coarse to fine.
+// A soft, two-level anchored model undoes a motion of an exact copy, coarse to fine (the
+// default) and on its finest level alone.
 TEST(Iclk, SoftAnchoredSolveUndoesAMotionOfAnExactCopy) {
   model::ModelConfig config = model::ModelConfig::Preset("small");
   config.centres = "anchored";
@@ -142,9 +142,48 @@ TEST(Iclk, SoftAnchoredSolveUndoesAMotionOfAnExactCopy) {
   config.levels = 2;
   const Eigen::Vector3d shift(0.4, -0.2, 0.05);
   UndoMotionOfExactCopy(config, 3, shift);
-  IclkSettings both;
-  both.levels = 0;
-  UndoMotionOfExactCopy(config, 3, shift, both);
+  IclkSettings finest;
+  finest.levels = 1;
+  UndoMotionOfExactCopy(config, 3, shift, finest);
+}
+
+// Coverage masking (issue 12): a roof the source lacks (20 m beyond the common part) is left
+// out of a soft solve. Every point of both clouds is in the pool, so at the truth the tokens
+// they share are identical: masked, the mismatch is zero and the solve stays there; unmasked,
+// the roof's tokens count. Tokens are made independent by a shared-MLP integrator (a
+// transformer's attention would carry some of the roof into every token).
+TEST(Iclk, TokensTheSourceDoesNotCoverAreLeftOut) {
+  sim::SceneSettings s;
+  s.size_m = 40;
+  s.make_photo = false;
+  s.seed = 5;
+  const cloud::PointCloud scene = sim::MakeScene(s).lidar;
+  cloud::PointCloud source;
+  for (std::size_t i = 0; i < scene.size() && source.size() < 300; i += scene.size() / 300)
+    source.xyz.push_back(scene.xyz[i]);
+  cloud::PointCloud target = source;
+  const cloud::Bounds b = source.ComputeBounds();
+  for (int i = 0; i < 12; ++i) {
+    for (int k = 0; k < 12; ++k)
+      target.xyz.emplace_back(b.max.x() + 20 + 0.5 * i, b.min.y() + 0.5 * k, b.max.z() + 5);
+  }
+  model::ModelConfig config = model::ModelConfig::Preset("small");
+  config.centres = "anchored";
+  config.grouping = "soft";
+  config.levels = 1;
+  config.integrator = "smlp";
+  ASSERT_GT(config.input_points, static_cast<int>(target.size()));  // pools hold every point
+  const model::Model m = model::Model::Create(config, 4);
+  IclkSettings masked, unmasked;
+  unmasked.min_coverage = 0;
+  ASSERT_GT(masked.min_coverage, 0);  // the default masks
+  const Eigen::Matrix4d id = Eigen::Matrix4d::Identity();
+  const Eigen::Vector3d at = cloud::Centroid(source);
+  const IclkResult rm = RegisterIclk(m, source, target, id, masked);
+  const IclkResult ru = RegisterIclk(m, source, target, id, unmasked);
+  EXPECT_LT(eval::TranslationErrorM(rm.transform, id, at), 1e-3);
+  EXPECT_LT(rm.mismatch_initial, 1e-5);
+  EXPECT_GT(ru.mismatch_initial, 1e-2);
 }
 
 TEST(Iclk, StartingAtTheTruthStaysThere) {

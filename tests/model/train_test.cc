@@ -5,10 +5,14 @@
 #include <algorithm>
 #include <atomic>
 #include <cmath>
+#include <random>
 
+#include "lprnet/cloud/transform.h"
+#include "lprnet/eval/metrics.h"
 #include "lprnet/io/formats.h"
 #include "lprnet/model/train.h"
 #include "lprnet/preprocess/unify.h"
+#include "lprnet/solve/iclk.h"
 #include "test_util.h"
 
 namespace lprnet::model {
@@ -89,6 +93,57 @@ TEST(Train, SoftPatchesTrainWithTheAnchorObjective) {
   TrainSettings own = Quick(dir, "anchor", 1);
   own.grouping = "soft";
   EXPECT_THROW(Train(own), std::invalid_argument);  // soft patches need anchored centres
+}
+
+// The lk objective (issue 12) trains a soft model through the solver it serves: after 60
+// steps on one real tile, IC-LK (all levels) on two independent views of that tile, the
+// source misaligned by 3 deg / 1 m, ends nearer the truth than where it started and than an
+// untrained model of the same shape does, over three seeds. Only soft models take it.
+TEST(Train, LkObjectiveTrainsTheSolverItServes) {
+  testing::TempDir dir;
+  TrainSettings s = Quick(dir, "lk", 60);
+  s.data = {testing::DataFile("lidar/warsaw_small.las")};
+  s.centres = "anchored";
+  s.grouping = "soft";
+  s.levels = 2;
+  s.group_size = 32;
+  const TrainResult r = Train(s);
+  EXPECT_LT(r.loss_last, 0.7 * r.loss_first);
+  const Model trained = Model::Load(r.out);
+  EXPECT_EQ(trained.metadata().objective, "lk");
+  const Model fresh = Model::Create(trained.config(), 9);
+  cloud::PointCloud tile = io::ReadCloud(testing::DataFile("lidar/warsaw_small.las"));
+  preprocess::ToMetres(tile);
+  double start = 0, after_trained = 0, after_fresh = 0;
+  for (uint64_t seed : {11, 12, 13}) {
+    std::mt19937_64 rng(seed);
+    std::bernoulli_distribution keep(0.7);
+    std::normal_distribution<double> noise(0, 0.03);
+    cloud::PointCloud a, b;
+    for (const auto& p : tile.xyz) {
+      if (keep(rng)) a.xyz.push_back(p + Eigen::Vector3d(noise(rng), noise(rng), noise(rng)));
+      if (keep(rng)) b.xyz.push_back(p + Eigen::Vector3d(noise(rng), noise(rng), noise(rng)));
+    }
+    const double yaw = (seed % 2 ? 3.0 : -3.0) * M_PI / 180;
+    const Eigen::Matrix4d motion = cloud::RigidAboutPivot(
+        Eigen::Vector3d(0.1, -0.1, 1), yaw, cloud::Centroid(b), Eigen::Vector3d(0.8, -0.6, 0.1));
+    cloud::TransformInPlace(b, motion);
+    const Eigen::Matrix4d truth = motion.inverse();
+    auto error = [&](const Eigen::Matrix4d& m) {
+      return eval::TranslationErrorM(m, truth, cloud::Centroid(b)) +
+             eval::RotationErrorDeg(m, truth) * M_PI / 180 * 16;  // 16 m: half the tile
+    };
+    start += error(Eigen::Matrix4d::Identity());
+    after_trained += error(solve::RegisterIclk(trained, b, a).transform);
+    after_fresh += error(solve::RegisterIclk(fresh, b, a).transform);
+  }
+  // Measured: start 5.5, trained 1.0, untrained 2.5 (metres, summed over the seeds).
+  EXPECT_LT(after_trained, 0.3 * start) << after_fresh;
+  EXPECT_LT(after_trained, 0.6 * after_fresh) << start;
+  TrainSettings knn = s;
+  knn.grouping = "knn";
+  knn.out = dir.File("knn");
+  EXPECT_THROW(Train(knn), std::invalid_argument);
 }
 
 TEST(Train, PoseTrainingPutsTheProbeMinimumAtZero) {

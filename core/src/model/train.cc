@@ -18,6 +18,7 @@
 #include "lprnet/model/blocks.h"
 #include "lprnet/preprocess/filters.h"
 #include "lprnet/preprocess/unify.h"
+#include "lprnet/sim/pairs.h"
 #include "model_impl.h"
 #include "network.h"
 
@@ -328,6 +329,31 @@ torch::Tensor AnchorLoss(detail::LprNet& net, const detail::Batch& anchors,
   return (torch::logsumexp(logits, 1) - logits.select(1, 0)).mean();
 }
 
+// A photogrammetry-like view of a block (issue 12: the surface model a user registers against
+// LiDAR): new samples of its top surface by the bench's own simulators, the surface protocol
+// or the hetero one in turn, with no misalignment.
+patch::Points SurfaceView(const patch::Points& block, const ModelConfig& config,
+                          std::mt19937_64& rng) {
+  cloud::PointCloud metres;
+  metres.xyz.reserve(block.size());
+  for (const auto& p : block) metres.xyz.push_back(p.cast<double>() * config.scale_m);
+  sim::SimulatedPair pair;
+  const uint64_t seed = rng();
+  if (seed % 2 == 0) {
+    sim::SurfaceProtocol protocol;
+    protocol.misalignment = {0.0, 0.0, 0.0};
+    pair = sim::SimulateSurface(metres, seed, protocol);
+  } else {
+    sim::HeteroProtocol protocol;
+    protocol.misalignment = {0.0, 0.0, 0.0};
+    pair = sim::SimulateHetero(metres, seed, protocol);
+  }
+  patch::Points out;
+  out.reserve(pair.source.size());
+  for (const auto& p : pair.source.xyz) out.push_back((p / config.scale_m).cast<float>());
+  return out;
+}
+
 // The lk objective (issue 12): soft anchored patches trained through the solver they serve,
 // as PointNetLK trains its feature through unrolled IC-LK. An item is a misaligned pair of
 // views (the trainer draws the misalignment: self-supervised). The target's Jacobian comes
@@ -343,7 +369,10 @@ struct LkItem {
 LkItem DrawLkItem(const patch::Points& block, const ModelConfig& config,
                   const patch::GroupSettings& grouping, const TrainSettings& s,
                   std::mt19937_64& rng) {
-  const auto [a, b] = TwoViews(block, config, grouping, rng);
+  auto [a, b] = TwoViews(block, config, grouping, rng);
+  if (std::uniform_real_distribution<double>(0, 1)(rng) < s.lk_surface_share) {
+    b = SurfaceView(block, config, rng);
+  }
   LkItem item{DrawSoftPair(a, b, grouping, rng)};
   std::uniform_real_distribution<double> u(0, 1);
   std::normal_distribution<float> normal(0, 1);

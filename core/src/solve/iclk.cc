@@ -75,12 +75,14 @@ patch::PatchSet MoveMembers(const patch::PatchSet& p, const Eigen::Matrix4f& m) 
 
 // Features of the compared cloud under candidate motions (network frame).
 using FeatureFn = std::function<std::vector<Eigen::VectorXd>(const std::vector<Eigen::Matrix4f>&)>;
+// Per-token coverage (sum of member weights) of the compared cloud at one motion; soft only.
+using CoverageFn = std::function<Eigen::VectorXd(const Eigen::Matrix4f&)>;
 
 // One IC-LK run on one pair of feature functions, from and into `current` (network frame).
 // `reach` scales the Jacobian's step and the step clamp (a coarse level's patches are wider).
 void RunLk(const FeatureFn& target_features, const FeatureFn& source_features,
-           const IclkSettings& s, double reach, bool first, Eigen::Matrix4d* current,
-           IclkResult* r) {
+           const IclkSettings& s, double reach, bool first, Eigen::Matrix4d* current, IclkResult* r,
+           const CoverageFn& target_coverage = {}, const CoverageFn& source_coverage = {}) {
   // Eq. 10: the Jacobian once, on the target, from six perturbed passes batched with the plain one.
   const double h_step = s.jacobian_step * reach;
   std::vector<Eigen::Matrix4f> motions = {Eigen::Matrix4f::Identity()};
@@ -93,19 +95,54 @@ void RunLk(const FeatureFn& target_features, const FeatureFn& source_features,
   const Eigen::VectorXd& ft = ft_all[0];
   Eigen::MatrixXd j(ft.size(), 6);
   for (int i = 0; i < 6; ++i) j.col(i) = (ft_all[static_cast<std::size_t>(i + 1)] - ft) / h_step;
-  Eigen::Matrix<double, 6, 6> h = j.transpose() * j;
-  h += (s.damping * h.trace() / 6.0 + 1e-12) * Eigen::Matrix<double, 6, 6>::Identity();
-  const Eigen::LDLT<Eigen::Matrix<double, 6, 6>> solver(h);
   const double norm_t = std::max(ft.norm(), 1e-12);
+  // Tokens the moving cloud covers (issue 12): a target patch whose source counterpart holds
+  // under min_coverage of its member weight is occluded or missing on the source side; its
+  // residual says "pull points here", never "move", and biased the solve on occluded pairs.
+  // The mask follows the current pose and is held within an iteration.
+  const bool masking = s.min_coverage > 0 && target_coverage && source_coverage;
+  const Eigen::VectorXd covered_t =
+      masking ? target_coverage(Eigen::Matrix4f::Identity()) : Eigen::VectorXd();
+  Eigen::VectorXd mask;  // per feature entry; empty: every token counts
+  auto make_mask = [&] {
+    if (!masking) return;
+    const Eigen::VectorXd covered_s = source_coverage(current->cast<float>());
+    const auto tokens = covered_t.size(), width = ft.size() / tokens;
+    mask = Eigen::VectorXd::Zero(ft.size());
+    for (Eigen::Index t = 0; t < tokens; ++t) {
+      if (covered_t[t] > 0 && covered_s[t] >= s.min_coverage * covered_t[t])
+        mask.segment(t * width, width).setOnes();
+    }
+  };
+  auto distance = [&](const Eigen::VectorXd& f) {
+    return mask.size() ? (f - ft).cwiseProduct(mask).norm() : (f - ft).norm();
+  };
+  make_mask();
+  Eigen::LDLT<Eigen::Matrix<double, 6, 6>> solver;
+  auto factor = [&] {
+    Eigen::Matrix<double, 6, 6> h =
+        mask.size() ? Eigen::Matrix<double, 6, 6>(j.transpose() * mask.asDiagonal() * j)
+                    : Eigen::Matrix<double, 6, 6>(j.transpose() * j);
+    h += (s.damping * h.trace() / 6.0 + 1e-12) * Eigen::Matrix<double, 6, 6>::Identity();
+    solver.compute(h);
+  };
+  factor();
 
   Eigen::VectorXd fs = source_features({current->cast<float>()})[0];
-  double mismatch = (fs - ft).norm();
+  double mismatch = distance(fs);
   if (first) r->mismatch_initial = mismatch / norm_t;
   const int done = r->iterations;
   r->converged = false;  // what the last level reports
   for (int it = 0; it < s.max_iterations; ++it) {
+    if (masking && it > 0) {
+      make_mask();
+      factor();
+      mismatch = distance(fs);
+    }
     // Eq. 11 with damping; IC-LK composes the inverse increment onto the source.
-    Twist xi = solver.solve(j.transpose() * (fs - ft));
+    const Eigen::VectorXd residual =
+        mask.size() ? Eigen::VectorXd((fs - ft).cwiseProduct(mask)) : Eigen::VectorXd(fs - ft);
+    Twist xi = solver.solve(j.transpose() * residual);
     if (xi.norm() > s.max_step * reach) xi *= s.max_step * reach / xi.norm();
     // Backtracking: the full step and its halvings in one batch; the best one that lowers the
     // mismatch is taken.
@@ -120,7 +157,7 @@ void RunLk(const FeatureFn& target_features, const FeatureFn& source_features,
     int best = -1;
     double best_mismatch = mismatch;
     for (std::size_t k = 0; k < f.size(); ++k) {
-      const double m = (f[k] - ft).norm();
+      const double m = distance(f[k]);
       if (m < best_mismatch) {
         best_mismatch = m;
         best = static_cast<int>(k);
@@ -206,9 +243,22 @@ IclkResult RegisterIclk(const model::Model& model, const cloud::PointCloud& sour
           return compare(sets);
         };
       };
+      auto coverage = [&](const patch::Points& pool) {
+        return [&, radius](const Eigen::Matrix4f& m) {
+          const patch::PatchSet p =
+              patch::SoftGroup(patch::Transformed(pool, m), centres, g.group_size, radius);
+          Eigen::VectorXd c = Eigen::VectorXd::Zero(static_cast<Eigen::Index>(p.groups));
+          for (std::size_t t = 0; t < p.groups; ++t) {
+            for (std::size_t k = 0; k < p.group_size; ++k)
+              c[static_cast<Eigen::Index>(t)] += p.weight[t * p.group_size + k];
+          }
+          return c;
+        };
+      };
       // The Jacobian's step a tenth of the radius: well inside the patches' smooth range.
       RunLk(grouped(target_levels[l].pool), grouped(source_levels[l].pool), s,
-            0.1 * radius / s.jacobian_step, l == g.levels - solved, &current, &r);
+            0.1 * radius / s.jacobian_step, l == g.levels - solved, &current, &r,
+            coverage(target_levels[l].pool), coverage(source_levels[l].pool));
     }
   } else {
     // Anchored KNN / msFPS / ball models regroup the whole moved source.

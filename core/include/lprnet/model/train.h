@@ -41,6 +41,9 @@ struct TrainSettings {
   double anchor_min_rotation_deg = 1.0;  ///< Smallest drawn rotation (log-uniform up to 20 deg).
   /// lk objective: largest drawn misalignment, in patch radii of the level drawn.
   double lk_reach = 1.0;
+  /// lk objective: share of items whose moving view is a simulated surface model (hetero
+  /// training: LiDAR against photogrammetry, still no ground truth).
+  double lk_surface_share = 0.0;
   int epochs = 300;
   long steps = 0;  ///< > 0: total steps instead of epochs x blocks / batch.
   int batch = 4;

@@ -21,9 +21,14 @@ struct IclkSettings {
   double damping = 1e-2;        ///< Levenberg-Marquardt: lambda = damping * trace(J^T J) / 6.
   double max_step = 0.5;        ///< Twists are clamped to this length.
   int backtrack = 4;            ///< Halvings tried when a step does not lower the mismatch.
-  /// Soft models with levels: how many of them to solve, the finest last (0: all). Measured on
-  /// paper pairs, the coarse levels moved the pose away (docs/BENCHMARKS.md), so one.
-  int levels = 1;
+  /// Soft models: tokens whose source side holds less than this share of the target side's
+  /// member weight are left out of the solve (occlusion, holes); 0 keeps every token.
+  /// Measured on paper pairs from 30 deg / 2 m: 0.3 gives 90 % loose, 50 % strict; 0: 80 %, 40 %.
+  double min_coverage = 0.3;
+  /// Soft models with levels: how many of them to solve, the finest last (0: all). Models
+  /// trained through the solver (lk objective) widen their basin coarse to fine: from 30 deg /
+  /// 2 m, 85 % loose with all three levels against 25 % with the finest (docs/BENCHMARKS.md).
+  int levels = 0;
   int subsamples = 1;  ///< > 1: features averaged over random subsamples (own centres).
   uint64_t seed = 1;   ///< Of the subsamples.
 };
