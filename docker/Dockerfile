@@ -35,6 +35,7 @@ COPY --from=build /src/build/modules/ /usr/local/lib/lprnet/
 COPY models/default /usr/local/share/lprnet/models/default
 COPY models/fmr /usr/local/share/lprnet/models/fmr
 COPY models/pointnetlk /usr/local/share/lprnet/models/pointnetlk
+COPY models/lk /usr/local/share/lprnet/models/lk
 ENV LPRNET_DEFAULT_MODEL=/usr/local/share/lprnet/models/default/1
 USER lprnet
 WORKDIR /var/lib/lprnet

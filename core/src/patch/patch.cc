@@ -56,7 +56,11 @@ std::vector<std::vector<std::size_t>> KNearest(const Points& points, const Point
   for (std::size_t q = 0; q < queries.size(); ++q) {
     for (std::size_t i = 0; i < points.size(); ++i)
       d[i] = {(points[i] - queries[q]).squaredNorm(), i};
-    std::partial_sort(d.begin(), d.begin() + static_cast<std::ptrdiff_t>(k), d.end());
+    // (distance, index) pairs are a strict order: selecting then sorting the k smallest gives
+    // what a partial sort gives, in linear time.
+    const auto kth = d.begin() + static_cast<std::ptrdiff_t>(k);
+    if (k > 0 && k < d.size()) std::nth_element(d.begin(), kth - 1, d.end());
+    std::sort(d.begin(), kth);
     result[q].resize(k);
     for (std::size_t j = 0; j < k; ++j) result[q][j] = d[j].second;
   }

@@ -82,7 +82,8 @@ using CoverageFn = std::function<Eigen::VectorXd(const Eigen::Matrix4f&)>;
 // `reach` scales the Jacobian's step and the step clamp (a coarse level's patches are wider).
 void RunLk(const FeatureFn& target_features, const FeatureFn& source_features,
            const IclkSettings& s, double reach, bool first, Eigen::Matrix4d* current, IclkResult* r,
-           const CoverageFn& target_coverage = {}, const CoverageFn& source_coverage = {}) {
+           bool full_step_first = false, const CoverageFn& target_coverage = {},
+           const CoverageFn& source_coverage = {}) {
   // Eq. 10: the Jacobian once, on the target, from six perturbed passes batched with the plain one.
   const double h_step = s.jacobian_step * reach;
   std::vector<Eigen::Matrix4f> motions = {Eigen::Matrix4f::Identity()};
@@ -117,6 +118,7 @@ void RunLk(const FeatureFn& target_features, const FeatureFn& source_features,
   auto distance = [&](const Eigen::VectorXd& f) {
     return mask.size() ? (f - ft).cwiseProduct(mask).norm() : (f - ft).norm();
   };
+  Eigen::VectorXd fs = source_features({current->cast<float>()})[0];
   make_mask();
   Eigen::LDLT<Eigen::Matrix<double, 6, 6>> solver;
   auto factor = [&] {
@@ -127,8 +129,6 @@ void RunLk(const FeatureFn& target_features, const FeatureFn& source_features,
     solver.compute(h);
   };
   factor();
-
-  Eigen::VectorXd fs = source_features({current->cast<float>()})[0];
   double mismatch = distance(fs);
   if (first) r->mismatch_initial = mismatch / norm_t;
   const int done = r->iterations;
@@ -144,24 +144,34 @@ void RunLk(const FeatureFn& target_features, const FeatureFn& source_features,
         mask.size() ? Eigen::VectorXd((fs - ft).cwiseProduct(mask)) : Eigen::VectorXd(fs - ft);
     Twist xi = solver.solve(j.transpose() * residual);
     if (xi.norm() > s.max_step * reach) xi *= s.max_step * reach / xi.norm();
-    // Backtracking: the full step and its halvings in one batch; the best one that lowers the
-    // mismatch is taken.
+    // Backtracking: the full step and its halvings; the best one that lowers the mismatch is
+    // taken. All in one batch, or (soft models, trained through the solver, mostly take the
+    // full step) the full step alone first and its halvings only when it fails.
     std::vector<Eigen::Matrix4d> candidates;
-    std::vector<Eigen::Matrix4f> as_float;
-    double alpha = 1.0;
-    for (int k = 0; k <= s.backtrack; ++k, alpha /= 2) {
-      candidates.push_back(Exp(-alpha * xi) * *current);
-      as_float.push_back(candidates.back().cast<float>());
-    }
-    const auto f = source_features(as_float);
     int best = -1;
     double best_mismatch = mismatch;
-    for (std::size_t k = 0; k < f.size(); ++k) {
-      const double m = distance(f[k]);
-      if (m < best_mismatch) {
-        best_mismatch = m;
-        best = static_cast<int>(k);
+    Eigen::VectorXd best_feature;
+    auto evaluate = [&](int from, int to) {
+      std::vector<Eigen::Matrix4f> as_float;
+      for (int k = from; k < to; ++k) {
+        candidates.push_back(Exp(-std::pow(0.5, k) * xi) * *current);
+        as_float.push_back(candidates.back().cast<float>());
       }
+      const auto f = source_features(as_float);
+      for (std::size_t k = 0; k < f.size(); ++k) {
+        const double m = distance(f[k]);
+        if (m < best_mismatch) {
+          best_mismatch = m;
+          best = from + static_cast<int>(k);
+          best_feature = f[k];
+        }
+      }
+    };
+    if (full_step_first) {
+      evaluate(0, 1);
+      if (best < 0 && s.backtrack > 0) evaluate(1, s.backtrack + 1);
+    } else {
+      evaluate(0, s.backtrack + 1);
     }
     r->iterations = done + it + 1;
     if (best < 0) {  // no step lowers the mismatch: a (local) minimum
@@ -170,7 +180,7 @@ void RunLk(const FeatureFn& target_features, const FeatureFn& source_features,
     }
     const double step = xi.norm() / std::pow(2.0, best);
     *current = candidates[static_cast<std::size_t>(best)];
-    fs = f[static_cast<std::size_t>(best)];
+    fs = best_feature;
     mismatch = best_mismatch;
     r->mismatch.push_back(mismatch / norm_t);
     if (step < s.min_update * reach) {
@@ -234,31 +244,45 @@ IclkResult RegisterIclk(const model::Model& model, const cloud::PointCloud& sour
         s.levels <= 0 ? g.levels : std::min(g.levels, static_cast<std::size_t>(s.levels));
     for (std::size_t l = g.levels - solved; l < g.levels; ++l) {
       const float radius = target_levels[l].radius;
-      auto grouped = [&](const patch::Points& pool) {
-        return [&, radius](const std::vector<Eigen::Matrix4f>& motions) {
+      // Coverage (each token's member weight) of the last batch a pool was grouped for: the
+      // solver asks for the accepted candidate's, which needs no second grouping.
+      using Covered = std::vector<std::pair<Eigen::Matrix4f, Eigen::VectorXd>>;
+      auto weights = [](const patch::PatchSet& p) {
+        Eigen::VectorXd c = Eigen::VectorXd::Zero(static_cast<Eigen::Index>(p.groups));
+        for (std::size_t t = 0; t < p.groups; ++t) {
+          for (std::size_t k = 0; k < p.group_size; ++k)
+            c[static_cast<Eigen::Index>(t)] += p.weight[t * p.group_size + k];
+        }
+        return c;
+      };
+      auto grouped = [&](const patch::Points& pool, Covered* covered) {
+        return [&, radius, covered](const std::vector<Eigen::Matrix4f>& motions) {
           std::vector<patch::PatchSet> sets;
-          for (const auto& m : motions)
+          covered->clear();
+          for (const auto& m : motions) {
             sets.push_back(
                 patch::SoftGroup(patch::Transformed(pool, m), centres, g.group_size, radius));
+            covered->emplace_back(m, weights(sets.back()));
+          }
           return compare(sets);
         };
       };
-      auto coverage = [&](const patch::Points& pool) {
-        return [&, radius](const Eigen::Matrix4f& m) {
-          const patch::PatchSet p =
-              patch::SoftGroup(patch::Transformed(pool, m), centres, g.group_size, radius);
-          Eigen::VectorXd c = Eigen::VectorXd::Zero(static_cast<Eigen::Index>(p.groups));
-          for (std::size_t t = 0; t < p.groups; ++t) {
-            for (std::size_t k = 0; k < p.group_size; ++k)
-              c[static_cast<Eigen::Index>(t)] += p.weight[t * p.group_size + k];
+      auto coverage = [&](const patch::Points& pool, const Covered* covered) {
+        return [&, radius, covered](const Eigen::Matrix4f& m) {
+          for (const auto& [motion, c] : *covered) {
+            if (motion == m) return c;
           }
-          return c;
+          return weights(
+              patch::SoftGroup(patch::Transformed(pool, m), centres, g.group_size, radius));
         };
       };
+      Covered covered_target, covered_source;
       // The Jacobian's step a tenth of the radius: well inside the patches' smooth range.
-      RunLk(grouped(target_levels[l].pool), grouped(source_levels[l].pool), s,
-            0.1 * radius / s.jacobian_step, l == g.levels - solved, &current, &r,
-            coverage(target_levels[l].pool), coverage(source_levels[l].pool));
+      RunLk(grouped(target_levels[l].pool, &covered_target),
+            grouped(source_levels[l].pool, &covered_source), s, 0.1 * radius / s.jacobian_step,
+            l == g.levels - solved, &current, &r, true,
+            coverage(target_levels[l].pool, &covered_target),
+            coverage(source_levels[l].pool, &covered_source));
     }
   } else {
     // Anchored KNN / msFPS / ball models regroup the whole moved source.

@@ -23,8 +23,9 @@ struct IclkSettings {
   int backtrack = 4;            ///< Halvings tried when a step does not lower the mismatch.
   /// Soft models: tokens whose source side holds less than this share of the target side's
   /// member weight are left out of the solve (occlusion, holes); 0 keeps every token.
-  /// Measured on paper pairs from 30 deg / 2 m: 0.3 gives 90 % loose, 50 % strict; 0: 80 %, 40 %.
-  double min_coverage = 0.3;
+  /// Measured on 60 paper pairs from 30 deg / 2 m: 0.45 gives 90 % loose, 52 % strict; 0.3:
+  /// 90 %, 48 %; on 20 pairs 0: 80 %, 40 % (docs/BENCHMARKS.md).
+  double min_coverage = 0.45;
   /// Soft models with levels: how many of them to solve, the finest last (0: all). Models
   /// trained through the solver (lk objective) widen their basin coarse to fine: from 30 deg /
   /// 2 m, 85 % loose with all three levels against 25 % with the finest (docs/BENCHMARKS.md).
