@@ -146,6 +146,25 @@ TEST(Train, LkObjectiveTrainsTheSolverItServes) {
   EXPECT_THROW(Train(knn), std::invalid_argument);
 }
 
+// The probe takes a soft model's pool from what the block has, as IC-LK does on a tile: a
+// 4 096-point soft model probes a 3 000-point tile; a self-centred one needs a full input.
+TEST(Train, TheProbeOfASoftModelTakesTheBlocksPoints) {
+  cloud::PointCloud tile = io::ReadCloud(testing::DataFile("lidar/warsaw_small.las"));
+  preprocess::ToMetres(tile);
+  ASSERT_LT(tile.size(), 4096u);
+  ModelConfig soft = ModelConfig::Preset("small");
+  soft.centres = "anchored";
+  soft.grouping = "soft";
+  soft.input_points = 4096;
+  soft.levels = 2;
+  const ProbeResult p = Probe(Model::Create(soft, 1), tile, 1);
+  EXPECT_EQ(p.shift_m.size(), p.shift_mismatch.size());
+  EXPECT_GT(p.shift_mismatch.front(), 0);
+  ModelConfig own = ModelConfig::Preset("small");
+  own.input_points = 4096;
+  EXPECT_THROW(Probe(Model::Create(own, 1), tile, 1), std::invalid_argument);
+}
+
 TEST(Train, PoseTrainingPutsTheProbeMinimumAtZero) {
   testing::TempDir dir;
   const TrainResult r = Train(Quick(dir, "pose", 60));

@@ -1,3 +1,4 @@
+#include <algorithm>
 #include <stdexcept>
 
 #include "lprnet/model/blocks.h"
@@ -7,11 +8,13 @@ namespace lprnet::model {
 
 ProbeResult Probe(const Model& model, const cloud::PointCloud& c, uint64_t seed) {
   const ModelConfig& config = model.config();
-  const patch::Points block = CentralBlock(c, config.block_size_m, config.scale_m,
-                                           static_cast<std::size_t>(config.input_points));
-  const ViewSettings views;
   const patch::GroupSettings g = model.Grouping();
   const bool soft = g.grouping == patch::Grouping::kSoft;
+  // Soft pools take what a block has (as IC-LK does on a tile); others need a full input.
+  const std::size_t least =
+      soft ? 2 * std::max(g.groups, g.group_size) : static_cast<std::size_t>(config.input_points);
+  const patch::Points block = CentralBlock(c, config.block_size_m, config.scale_m, least);
+  const ViewSettings views;
   const patch::Points a_points = MakeView(block, config.scale_m, views, seed * 2 + 1);
   const patch::Points b_points = MakeView(block, config.scale_m, views, seed * 2 + 2);
   // Soft models are probed at their finest level, where the pose is placed.
