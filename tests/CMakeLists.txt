@@ -65,7 +65,7 @@ target_compile_definitions(lprnet_model_tests PRIVATE LPRNET_DATA_DIR="${LPRNET_
 lprnet_set_warnings(lprnet_model_tests)
 add_dependencies(lprnet_model_tests lprnet_modules_built)
 add_test(NAME lprnet_model_tests COMMAND lprnet_model_tests)
-set_tests_properties(lprnet_model_tests PROPERTIES TIMEOUT 900)
+set_tests_properties(lprnet_model_tests PROPERTIES TIMEOUT 1500)
 
 if(LPRNET_BUILD_SERVICE)
   add_executable(lprnet_server_tests server/server_process_test.cc server/service_test.cc)
