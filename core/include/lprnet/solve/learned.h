@@ -38,10 +38,14 @@ struct IclkSettings {
 struct IclkResult {
   Eigen::Matrix4d transform = Eigen::Matrix4d::Identity();
   int iterations = 0;
-  bool converged = false;       ///< Stopped on a small update or when no step helped.
-  double mismatch_initial = 0;  ///< ||F(source) - F(target)|| / ||F(target)|| at the start.
+  bool converged = false;  ///< Stopped on a small update or when no step helped.
+  /// ||F(source) - F(target)|| / ||F(target)|| at the start; with coverage masking (soft
+  /// models) the difference counts the tokens compared at that step only.
+  double mismatch_initial = 0;
   double mismatch_final = 0;
-  std::vector<double> mismatch;  ///< After every accepted step (never increasing).
+  /// After every accepted step: never increasing within a level, except where the coverage
+  /// mask, recomputed at each step, admits or drops tokens.
+  std::vector<double> mismatch;
 };
 
 /// A learned solver with its weights resident; thread-safe for concurrent Solve calls.
