@@ -147,6 +147,37 @@ TEST(Patch, SoftLevelsArePrefixesThatMoveWithTheBlock) {
   EXPECT_THROW(Group(block, soft), std::invalid_argument);
 }
 
+// Soft patches search the pool in a grid of radius-sized cells: the weighted members equal
+// those of the k nearest pool points by a full scan, in the same order, bit for bit, for
+// patches that hold fewer and more than group_size points within the radius.
+TEST(Patch, SoftGroupsWeightedMembersEqualAFullScan) {
+  std::mt19937 rng(4);
+  std::uniform_real_distribution<float> u(-1, 1);
+  Points pool;
+  for (int i = 0; i < 3000; ++i) pool.emplace_back(u(rng), u(rng), 0.1f * u(rng));
+  const auto centres = FpsCentres(pool, 40);
+  for (const float radius : {0.05f, 0.12f, 0.3f}) {
+    const PatchSet p = SoftGroup(pool, centres, 32, radius);
+    const auto members = KNearest(pool, centres, 32);
+    std::size_t full = 0;
+    for (std::size_t g = 0; g < centres.size(); ++g) {
+      std::size_t weighted = 0;
+      for (std::size_t j = 0; j < 32; ++j) {
+        const Eigen::Vector3f q = (pool[members[g][j]] - centres[g]) / radius;
+        const float d2 = q.squaredNorm();
+        if (d2 >= 1) continue;
+        ASSERT_EQ(p.relative[g * 32 + weighted], q) << g;
+        ASSERT_EQ(p.weight[g * 32 + weighted], (1 - d2) * (1 - d2)) << g;
+        ++weighted;
+      }
+      for (std::size_t j = weighted; j < 32; ++j) EXPECT_EQ(p.weight[g * 32 + j], 0.0f);
+      if (weighted == 32) ++full;
+    }
+    if (radius > 0.2f) EXPECT_GT(full, 0u);   // more than 32 within the radius
+    if (radius < 0.1f) EXPECT_LT(full, 40u);  // fewer
+  }
+}
+
 INSTANTIATE_TEST_SUITE_P(BothGroupings, Equivariance,
                          ::testing::Values(Grouping::kKnn, Grouping::kMsFps));
 

@@ -199,16 +199,56 @@ PatchSet SoftGroup(const Points& pool, const std::vector<Eigen::Vector3f>& centr
   p.scale.assign(p.groups, 0);
   p.relative.reserve(p.groups * group_size);
   p.weight.reserve(p.groups * group_size);
-  const auto members = KNearest(pool, centres, group_size);
+  // Members beyond the radius weigh nothing and pool to nothing, so only the pool points
+  // within it are looked for, in a grid of radius-sized cells (the solver groups hundreds of
+  // times per tile; a full KNN scan of the pool was a fifth of its time). Within the radius
+  // the group_size nearest are taken in KNearest's order (distance, then index); the places
+  // left over hold zero-weight members at the centre.
+  auto cell_of = [&](const Eigen::Vector3f& q) {
+    return Eigen::Vector3i(static_cast<int>(std::floor(q.x() / radius)),
+                           static_cast<int>(std::floor(q.y() / radius)),
+                           static_cast<int>(std::floor(q.z() / radius)));
+  };
+  auto key_of = [](const Eigen::Vector3i& c) {
+    return (static_cast<uint64_t>(static_cast<uint32_t>(c.x()) & 0x1FFFFF) << 42) |
+           (static_cast<uint64_t>(static_cast<uint32_t>(c.y()) & 0x1FFFFF) << 21) |
+           (static_cast<uint64_t>(static_cast<uint32_t>(c.z()) & 0x1FFFFF));
+  };
+  std::vector<std::pair<uint64_t, std::size_t>> cells(pool.size());
+  for (std::size_t i = 0; i < pool.size(); ++i) cells[i] = {key_of(cell_of(pool[i])), i};
+  std::sort(cells.begin(), cells.end());
+  std::vector<std::pair<float, std::size_t>> near;
   for (std::size_t g = 0; g < p.groups; ++g) {
+    near.clear();
+    const Eigen::Vector3i home = cell_of(centres[g]);
+    for (int dx = -1; dx <= 1; ++dx) {
+      for (int dy = -1; dy <= 1; ++dy) {
+        for (int dz = -1; dz <= 1; ++dz) {
+          const uint64_t key = key_of(home + Eigen::Vector3i(dx, dy, dz));
+          auto it =
+              std::lower_bound(cells.begin(), cells.end(), std::make_pair(key, std::size_t{0}));
+          for (; it != cells.end() && it->first == key; ++it) {
+            const std::size_t i = it->second;
+            if (((pool[i] - centres[g]) / radius).squaredNorm() < 1)
+              near.emplace_back((pool[i] - centres[g]).squaredNorm(), i);
+          }
+        }
+      }
+    }
+    const std::size_t k = std::min(group_size, near.size());
+    const auto kth = near.begin() + static_cast<std::ptrdiff_t>(k);
+    if (k > 0 && k < near.size()) std::nth_element(near.begin(), kth - 1, near.end());
+    std::sort(near.begin(), kth);
     for (std::size_t j = 0; j < group_size; ++j) {
-      // Fewer pool points than members: the places left over weigh nothing.
-      const std::size_t i = members[g][std::min(j, members[g].size() - 1)];
-      const Eigen::Vector3f q = (pool[i] - centres[g]) / radius;
+      if (j >= k) {
+        p.relative.emplace_back(Eigen::Vector3f::Zero());
+        p.weight.push_back(0.0f);
+        continue;
+      }
+      const Eigen::Vector3f q = (pool[near[j].second] - centres[g]) / radius;
       const float d2 = q.squaredNorm();
-      const float w = j < members[g].size() && d2 < 1 ? (1 - d2) * (1 - d2) : 0.0f;
-      p.relative.push_back(d2 < 1 ? q : q / std::sqrt(d2));
-      p.weight.push_back(w);
+      p.relative.push_back(q);
+      p.weight.push_back((1 - d2) * (1 - d2));
     }
   }
   return p;
