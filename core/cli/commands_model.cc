@@ -40,11 +40,10 @@ void AddTrain(CLI::App& app) {
       ->capture_default_str()
       ->check(CLI::IsMember({"small", "paper"}));
   cmd->add_option("--objective", s->objective,
-                  "mae | pose | mae+pose | anchor | mae+anchor | lk | anchor+lk (lk: soft "
-                  "models trained through unrolled IC-LK)")
+                  "mae | pose | mae+pose | anchor | mae+anchor | lk (lk: soft models trained "
+                  "through unrolled IC-LK)")
       ->capture_default_str()
-      ->check(
-          CLI::IsMember({"mae", "pose", "mae+pose", "anchor", "mae+anchor", "lk", "anchor+lk"}));
+      ->check(CLI::IsMember({"mae", "pose", "mae+pose", "anchor", "mae+anchor", "lk"}));
   cmd->add_option("--ball-radius", s->ball_radius_m, "Patch radius of ball grouping (m)");
   cmd->add_option("--input-points", s->input_points,
                   "Points per block the network sees (fresh models; 0 keeps the preset's)");
@@ -80,7 +79,8 @@ void AddTrain(CLI::App& app) {
       ->check(CLI::Range(0.0, 1.0));
   cmd->add_option("--unroll-steps", s->unroll_steps,
                   "pose and lk objectives: IC-LK steps unrolled per sample")
-      ->capture_default_str();
+      ->capture_default_str()
+      ->check(CLI::Range(1, 32));
   cmd->add_option("--epochs", s->epochs, "Epochs")->capture_default_str();
   cmd->add_option("--steps", s->steps, "Total steps (overrides epochs)");
   cmd->add_option("--batch", s->batch, "Blocks per step")->capture_default_str();

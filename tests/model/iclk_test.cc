@@ -85,15 +85,20 @@ TEST(Iclk, AnchoredSolveUndoesAMotionOfAnExactCopy) {
   for (std::size_t k = 1; k < r.mismatch.size(); ++k) EXPECT_LE(r.mismatch[k], r.mismatch[k - 1]);
 }
 
+// The LiDAR of a generated 40 m tile at the origin.
+cloud::PointCloud LidarTile(uint64_t seed) {
+  sim::SceneSettings s;
+  s.size_m = 40;
+  s.make_photo = false;
+  s.seed = seed;
+  return sim::MakeScene(s).lidar;
+}
+
 // Soft anchored patches (issue 12): a point fading in or out at the radius changes the
 // token continuously, so the regrouped feature has no jumps along a slow shift, where KNN
 // regrouping jumps at every change of membership.
 TEST(Iclk, SoftPatchesMakeTheRegroupedFeatureContinuous) {
-  sim::SceneSettings s;
-  s.size_m = 40;
-  s.make_photo = false;
-  s.seed = 6;
-  const cloud::PointCloud scene = sim::MakeScene(s).lidar;
+  const cloud::PointCloud scene = LidarTile(6);
   const Eigen::Vector3d c = cloud::Centroid(scene);
   patch::Points block;
   for (std::size_t i = 0; i < scene.size(); i += 4)
@@ -153,11 +158,7 @@ TEST(Iclk, SoftAnchoredSolveUndoesAMotionOfAnExactCopy) {
 // the roof's tokens count. Tokens are made independent by a shared-MLP integrator (a
 // transformer's attention would carry some of the roof into every token).
 TEST(Iclk, TokensTheSourceDoesNotCoverAreLeftOut) {
-  sim::SceneSettings s;
-  s.size_m = 40;
-  s.make_photo = false;
-  s.seed = 5;
-  const cloud::PointCloud scene = sim::MakeScene(s).lidar;
+  const cloud::PointCloud scene = LidarTile(5);
   cloud::PointCloud source;
   for (std::size_t i = 0; i < scene.size() && source.size() < 300; i += scene.size() / 300)
     source.xyz.push_back(scene.xyz[i]);

@@ -28,6 +28,17 @@ TrainSettings Quick(const testing::TempDir& dir, const std::string& objective, l
   return s;
 }
 
+// A soft anchored model of two levels on one real tile.
+TrainSettings QuickSoft(const testing::TempDir& dir, const std::string& objective, long steps) {
+  TrainSettings s = Quick(dir, objective, steps);
+  s.data = {testing::DataFile("lidar/warsaw_small.las")};
+  s.centres = "anchored";
+  s.grouping = "soft";
+  s.levels = 2;
+  s.group_size = 32;
+  return s;
+}
+
 // Stated factors: within 25 steps the MAE loss halves and the pose losses drop by a fifth.
 TEST(Train, LossFallsForEachObjective) {
   testing::TempDir dir;
@@ -67,12 +78,7 @@ TEST(Train, AnchorObjectiveTrainsAnAnchoredModel) {
 // configuration round-trips, the probe runs at the finest level, and other objectives refuse.
 TEST(Train, SoftPatchesTrainWithTheAnchorObjective) {
   testing::TempDir dir;
-  TrainSettings s = Quick(dir, "anchor", 40);
-  s.data = {testing::DataFile("lidar/warsaw_small.las")};
-  s.centres = "anchored";
-  s.grouping = "soft";
-  s.levels = 2;
-  s.group_size = 32;
+  const TrainSettings s = QuickSoft(dir, "anchor", 40);
   const TrainResult r = Train(s);
   EXPECT_LT(r.loss_first, 1.1 * std::log(17.0));
   EXPECT_LT(r.loss_last, 0.95 * r.loss_first);
@@ -101,12 +107,7 @@ TEST(Train, SoftPatchesTrainWithTheAnchorObjective) {
 // untrained model of the same shape does, over three seeds. Only soft models take it.
 TEST(Train, LkObjectiveTrainsTheSolverItServes) {
   testing::TempDir dir;
-  TrainSettings s = Quick(dir, "lk", 60);
-  s.data = {testing::DataFile("lidar/warsaw_small.las")};
-  s.centres = "anchored";
-  s.grouping = "soft";
-  s.levels = 2;
-  s.group_size = 32;
+  const TrainSettings s = QuickSoft(dir, "lk", 60);
   const TrainResult r = Train(s);
   EXPECT_LT(r.loss_last, 0.7 * r.loss_first);
   const Model trained = Model::Load(r.out);
@@ -144,6 +145,14 @@ TEST(Train, LkObjectiveTrainsTheSolverItServes) {
   knn.grouping = "knn";
   knn.out = dir.File("knn");
   EXPECT_THROW(Train(knn), std::invalid_argument);
+  for (auto bad : {&TrainSettings::lk_reach, &TrainSettings::lk_surface_share}) {
+    TrainSettings b = s;
+    b.*bad = -1;
+    EXPECT_THROW(Train(b), std::invalid_argument);
+  }
+  TrainSettings unrolled = s;
+  unrolled.unroll_steps = 1000;
+  EXPECT_THROW(Train(unrolled), std::invalid_argument);
 }
 
 // The probe takes a soft model's pool from what the block has, as IC-LK does on a tile: a

@@ -19,6 +19,7 @@
 #include "lprnet/preprocess/filters.h"
 #include "lprnet/preprocess/unify.h"
 #include "lprnet/sim/pairs.h"
+#include "lprnet/solve/learned.h"
 #include "model_impl.h"
 #include "network.h"
 
@@ -402,16 +403,18 @@ torch::Tensor LkLoss(detail::LprNet& net, const std::vector<LkItem>& items,
                      const ModelConfig& config, const patch::GroupSettings& grouping,
                      const TrainSettings& s) {
   const auto n = static_cast<int64_t>(items.size());
+  // The solver's own step, damping and step clamp (RegisterIclk, soft branch).
+  const solve::IclkSettings iclk;
   std::vector<patch::PatchSet> jacobian_sets;
   std::vector<Eigen::Matrix4f> truths;
   torch::Tensor step = torch::empty({n, 1, 1}, torch::kDouble);
   torch::Tensor radius = torch::empty({n}), limit = torch::empty({n, 1});
   for (int64_t i = 0; i < n; ++i) {
     const SoftPair& p = items[static_cast<std::size_t>(i)].pair;
-    const float h = 0.1f * p.radius;  // RegisterIclk's soft Jacobian step
+    const auto h = static_cast<float>(solve::kSoftJacobianStepRadii * p.radius);
     step[i][0][0] = h;
     radius[i] = p.radius;
-    limit[i][0] = 2.5f * p.radius;  // RegisterIclk's step clamp (max_step x reach)
+    limit[i][0] = static_cast<float>(iclk.max_step * h / iclk.jacobian_step);
     truths.push_back(items[static_cast<std::size_t>(i)].truth);
     jacobian_sets.push_back(patch::SoftGroup(p.pool_a, p.centres, grouping.group_size, p.radius));
     const torch::Tensor perturb = detail::Se3Exp(torch::eye(6) * h);
@@ -426,7 +429,8 @@ torch::Tensor LkLoss(detail::LprNet& net, const std::vector<LkItem>& items,
   const torch::Tensor j = (f.slice(1, 1, 7) - ft.unsqueeze(1)).transpose(1, 2) / step;  // (n, D, 6)
   const torch::Tensor jtj = torch::bmm(j.transpose(1, 2), j);
   const torch::Tensor trace = jtj.diagonal(0, 1, 2).sum(1).view({n, 1, 1});
-  const torch::Tensor h = jtj + 1e-2 * trace / 6 * torch::eye(6, torch::kDouble).unsqueeze(0);
+  const torch::Tensor h =
+      jtj + iclk.damping * trace / 6 * torch::eye(6, torch::kDouble).unsqueeze(0);
   const torch::Tensor truth = MatrixTensor(truths);
   const torch::Tensor eye4 = torch::eye(4).unsqueeze(0);
   const auto half_block = static_cast<float>(config.block_size_m / (2 * config.scale_m));
@@ -474,10 +478,15 @@ ModelConfig FreshConfig(const TrainSettings& s) {
 
 TrainResult Train(const TrainSettings& s) {
   if (s.objective != "mae" && s.objective != "pose" && s.objective != "mae+pose" &&
-      s.objective != "anchor" && s.objective != "mae+anchor" && s.objective != "lk" &&
-      s.objective != "anchor+lk") {
+      s.objective != "anchor" && s.objective != "mae+anchor" && s.objective != "lk") {
+    throw std::invalid_argument("objective must be mae, pose, mae+pose, anchor, mae+anchor or lk");
+  }
+  // Each unrolled step holds a batch of network activations for the backward pass.
+  if (s.unroll_steps > 32) throw std::invalid_argument("unroll steps must be at most 32");
+  if (!(s.lk_reach > 0 && s.lk_reach <= 10) ||
+      !(s.lk_surface_share >= 0 && s.lk_surface_share <= 1)) {
     throw std::invalid_argument(
-        "objective must be mae, pose, mae+pose, anchor, mae+anchor, lk or anchor+lk");
+        "lk reach must be in (0, 10] radii and the surface share in [0, 1]");
   }
   if (s.out.empty()) throw std::invalid_argument("training needs an output directory");
   if (s.batch < 1 || s.epochs < 1 || s.learning_rate <= 0 || s.unroll_steps < 1) {
@@ -522,7 +531,7 @@ TrainResult Train(const TrainSettings& s) {
   const bool use_anchor = s.objective.find("anchor") != std::string::npos;
   const bool use_mae = s.objective.find("mae") != std::string::npos;
   const bool use_pose = s.objective.find("pose") != std::string::npos;
-  const bool use_lk = s.objective.find("lk") != std::string::npos;
+  const bool use_lk = s.objective == "lk";
   if (use_pose && config.centres == "anchored") {
     throw std::invalid_argument(
         "the pose objective moves self-centred patches; an anchored "

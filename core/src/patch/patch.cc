@@ -204,10 +204,15 @@ PatchSet SoftGroup(const Points& pool, const std::vector<Eigen::Vector3f>& centr
   // times per tile; a full KNN scan of the pool was a fifth of its time). Within the radius
   // the group_size nearest are taken in KNearest's order (distance, then index); the places
   // left over hold zero-weight members at the centre.
+  // Cell indices are clamped (no float-to-int overflow on far or non-finite points) and keys
+  // keep 21 bits an axis: a cell that wraps onto another only adds candidates the distance
+  // test then drops.
   auto cell_of = [&](const Eigen::Vector3f& q) {
-    return Eigen::Vector3i(static_cast<int>(std::floor(q.x() / radius)),
-                           static_cast<int>(std::floor(q.y() / radius)),
-                           static_cast<int>(std::floor(q.z() / radius)));
+    auto index = [&](float v) {
+      const double c = std::floor(static_cast<double>(v) / radius);
+      return static_cast<int>(std::isfinite(c) ? std::clamp(c, -1e9, 1e9) : 0.0);
+    };
+    return Eigen::Vector3i(index(q.x()), index(q.y()), index(q.z()));
   };
   auto key_of = [](const Eigen::Vector3i& c) {
     return (static_cast<uint64_t>(static_cast<uint32_t>(c.x()) & 0x1FFFFF) << 42) |

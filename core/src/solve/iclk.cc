@@ -279,9 +279,9 @@ IclkResult RegisterIclk(const model::Model& model, const cloud::PointCloud& sour
       Covered covered_target, covered_source;
       // The Jacobian's step a tenth of the radius: well inside the patches' smooth range.
       RunLk(grouped(target_levels[l].pool, &covered_target),
-            grouped(source_levels[l].pool, &covered_source), s, 0.1 * radius / s.jacobian_step,
-            l == g.levels - solved, &current, &r, true,
-            coverage(target_levels[l].pool, &covered_target),
+            grouped(source_levels[l].pool, &covered_source), s,
+            kSoftJacobianStepRadii * radius / s.jacobian_step, l == g.levels - solved, &current, &r,
+            true, coverage(target_levels[l].pool, &covered_target),
             coverage(source_levels[l].pool, &covered_source));
     }
   } else {

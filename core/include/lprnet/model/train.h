@@ -32,7 +32,7 @@ struct TrainSettings {
   int input_points = 0;            ///< Fresh models; 0 keeps the preset's.
   int groups = 0, group_size = 0;  ///< Fresh models' patches and members; 0 keeps the preset's.
   int levels = 0;  ///< Fresh soft models: coarse-to-fine levels; 0 keeps the preset's (1).
-  std::string objective = "pose";  ///< mae | pose | mae+pose | anchor | mae+anchor | lk | anchor+lk
+  std::string objective = "pose";  ///< mae | pose | mae+pose | anchor | mae+anchor | lk
   /// Fresh models: "anchored" groups compared clouds around the reference's centres (issue 12;
   /// the anchor objective needs it); "" keeps the preset's ("own").
   std::string centres;

@@ -14,6 +14,9 @@
 namespace lprnet::solve {
 
 /// IC-LK settings; steps and sizes are in the network frame (metres / scale_m) unless named _m.
+/// Soft models' finite-difference step in patch radii (the solver's and the lk trainer's).
+inline constexpr double kSoftJacobianStepRadii = 0.1;
+
 struct IclkSettings {
   int max_iterations = 30;
   double min_update = 1e-4;     ///< Stop when the accepted twist is shorter than this.
@@ -23,12 +26,13 @@ struct IclkSettings {
   int backtrack = 4;            ///< Halvings tried when a step does not lower the mismatch.
   /// Soft models: tokens whose source side holds less than this share of the target side's
   /// member weight are left out of the solve (occlusion, holes); 0 keeps every token.
-  /// Measured on 60 paper pairs from 30 deg / 2 m: 0.45 gives 90 % loose, 52 % strict; 0.3:
-  /// 90 %, 48 %; on 20 pairs 0: 80 %, 40 % (docs/BENCHMARKS.md).
+  /// Measured with models/lk/1 on 60 paper pairs from 30 deg / 2 m: 0.45 gives 90 % loose,
+  /// 52 % strict; 0.3: 90 %, 48 % (docs/BENCHMARKS.md).
   double min_coverage = 0.45;
   /// Soft models with levels: how many of them to solve, the finest last (0: all). Models
   /// trained through the solver (lk objective) widen their basin coarse to fine: from 30 deg /
-  /// 2 m, 85 % loose with all three levels against 25 % with the finest (docs/BENCHMARKS.md).
+  /// 2 m, 85 % loose with all three levels against 25 % with the finest (20 paper pairs,
+  /// docs/BENCHMARKS.md).
   int levels = 0;
   int subsamples = 1;  ///< > 1: features averaged over random subsamples (own centres).
   uint64_t seed = 1;   ///< Of the subsamples.
