@@ -461,7 +461,15 @@ TEST(Cli, SimilarityRegistrationReportsTheScale) {
   ASSERT_EQ(bench.code, 0) << bench.err;
   const auto b = nlohmann::json::parse(bench.out);
   EXPECT_EQ(b["max_scale_ppm"], 3000.0);
-  for (const auto& run : b["runs"]) EXPECT_LT(run["scale_error_ppm"].get<double>(), 300.0);
+  for (const auto& run : b["runs"]) {
+    EXPECT_LT(run["scale_error_ppm"].get<double>(), 300.0);
+    // The drawn scale and the estimate, signed, beside their difference.
+    const double truth = run["true_scale_ppm"].get<double>();
+    EXPECT_GT(std::abs(truth), 1.0);
+    EXPECT_LE(std::abs(truth), 3000.0 * 1.01);
+    EXPECT_NEAR(std::abs(run["scale_ppm"].get<double>() - truth),
+                run["scale_error_ppm"].get<double>(), 1e-6);
+  }
 }
 
 // Issue 13: a bending block cell by cell; every cell is reported and -o holds the warped source

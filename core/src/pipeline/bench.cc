@@ -262,7 +262,9 @@ BenchResult RunBench(const BenchOptions& o) {
           (est - p.gt).topLeftCorner<3, 3>() * pivot + (est - p.gt).topRightCorner<3, 1>();
       run.rte_horizontal_m = off.head<2>().norm();
       run.rte_vertical_m = std::abs(off.z());
-      run.scale_error_ppm = std::abs(eval::ScaleOf(est) - eval::ScaleOf(p.gt)) * 1e6;
+      run.scale_ppm = (eval::ScaleOf(est) - 1) * 1e6;
+      run.true_scale_ppm = (eval::ScaleOf(p.gt) - 1) * 1e6;
+      run.scale_error_ppm = std::abs(run.scale_ppm - run.true_scale_ppm);
       Acc& a = acc[m];
       a.scale.push_back(run.scale_error_ppm);
       a.rre.push_back(run.rre_deg);

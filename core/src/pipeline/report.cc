@@ -338,6 +338,8 @@ json BenchJson(const BenchResult& r) {
                 {"rte_horizontal_m", x.rte_horizontal_m},
                 {"rte_vertical_m", x.rte_vertical_m},
                 {"scale_error_ppm", x.scale_error_ppm},
+                {"scale_ppm", x.scale_ppm},
+                {"true_scale_ppm", x.true_scale_ppm},
                 {"ms", x.ms}};
     if (!x.error.empty()) run["error"] = x.error;
     runs.push_back(run);

@@ -51,7 +51,9 @@ struct BenchRun {
   /// parts (where a registration goes wrong: sliding on a surface or sitting above it).
   double rte_horizontal_m = 0, rte_vertical_m = 0;
   double scale_error_ppm = 0;  ///< |scale of the estimate - scale of the truth| in ppm.
-  std::string error;           ///< Non-empty: it failed and counts as the identity.
+  /// The scales themselves, (s - 1) in ppm: whether an error is a shortfall or an overshoot.
+  double scale_ppm = 0, true_scale_ppm = 0;
+  std::string error;  ///< Non-empty: it failed and counts as the identity.
 };
 
 /// A method's summary over the pairs.
