@@ -33,6 +33,7 @@ BENCHMARK(BM_Fps)
     ->Args({1'000'000, 64})
     ->Args({1'000'000, 256})
     ->Args({20'000, 1024})
+    ->Args({17'000, 9'216})  // a 60 m tile's soft pool (issue 12)
     ->Unit(benchmark::kMillisecond);
 
 void BM_Group(benchmark::State& state) {

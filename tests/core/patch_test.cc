@@ -2,7 +2,9 @@
 #include <gtest/gtest.h>
 
 #include <Eigen/Geometry>
+#include <algorithm>
 #include <cmath>
+#include <limits>
 #include <random>
 
 #include "lprnet/patch/patch.h"
@@ -191,6 +193,61 @@ TEST(Patch, FpsSpreadsAndStartsAtTheGivenIndex) {
   float far = 0;
   for (const auto& p : block) far = std::max(far, (p - block[7]).norm());
   EXPECT_FLOAT_EQ((block[idx[1]] - block[7]).norm(), far);
+}
+
+// The exhaustive FPS (every distance updated for every sample, lowest index among equals): the
+// oracle of the pruned one.
+std::vector<std::size_t> ExhaustiveFps(const Points& points, std::size_t m, std::size_t start) {
+  std::vector<float> best(points.size(), std::numeric_limits<float>::infinity());
+  std::vector<std::size_t> chosen;
+  std::size_t current = start;
+  for (std::size_t s = 0; s < std::min(m, points.size()); ++s) {
+    chosen.push_back(current);
+    const Eigen::Vector3f c = points[current];
+    for (std::size_t i = 0; i < points.size(); ++i) {
+      const float dx = points[i].x() - c.x(), dy = points[i].y() - c.y(),
+                  dz = points[i].z() - c.z();
+      const float d = dx * dx + dy * dy + dz * dz;
+      best[i] = d < best[i] ? d : best[i];
+    }
+    current = static_cast<std::size_t>(std::max_element(best.begin(), best.end()) - best.begin());
+  }
+  return chosen;
+}
+
+TEST(Patch, PrunedFpsEqualsTheExhaustiveScan) {
+  std::mt19937_64 rng(21);
+  std::normal_distribution<float> n(0.0f, 1.0f);
+  // A flat tile, clusters far apart (empty cells between), a lattice with exact ties and
+  // duplicates, a line, and a single repeated point; samples below and from kGridFpsSamples.
+  std::vector<Points> clouds = {RandomBlock(3000, 5)};
+  Points clusters;
+  for (int c = 0; c < 5; ++c) {
+    const Eigen::Vector3f at(40.0f * c, -15.0f * c, 2.0f * c);
+    for (int i = 0; i < 400; ++i)
+      clusters.push_back(at + 0.5f * Eigen::Vector3f(n(rng), n(rng), n(rng)));
+  }
+  clouds.push_back(clusters);
+  Points lattice;
+  for (int x = 0; x < 30; ++x) {
+    for (int y = 0; y < 30; ++y) {
+      for (int k = 0; k < 2; ++k) lattice.emplace_back(0.5f * x, 0.5f * y, 0.0f);
+    }
+  }
+  clouds.push_back(lattice);
+  Points line;
+  for (int i = 0; i < 1500; ++i) line.emplace_back(0.01f * i, 0.0f, 0.0f);
+  clouds.push_back(line);
+  clouds.push_back(Points(2 * kGridFpsSamples + 10, Eigen::Vector3f(1, 2, 3)));
+  for (const Points& c : clouds) {
+    ASSERT_GE(c.size() / 2, kGridFpsSamples);
+    for (std::size_t m : {std::size_t{64}, c.size() / 2, c.size(), c.size() + 5}) {
+      for (std::size_t start : {std::size_t{0}, c.size() / 3}) {
+        EXPECT_EQ(FarthestPointSample(c, m, start), ExhaustiveFps(c, m, start))
+            << c.size() << " points, " << m << " samples from " << start;
+      }
+    }
+  }
 }
 
 TEST(Patch, MsFpsPatchExtentFollowsScaleNotRawDensity) {

@@ -9,12 +9,169 @@
 
 namespace lprnet::patch {
 
-std::vector<std::size_t> FarthestPointSample(const Points& points, std::size_t m,
-                                             std::size_t start) {
+namespace {
+
+// FPS's points bucketed in a uniform grid, each cell with its bounds and the largest distance
+// to the chosen set among its points, in a max tree over the cells. A new sample can lower a
+// point's distance only within the current farthest distance of it, and a cell only where its
+// bounds come closer than its own largest distance: late samples touch a few cells, not every
+// point (a 60 m tile's pool of 9 216 from 17 k points: ~157 M distance updates before).
+class FpsGrid {
+ public:
+  explicit FpsGrid(const Points& points) : n_(points.size()) {
+    Eigen::Vector3f lo = points[0], hi = points[0];
+    for (const auto& p : points) {
+      lo = lo.cwiseMin(p);
+      hi = hi.cwiseMax(p);
+    }
+    lo_ = lo;
+    // About eight points a cell; flat tiles get few layers in z.
+    const Eigen::Vector3d extent = (hi - lo).cast<double>().cwiseMax(1e-6);
+    h_ = std::cbrt(extent.prod() / std::max(1.0, static_cast<double>(n_) / 8.0));
+    for (;;) {
+      for (int a = 0; a < 3; ++a) dims_[a] = static_cast<long>(extent[a] / h_) + 1;
+      if (dims_[0] * dims_[1] * dims_[2] <= 2 * static_cast<long>(n_) + 8) break;
+      h_ *= 1.25;
+    }
+    const auto cells = static_cast<std::size_t>(dims_[0] * dims_[1] * dims_[2]);
+    std::vector<std::size_t> cell_of(n_);
+    begin_.assign(cells + 1, 0);
+    for (std::size_t i = 0; i < n_; ++i) {
+      cell_of[i] = CellOf(points[i]);
+      ++begin_[cell_of[i] + 1];
+    }
+    for (std::size_t c = 0; c < cells; ++c) begin_[c + 1] += begin_[c];
+    std::vector<std::size_t> fill(begin_.begin(), begin_.end() - 1);
+    x_.resize(n_);
+    y_.resize(n_);
+    z_.resize(n_);
+    index_.resize(n_);
+    slot_.resize(n_);
+    best_.assign(n_, std::numeric_limits<float>::infinity());
+    for (std::size_t i = 0; i < n_; ++i) {  // ascending index within each cell
+      const std::size_t k = fill[cell_of[i]]++;
+      x_[k] = points[i].x();
+      y_[k] = points[i].y();
+      z_[k] = points[i].z();
+      index_[k] = i;
+      slot_[i] = k;
+    }
+    box_lo_.resize(cells);
+    box_hi_.resize(cells);
+    for (std::size_t c = 0; c < cells; ++c) {
+      if (begin_[c] == begin_[c + 1]) continue;
+      Eigen::Vector3f a = Eigen::Vector3f::Constant(std::numeric_limits<float>::infinity());
+      Eigen::Vector3f b = -a;
+      for (std::size_t k = begin_[c]; k < begin_[c + 1]; ++k) {
+        const Eigen::Vector3f p(x_[k], y_[k], z_[k]);
+        a = a.cwiseMin(p);
+        b = b.cwiseMax(p);
+      }
+      box_lo_[c] = a;
+      box_hi_[c] = b;
+    }
+    leaves_ = 1;
+    while (leaves_ < cells) leaves_ *= 2;
+    tree_.assign(2 * leaves_, Entry{-1.0f, 0});
+    for (std::size_t c = 0; c < cells; ++c) Refresh(c);
+  }
+
+  // Lowers every distance to the chosen set by the point `chosen`, given the farthest distance
+  // (squared) before it: nothing beyond it can change.
+  void Add(std::size_t chosen, float far) {
+    const std::size_t k0 = slot_[chosen];
+    const float cx = x_[k0], cy = y_[k0], cz = z_[k0];
+    // A point's float distance is within 1e-6 of the exact one, so a cell whose bounds lie
+    // beyond its largest distance by more than that cannot change (the result is the
+    // exhaustive scan's to the bit).
+    const double reach = std::isinf(far) ? std::numeric_limits<double>::infinity()
+                                         : std::sqrt(static_cast<double>(far)) * (1 + 1e-5) + 1e-6;
+    long from[3], to[3];
+    const float c[3] = {cx, cy, cz};
+    for (int a = 0; a < 3; ++a) {
+      const double f = std::floor((c[a] - reach - lo_[a]) / h_);
+      const double t = std::floor((c[a] + reach - lo_[a]) / h_);
+      from[a] = static_cast<long>(std::max(0.0, std::min(f, static_cast<double>(dims_[a] - 1))));
+      to[a] = static_cast<long>(std::max(0.0, std::min(t, static_cast<double>(dims_[a] - 1))));
+    }
+    for (long iz = from[2]; iz <= to[2]; ++iz) {
+      for (long iy = from[1]; iy <= to[1]; ++iy) {
+        for (long ix = from[0]; ix <= to[0]; ++ix) {
+          const auto cell = static_cast<std::size_t>((iz * dims_[1] + iy) * dims_[0] + ix);
+          if (begin_[cell] == begin_[cell + 1]) continue;
+          const float largest = tree_[leaves_ + cell].best;
+          double gap = 0;
+          for (int a = 0; a < 3; ++a) {
+            const double d = std::max({0.0, static_cast<double>(box_lo_[cell][a]) - c[a],
+                                       c[a] - static_cast<double>(box_hi_[cell][a])});
+            gap += d * d;
+          }
+          if (gap * (1 - 1e-5) > largest) continue;
+          float* __restrict pb = best_.data();
+          const float* __restrict px = x_.data();
+          const float* __restrict py = y_.data();
+          const float* __restrict pz = z_.data();
+          for (std::size_t k = begin_[cell]; k < begin_[cell + 1]; ++k) {
+            const float dx = px[k] - cx, dy = py[k] - cy, dz = pz[k] - cz;
+            const float d = dx * dx + dy * dy + dz * dz;
+            pb[k] = d < pb[k] ? d : pb[k];
+          }
+          Refresh(cell);
+        }
+      }
+    }
+  }
+
+  // The farthest point (lowest index among equals) and its distance.
+  std::size_t Farthest(float* far) const {
+    *far = tree_[1].best;
+    return tree_[1].index;
+  }
+
+ private:
+  struct Entry {
+    float best;
+    std::size_t index;
+  };
+  static bool Better(const Entry& a, const Entry& b) {
+    return a.best > b.best || (a.best == b.best && a.index < b.index);
+  }
+  std::size_t CellOf(const Eigen::Vector3f& p) const {
+    long i[3];
+    for (int a = 0; a < 3; ++a)
+      i[a] = std::min(dims_[a] - 1, std::max(0L, static_cast<long>((p[a] - lo_[a]) / h_)));
+    return static_cast<std::size_t>((i[2] * dims_[1] + i[1]) * dims_[0] + i[0]);
+  }
+  void Refresh(std::size_t cell) {
+    Entry e{-1.0f, 0};
+    for (std::size_t k = begin_[cell]; k < begin_[cell + 1]; ++k) {
+      const Entry p{best_[k], index_[k]};
+      if (Better(p, e)) e = p;
+    }
+    std::size_t at = leaves_ + cell;
+    tree_[at] = e;
+    for (at /= 2; at >= 1; at /= 2) {
+      const Entry& l = tree_[2 * at];
+      const Entry& r = tree_[2 * at + 1];
+      tree_[at] = Better(r, l) ? r : l;
+    }
+  }
+
+  std::size_t n_;
+  Eigen::Vector3f lo_;
+  double h_ = 1;
+  long dims_[3] = {1, 1, 1};
+  std::vector<std::size_t> begin_, index_, slot_;
+  std::vector<float> x_, y_, z_, best_;
+  std::vector<Eigen::Vector3f> box_lo_, box_hi_;
+  std::size_t leaves_ = 1;
+  std::vector<Entry> tree_;
+};
+
+// Every distance updated for every sample: cheaper than the grid for a few samples of many
+// points, where the first samples' reach spans the whole cloud anyway.
+std::vector<std::size_t> ExhaustiveFps(const Points& points, std::size_t m, std::size_t start) {
   const std::size_t n = points.size();
-  if (n == 0 || m == 0) return {};
-  if (start >= n) throw std::invalid_argument("FPS start index out of range");
-  m = std::min(m, n);
   // Structure of arrays keeps the distance update a tight, vectorisable loop.
   std::vector<float> x(n), y(n), z(n), best(n, std::numeric_limits<float>::infinity());
   for (std::size_t i = 0; i < n; ++i) {
@@ -44,6 +201,28 @@ std::vector<std::size_t> FarthestPointSample(const Points& points, std::size_t m
     std::size_t far_index = 0;
     while (pb[far_index] != far) ++far_index;
     current = far_index;
+  }
+  return chosen;
+}
+
+}  // namespace
+
+std::vector<std::size_t> FarthestPointSample(const Points& points, std::size_t m,
+                                             std::size_t start) {
+  const std::size_t n = points.size();
+  if (n == 0 || m == 0) return {};
+  if (start >= n) throw std::invalid_argument("FPS start index out of range");
+  m = std::min(m, n);
+  if (m < kGridFpsSamples) return ExhaustiveFps(points, m, start);
+  FpsGrid grid(points);
+  std::vector<std::size_t> chosen;
+  chosen.reserve(m);
+  std::size_t current = start;
+  float far = std::numeric_limits<float>::infinity();
+  for (std::size_t s = 0; s < m; ++s) {
+    chosen.push_back(current);
+    grid.Add(current, far);
+    current = grid.Farthest(&far);
   }
   return chosen;
 }

@@ -52,11 +52,12 @@ std::vector<cloud::PointCloud> BenchClouds(const std::string& data_dir) {
 }
 
 const std::vector<std::string>& BenchMethods() {
-  static const std::vector<std::string> names = {
-      "start",           "default",   "default+surface", "default+dsm", "default-dsm",
-      "default+learned", "paper",     "lprnet-alone",    "our-icp",     "fmr",
-      "pointnetlk",      "icp",       "icp-plane",       "gicp",        "ndt",
-      "fpfh-ransac",     "robust-icp"};
+  static const std::vector<std::string> names = {"start",       "default",     "default+surface",
+                                                 "default+dsm", "default-dsm", "default+learned",
+                                                 "learned",     "paper",       "lprnet-alone",
+                                                 "our-icp",     "fmr",         "pointnetlk",
+                                                 "icp",         "icp-plane",   "gicp",
+                                                 "ndt",         "fpfh-ransac", "robust-icp"};
   return names;
 }
 
@@ -77,6 +78,11 @@ RegisterSettings MethodSettings(const std::string& m) {
   }
   if (m == "default+learned") {
     s.learned = true;
+    return s;
+  }
+  if (m == "learned") {  // the learned solve in place of the coarse stage, then the default's
+    s.learned = true;    // refinement (ground pass, height matching)
+    s.coarse = CoarseMode::kOff;
     return s;
   }
   // The comparison chains below are the published ones: no height matching.

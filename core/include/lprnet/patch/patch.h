@@ -15,7 +15,9 @@ namespace lprnet::patch {
 using Points = std::vector<Eigen::Vector3f>;
 
 /// Farthest point sampling of m indices starting at index `start`: the order depends only on
-/// pairwise distances, so it is unchanged by a rigid motion of the points.
+/// pairwise distances, so it is unchanged by a rigid motion of the points. Lowest index among
+/// equals; from kGridFpsSamples samples on, a grid prunes the updates (the same result).
+inline constexpr std::size_t kGridFpsSamples = 512;
 std::vector<std::size_t> FarthestPointSample(const Points& points, std::size_t m,
                                              std::size_t start = 0);
 
