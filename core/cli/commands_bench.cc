@@ -58,7 +58,7 @@ void AddBenchCommand(CLI::App& app) {
   cmd->add_option("--methods", *methods,
                   "Comma-separated: start (not registered), default, default+surface, "
                   "default+dsm (heights matched always), default-dsm (never), "
-                  "default+learned, paper, "
+                  "default+learned, learned (in place of the coarse stage), paper, "
                   "lprnet-alone, our-icp, fmr, "
                   "pointnetlk, icp, icp-plane, gicp, ndt, fpfh-ransac, robust-icp")
       ->capture_default_str();

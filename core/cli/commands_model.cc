@@ -77,6 +77,14 @@ void AddTrain(CLI::App& app) {
                   "model (photogrammetry against LiDAR)")
       ->capture_default_str()
       ->check(CLI::Range(0.0, 1.0));
+  cmd->add_option("--lk-coverage", s->lk_coverage,
+                  "lk objective: leave out tokens the moving view covers with under this share "
+                  "of the reference's member weight, as the solver does (0: every token)")
+      ->capture_default_str()
+      ->check(CLI::Range(0.0, 0.95));
+  cmd->add_flag("--lk-mask-attention", s->lk_mask_attention,
+                "lk objective, fresh soft models: those tokens are left out of attention too "
+                "(the solver then does the same)");
   cmd->add_option("--unroll-steps", s->unroll_steps,
                   "pose and lk objectives: IC-LK steps unrolled per sample")
       ->capture_default_str()

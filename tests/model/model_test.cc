@@ -13,6 +13,7 @@
 
 #include "lprnet/io/atomic_file.h"
 #include "lprnet/model/model.h"
+#include "lprnet/patch/patch.h"
 #include "model_impl.h"
 #include "network.h"
 #include "test_util.h"
@@ -97,6 +98,42 @@ TEST(Network, PaperPresetHasThePaperSizes) {
   EXPECT_THROW(ModelConfig::FromJson("{\"grouping\": \"voxels\"}"), std::invalid_argument);
   EXPECT_THROW(ModelConfig::FromJson("{\"input_points\": 100000000}"), std::invalid_argument);
   EXPECT_THROW(ModelConfig::FromJson("{\"levels\": 2}"), std::invalid_argument);  // not soft
+}
+
+// mask_uncovered models: a token left out of attention reaches no other token, exactly; the
+// same token attended to does.
+TEST(Network, IgnoredTokensReachNoOtherToken) {
+  ModelConfig c = ModelConfig::Preset("small");
+  c.centres = "anchored";
+  c.grouping = "soft";
+  c.groups = 16;
+  c.group_size = 16;
+  c.mask_uncovered = true;
+  const Model m = Model::Create(c, 4);
+  std::mt19937_64 rng(8);
+  std::uniform_real_distribution<float> u(-1.0f, 1.0f);
+  patch::Points pool;
+  for (int i = 0; i < 800; ++i) pool.emplace_back(u(rng), u(rng), 0.1f * u(rng));
+  const auto centres = patch::FpsCentres(pool, 16);
+  const patch::PatchSet a = patch::SoftGroup(pool, centres, 16, 0.4f);
+  patch::PatchSet b = a;  // token 0's content changed
+  for (std::size_t k = 0; k < 16; ++k) b.relative[k] += Eigen::Vector3f(0.2f, -0.1f, 0.3f);
+  std::vector<uint8_t> ignored(16, 0);
+  ignored[0] = 1;
+  const auto masked = m.TokenFeatures({a, b}, ignored);
+  const auto open = m.TokenFeatures({a, b});
+  const auto width = masked[0].size() / 16;
+  const auto rest = masked[0].size() - width;
+  // Equal but for the batch's rounding (rows of one GEMM may sum in another order).
+  const float change = (open[0].tail(rest) - open[1].tail(rest)).norm();
+  EXPECT_LT((masked[0].tail(rest) - masked[1].tail(rest)).norm(), 1e-5f * masked[0].norm());
+  EXPECT_GT(change, 1e-4f * open[0].norm());
+  EXPECT_GT((masked[0].head(width) - masked[1].head(width)).norm(), 0.0f);  // its own token
+  // Every token ignored: all attend (no softmax over nothing).
+  EXPECT_TRUE(m.TokenFeatures({a}, std::vector<uint8_t>(16, 1))[0].allFinite());
+  EXPECT_THROW(m.TokenFeatures({a}, std::vector<uint8_t>(3, 1)), std::invalid_argument);
+  c.grouping = "knn";
+  EXPECT_THROW(c.Validate(), std::invalid_argument);
 }
 
 TEST(Network, MotionsEqualMovedBlocks) {

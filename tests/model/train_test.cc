@@ -107,11 +107,15 @@ TEST(Train, SoftPatchesTrainWithTheAnchorObjective) {
 // untrained model of the same shape does, over three seeds. Only soft models take it.
 TEST(Train, LkObjectiveTrainsTheSolverItServes) {
   testing::TempDir dir;
-  const TrainSettings s = QuickSoft(dir, "lk", 60);
+  TrainSettings s = QuickSoft(dir, "lk", 60);
+  s.lk_mask_attention = true;  // the shipped recipe (models/train_lk.sh)
+  // Trained with the coverage the solver serves with.
+  EXPECT_DOUBLE_EQ(s.lk_coverage, solve::IclkSettings().min_coverage);
   const TrainResult r = Train(s);
   EXPECT_LT(r.loss_last, 0.7 * r.loss_first);
   const Model trained = Model::Load(r.out);
   EXPECT_EQ(trained.metadata().objective, "lk");
+  EXPECT_TRUE(trained.config().mask_uncovered);
   const Model fresh = Model::Create(trained.config(), 9);
   cloud::PointCloud tile = io::ReadCloud(testing::DataFile("lidar/warsaw_small.las"));
   preprocess::ToMetres(tile);
@@ -145,11 +149,24 @@ TEST(Train, LkObjectiveTrainsTheSolverItServes) {
   knn.grouping = "knn";
   knn.out = dir.File("knn");
   EXPECT_THROW(Train(knn), std::invalid_argument);
-  for (auto bad : {&TrainSettings::lk_reach, &TrainSettings::lk_surface_share}) {
+  for (auto bad :
+       {&TrainSettings::lk_reach, &TrainSettings::lk_surface_share, &TrainSettings::lk_coverage}) {
     TrainSettings b = s;
     b.*bad = -1;
     EXPECT_THROW(Train(b), std::invalid_argument);
   }
+  TrainSettings whole = s;
+  whole.lk_coverage = 1;
+  EXPECT_THROW(Train(whole), std::invalid_argument);
+  TrainSettings uncovered = s;  // attention masking needs a coverage, a fresh model and lk
+  uncovered.lk_coverage = 0;
+  EXPECT_THROW(Train(uncovered), std::invalid_argument);
+  uncovered = s;
+  uncovered.init = r.out;
+  EXPECT_THROW(Train(uncovered), std::invalid_argument);
+  uncovered = s;
+  uncovered.objective = "anchor";
+  EXPECT_THROW(Train(uncovered), std::invalid_argument);
   TrainSettings unrolled = s;
   unrolled.unroll_steps = 1000;
   EXPECT_THROW(Train(unrolled), std::invalid_argument);

@@ -195,18 +195,27 @@ std::vector<Eigen::VectorXf> Model::Features(const std::vector<patch::PatchSet>&
   return out;
 }
 
-std::vector<Eigen::VectorXf> Model::TokenFeatures(
-    const std::vector<patch::PatchSet>& blocks) const {
+std::vector<Eigen::VectorXf> Model::TokenFeatures(const std::vector<patch::PatchSet>& blocks,
+                                                  const std::vector<uint8_t>& ignored) const {
   torch::NoGradGuard no_grad;
-  const torch::Tensor t = impl_->net->Tokens(detail::ToBatch(blocks)).flatten(1);
+  detail::Batch batch = detail::ToBatch(blocks);
+  if (!ignored.empty() && !blocks.empty()) {
+    if (ignored.size() != blocks[0].groups)
+      throw std::invalid_argument("one ignored flag per token is needed");
+    torch::Tensor flags = torch::zeros({static_cast<int64_t>(ignored.size())}, torch::kBool);
+    for (std::size_t t = 0; t < ignored.size(); ++t)
+      flags[static_cast<int64_t>(t)] = ignored[t] != 0;
+    batch.ignored = flags.unsqueeze(0).expand({static_cast<int64_t>(blocks.size()), -1});
+  }
+  const torch::Tensor t = impl_->net->Tokens(batch).flatten(1);
   std::vector<Eigen::VectorXf> out;
   for (int64_t i = 0; i < t.size(0); ++i) out.push_back(Row(t, i));
   return out;
 }
 
-std::vector<Eigen::VectorXf> Model::CompareFeatures(
-    const std::vector<patch::PatchSet>& blocks) const {
-  return impl_->config.centres == "anchored" ? TokenFeatures(blocks) : Features(blocks);
+std::vector<Eigen::VectorXf> Model::CompareFeatures(const std::vector<patch::PatchSet>& blocks,
+                                                    const std::vector<uint8_t>& ignored) const {
+  return impl_->config.centres == "anchored" ? TokenFeatures(blocks, ignored) : Features(blocks);
 }
 
 std::vector<Eigen::VectorXf> Model::FeaturesUnderMotions(

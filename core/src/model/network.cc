@@ -108,9 +108,9 @@ BlockImpl::BlockImpl(int width, int heads, double mlp_ratio) {
   fc2 = register_module("fc2", torch::nn::Linear(hidden, width));
 }
 
-torch::Tensor BlockImpl::forward(const torch::Tensor& x) {
+torch::Tensor BlockImpl::forward(const torch::Tensor& x, const torch::Tensor& ignored) {
   const torch::Tensor h = norm1(x).transpose(0, 1);  // MultiheadAttention wants (L, B, W)
-  const torch::Tensor a = std::get<0>(attention(h, h, h)).transpose(0, 1);
+  const torch::Tensor a = std::get<0>(attention(h, h, h, ignored, false)).transpose(0, 1);
   const torch::Tensor y = x + a;
   return y + fc2(torch::gelu(fc1(norm2(y))));
 }
@@ -205,11 +205,15 @@ torch::Tensor LprNetImpl::PositionInput(const torch::Tensor& centres) const {
   return torch::cat(parts, -1);
 }
 
-torch::Tensor LprNetImpl::Encode(const torch::Tensor& tokens, const torch::Tensor& pos) {
+torch::Tensor LprNetImpl::Encode(const torch::Tensor& tokens, const torch::Tensor& pos,
+                                 const torch::Tensor& ignored) {
   torch::Tensor x = tokens;
   if (config.integrator == "transformer") {
+    // A row that would ignore every key attends to all of them (softmax over nothing).
+    torch::Tensor keys = ignored;
+    if (keys.defined()) keys = keys.logical_and(keys.logical_not().any(1, true));
     // Point-MAE adds the position embedding at every block's input.
-    for (const auto& block : *encoder) x = block->as<Block>()->forward(x + pos);
+    for (const auto& block : *encoder) x = block->as<Block>()->forward(x + pos, keys);
   } else {
     x = smlp->forward(x + pos);
   }
@@ -218,7 +222,7 @@ torch::Tensor LprNetImpl::Encode(const torch::Tensor& tokens, const torch::Tenso
 
 torch::Tensor LprNetImpl::Tokens(const Batch& batch) {
   const auto [tokens, pos] = Embed(batch);
-  return Encode(tokens, pos);
+  return Encode(tokens, pos, batch.ignored);
 }
 
 torch::Tensor LprNetImpl::Feature(const Batch& batch) {

@@ -14,7 +14,8 @@ namespace lprnet::model::detail {
 struct Batch {
   torch::Tensor centres;
   torch::Tensor relative;
-  torch::Tensor weight;  ///< (B, G, k) member weights of soft patches; undefined otherwise.
+  torch::Tensor weight;   ///< (B, G, k) member weights of soft patches; undefined otherwise.
+  torch::Tensor ignored;  ///< (B, G) bool: tokens left out of attention; undefined: none.
 };
 
 /// Stacks patch sets (all with the same G and k) into a batch.
@@ -35,7 +36,8 @@ torch::Tensor ChamferL2(const torch::Tensor& predicted, const torch::Tensor& tru
 // Pre-norm transformer block (libtorch 1.13's TransformerEncoderLayer has no norm_first).
 struct BlockImpl : torch::nn::Module {
   BlockImpl(int width, int heads, double mlp_ratio);
-  torch::Tensor forward(const torch::Tensor& x);  // (B, L, W)
+  /// x (B, L, W); `ignored` (B, L) bool keys no token attends to (undefined: none).
+  torch::Tensor forward(const torch::Tensor& x, const torch::Tensor& ignored = {});
   torch::nn::LayerNorm norm1{nullptr}, norm2{nullptr};
   torch::nn::MultiheadAttention attention{nullptr};
   torch::nn::Linear fc1{nullptr}, fc2{nullptr};
@@ -50,7 +52,8 @@ struct LprNetImpl : torch::nn::Module {
   /// pe / fe variants, which carry position inside the token).
   std::pair<torch::Tensor, torch::Tensor> Embed(const Batch& batch);
   /// Encoder over the given tokens (transformer or shared MLP).
-  torch::Tensor Encode(const torch::Tensor& tokens, const torch::Tensor& pos);
+  torch::Tensor Encode(const torch::Tensor& tokens, const torch::Tensor& pos,
+                       const torch::Tensor& ignored = {});
   /// Input of the position embedding: the centre, plus sin / cos at octave frequencies.
   torch::Tensor PositionInput(const torch::Tensor& centres) const;
   /// Registration feature (B, 2W): max and mean of the encoder tokens of whole blocks.

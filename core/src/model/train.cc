@@ -423,14 +423,47 @@ torch::Tensor LkLoss(detail::LprNet& net, const std::vector<LkItem>& items,
                                                p.centres, grouping.group_size, p.radius));
     }
   }
+  // Each token's member weight: the solver's coverage (RunLk's mask).
+  auto token_weights = [&](const patch::PatchSet& p) {
+    std::vector<double> w(p.groups, 0.0);
+    for (std::size_t t = 0; t < p.groups; ++t) {
+      for (std::size_t k = 0; k < p.group_size; ++k) w[t] += p.weight[t * p.group_size + k];
+    }
+    return w;
+  };
+  // mask_uncovered models: the tokens the moving view covers at the drawn start, out of
+  // attention on both sides for every step (the solver holds them for a level).
+  torch::Tensor ignored;
+  if (config.mask_uncovered) {
+    ignored = torch::zeros({n, static_cast<int64_t>(jacobian_sets[0].groups)}, torch::kBool);
+    for (int64_t i = 0; i < n; ++i) {
+      const SoftPair& p = items[static_cast<std::size_t>(i)].pair;
+      const auto ct = token_weights(jacobian_sets[static_cast<std::size_t>(7 * i)]);
+      const auto cs =
+          token_weights(patch::SoftGroup(p.pool_b, p.centres, grouping.group_size, p.radius));
+      for (std::size_t t = 0; t < ct.size(); ++t)
+        ignored[i][static_cast<int64_t>(t)] = !(ct[t] > 0 && cs[t] >= s.lk_coverage * ct[t]);
+    }
+  }
+  detail::Batch jacobian_batch = detail::ToBatch(jacobian_sets);
+  if (ignored.defined()) jacobian_batch.ignored = ignored.repeat_interleave(7, 0);
   const torch::Tensor f =
-      net->Tokens(detail::ToBatch(jacobian_sets)).flatten(1).view({n, 7, -1}).to(torch::kDouble);
+      net->Tokens(jacobian_batch).flatten(1).view({n, 7, -1}).to(torch::kDouble);
   const torch::Tensor ft = f.select(1, 0);                                              // (n, D)
   const torch::Tensor j = (f.slice(1, 1, 7) - ft.unsqueeze(1)).transpose(1, 2) / step;  // (n, D, 6)
-  const torch::Tensor jtj = torch::bmm(j.transpose(1, 2), j);
-  const torch::Tensor trace = jtj.diagonal(0, 1, 2).sum(1).view({n, 1, 1});
-  const torch::Tensor h =
-      jtj + iclk.damping * trace / 6 * torch::eye(6, torch::kDouble).unsqueeze(0);
+  // Damped normal equations of the tokens a mask keeps (all when it is empty).
+  auto normal = [&](const torch::Tensor& mask) {
+    const torch::Tensor jm = mask.defined() ? j * mask.unsqueeze(2) : j;
+    const torch::Tensor jtj = torch::bmm(jm.transpose(1, 2), jm);
+    const torch::Tensor trace = jtj.diagonal(0, 1, 2).sum(1).view({n, 1, 1});
+    return std::make_pair(
+        jm, jtj + iclk.damping * trace / 6 * torch::eye(6, torch::kDouble).unsqueeze(0));
+  };
+  const int64_t width = ft.size(1) / static_cast<int64_t>(jacobian_sets[0].groups);
+  std::vector<std::vector<double>> covered_t;
+  for (int64_t i = 0; i < n; ++i)
+    covered_t.push_back(token_weights(jacobian_sets[static_cast<std::size_t>(7 * i)]));
+  const auto [j_all, h_all] = normal(torch::Tensor());
   const torch::Tensor truth = MatrixTensor(truths);
   const torch::Tensor eye4 = torch::eye(4).unsqueeze(0);
   const auto half_block = static_cast<float>(config.block_size_m / (2 * config.scale_m));
@@ -443,9 +476,27 @@ torch::Tensor LkLoss(detail::LprNet& net, const std::vector<LkItem>& items,
       sources.push_back(patch::SoftGroup(patch::Transformed(p.pool_b, ToMatrix(estimate[i])),
                                          p.centres, grouping.group_size, p.radius));
     }
-    const torch::Tensor fs = net->Tokens(detail::ToBatch(sources)).flatten(1).to(torch::kDouble);
+    detail::Batch source_batch = detail::ToBatch(sources);
+    source_batch.ignored = ignored;
+    const torch::Tensor fs = net->Tokens(source_batch).flatten(1).to(torch::kDouble);
+    torch::Tensor jm = j_all, h = h_all;
+    if (s.lk_coverage > 0) {
+      torch::Tensor mask = torch::zeros({n, ft.size(1)}, torch::kDouble);
+      for (int64_t i = 0; i < n; ++i) {
+        const std::vector<double> covered_s = token_weights(sources[static_cast<std::size_t>(i)]);
+        const std::vector<double>& target = covered_t[static_cast<std::size_t>(i)];
+        for (std::size_t t = 0; t < target.size(); ++t) {
+          if (target[t] > 0 && covered_s[t] >= s.lk_coverage * target[t]) {
+            mask[i]
+                .slice(0, static_cast<int64_t>(t) * width, static_cast<int64_t>(t + 1) * width)
+                .fill_(1.0);
+          }
+        }
+      }
+      std::tie(jm, h) = normal(mask);
+    }
     torch::Tensor xi =
-        torch::linalg::solve(h, torch::bmm(j.transpose(1, 2), (fs - ft).unsqueeze(2)), true)
+        torch::linalg::solve(h, torch::bmm(jm.transpose(1, 2), (fs - ft).unsqueeze(2)), true)
             .squeeze(2)
             .to(torch::kFloat);
     xi = xi / torch::clamp_min(xi.norm(2, 1, true) / limit, 1.0);
@@ -470,6 +521,7 @@ ModelConfig FreshConfig(const TrainSettings& s) {
   if (!s.embedding.empty()) c.embedding = s.embedding;
   if (!s.integrator.empty()) c.integrator = s.integrator;
   if (!s.centres.empty()) c.centres = s.centres;
+  c.mask_uncovered = s.lk_mask_attention;
   c.Validate();
   return c;
 }
@@ -484,9 +536,15 @@ TrainResult Train(const TrainSettings& s) {
   // Each unrolled step holds a batch of network activations for the backward pass.
   if (s.unroll_steps > 32) throw std::invalid_argument("unroll steps must be at most 32");
   if (!(s.lk_reach > 0 && s.lk_reach <= 10) ||
-      !(s.lk_surface_share >= 0 && s.lk_surface_share <= 1)) {
+      !(s.lk_surface_share >= 0 && s.lk_surface_share <= 1) ||
+      !(s.lk_coverage >= 0 && s.lk_coverage < 1)) {
     throw std::invalid_argument(
-        "lk reach must be in (0, 10] radii and the surface share in [0, 1]");
+        "lk reach must be in (0, 10] radii, the surface share in [0, 1] and the coverage in "
+        "[0, 1)");
+  }
+  if (s.lk_mask_attention && (s.objective != "lk" || !(s.lk_coverage > 0) || !s.init.empty())) {
+    throw std::invalid_argument(
+        "--lk-mask-attention needs the lk objective, a coverage above 0 and a fresh model");
   }
   if (s.out.empty()) throw std::invalid_argument("training needs an output directory");
   if (s.batch < 1 || s.epochs < 1 || s.learning_rate <= 0 || s.unroll_steps < 1) {

@@ -213,7 +213,10 @@ std::vector<std::size_t> FarthestPointSample(const Points& points, std::size_t m
   if (n == 0 || m == 0) return {};
   if (start >= n) throw std::invalid_argument("FPS start index out of range");
   m = std::min(m, n);
-  if (m < kGridFpsSamples) return ExhaustiveFps(points, m, start);
+  // The grid needs finite coordinates to place a point in a cell.
+  const bool finite = std::all_of(points.begin(), points.end(),
+                                  [](const Eigen::Vector3f& p) { return p.allFinite(); });
+  if (m < kGridFpsSamples || !finite) return ExhaustiveFps(points, m, start);
   FpsGrid grid(points);
   std::vector<std::size_t> chosen;
   chosen.reserve(m);

@@ -205,9 +205,10 @@ IclkResult RegisterIclk(const model::Model& model, const cloud::PointCloud& sour
   const Eigen::Vector3d centre = cloud::Centroid(target);
   const patch::Points target_points = ToFrame(target, Eigen::Matrix4d::Identity(), centre, scale);
   const patch::Points source_points = ToFrame(source, initial, centre, scale);
+  std::vector<uint8_t> ignored;  // tokens left out of attention (mask_uncovered models)
   auto compare = [&](const std::vector<patch::PatchSet>& sets) {
     std::vector<Eigen::VectorXd> out;
-    for (const auto& f : model.CompareFeatures(sets)) out.push_back(f.cast<double>());
+    for (const auto& f : model.CompareFeatures(sets, ignored)) out.push_back(f.cast<double>());
     return out;
   };
   IclkResult r;
@@ -276,6 +277,19 @@ IclkResult RegisterIclk(const model::Model& model, const cloud::PointCloud& sour
               patch::SoftGroup(patch::Transformed(pool, m), centres, g.group_size, radius));
         };
       };
+      // Models trained with uncovered tokens out of attention get the same on both sides: the
+      // tokens the source covers at the level's start (held for the level, as in training).
+      ignored.clear();
+      if (model.config().mask_uncovered && s.min_coverage > 0) {
+        const Eigen::VectorXd ct =
+            weights(patch::SoftGroup(target_levels[l].pool, centres, g.group_size, radius));
+        const Eigen::VectorXd cs = weights(
+            patch::SoftGroup(patch::Transformed(source_levels[l].pool, current.cast<float>()),
+                             centres, g.group_size, radius));
+        ignored.assign(centres.size(), 0);
+        for (Eigen::Index t = 0; t < ct.size(); ++t)
+          ignored[static_cast<std::size_t>(t)] = !(ct[t] > 0 && cs[t] >= s.min_coverage * ct[t]);
+      }
       Covered covered_target, covered_source;
       // The Jacobian's step a tenth of the radius: well inside the patches' smooth range.
       RunLk(grouped(target_levels[l].pool, &covered_target),

@@ -37,6 +37,10 @@ struct ModelConfig {
   /// Soft models: coarse-to-fine levels of IC-LK (patch::SoftLevels: FPS pools 4x smaller per
   /// coarser level); training draws a level per sample. 1: the finest only.
   int levels = 1;
+  /// Soft transformer models: tokens the moving cloud does not cover (IclkSettings::
+  /// min_coverage) are left out of attention on both sides, so the covered tokens the solve
+  /// compares carry nothing of the missing ones (issue 12: trained so, served so).
+  bool mask_uncovered = false;
   // Data frame: blocks of block_size_m, centred, divided by scale_m.
   double block_size_m = 40.0;
   double scale_m = 20.0;

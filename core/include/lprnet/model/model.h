@@ -52,9 +52,13 @@ class Model {
   std::vector<Eigen::VectorXf> Features(const std::vector<patch::PatchSet>& blocks) const;
   /// Per-token features of whole blocks, flattened (groups x width): what anchored models
   /// compare (config().centres == "anchored").
-  std::vector<Eigen::VectorXf> TokenFeatures(const std::vector<patch::PatchSet>& blocks) const;
+  /// `ignored` (one flag per token, the same for every block; empty: none) leaves tokens out of
+  /// attention (config().mask_uncovered).
+  std::vector<Eigen::VectorXf> TokenFeatures(const std::vector<patch::PatchSet>& blocks,
+                                             const std::vector<uint8_t>& ignored = {}) const;
   /// The feature the model registers with: pooled, or per-token for anchored models.
-  std::vector<Eigen::VectorXf> CompareFeatures(const std::vector<patch::PatchSet>& blocks) const;
+  std::vector<Eigen::VectorXf> CompareFeatures(const std::vector<patch::PatchSet>& blocks,
+                                               const std::vector<uint8_t>& ignored = {}) const;
   /// Features of one grouped block under each rigid motion (4x4, network frame), batched; the
   /// patches are moved, not regrouped (grouping is equivariant).
   std::vector<Eigen::VectorXf> FeaturesUnderMotions(

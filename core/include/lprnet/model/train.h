@@ -44,6 +44,13 @@ struct TrainSettings {
   /// lk objective: share of items whose moving view is a simulated surface model (hetero
   /// training: LiDAR against photogrammetry, still no ground truth).
   double lk_surface_share = 0.0;
+  /// lk objective: tokens whose moving side holds under this share of the reference side's
+  /// member weight are left out of each unrolled step, as the solver leaves them out
+  /// (IclkSettings::min_coverage, the default: trained as it is served); 0 counts every token.
+  double lk_coverage = 0.45;
+  /// lk objective, fresh soft transformer models: those tokens are also left out of attention
+  /// on both sides (ModelConfig::mask_uncovered; needs lk_coverage > 0).
+  bool lk_mask_attention = false;
   int epochs = 300;
   long steps = 0;  ///< > 0: total steps instead of epochs x blocks / batch.
   int batch = 4;

@@ -27,7 +27,8 @@ struct IclkSettings {
   /// Soft models: tokens whose source side holds less than this share of the target side's
   /// member weight are left out of the solve (occlusion, holes); 0 keeps every token.
   /// Measured with models/lk/1 on 60 paper pairs from 30 deg / 2 m: 0.45 gives 90 % loose,
-  /// 52 % strict; 0.3: 90 %, 48 % (docs/BENCHMARKS.md).
+  /// 52 % strict; 0.3: 90 %, 48 % (docs/BENCHMARKS.md). mask_uncovered models also keep those
+  /// tokens out of attention (chosen at each level's start).
   double min_coverage = 0.45;
   /// Soft models with levels: how many of them to solve, the finest last (0: all). Models
   /// trained through the solver (lk objective) widen their basin coarse to fine: from 30 deg /
