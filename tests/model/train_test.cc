@@ -155,6 +155,14 @@ TEST(Train, LkObjectiveTrainsTheSolverItServes) {
     b.*bad = -1;
     EXPECT_THROW(Train(b), std::invalid_argument);
   }
+  // Offsets far beyond the patches leave some items covering no token: they take no step
+  // (measured: a singular solve stopped training before).
+  TrainSettings far = s;
+  far.lk_reach = 10;
+  far.lk_coverage = 0.9;
+  far.steps = 8;
+  far.out = dir.File("far");
+  EXPECT_NO_THROW(Train(far));
   TrainSettings whole = s;
   whole.lk_coverage = 1;
   EXPECT_THROW(Train(whole), std::invalid_argument);

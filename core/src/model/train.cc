@@ -456,8 +456,11 @@ torch::Tensor LkLoss(detail::LprNet& net, const std::vector<LkItem>& items,
     const torch::Tensor jm = mask.defined() ? j * mask.unsqueeze(2) : j;
     const torch::Tensor jtj = torch::bmm(jm.transpose(1, 2), jm);
     const torch::Tensor trace = jtj.diagonal(0, 1, 2).sum(1).view({n, 1, 1});
-    return std::make_pair(
-        jm, jtj + iclk.damping * trace / 6 * torch::eye(6, torch::kDouble).unsqueeze(0));
+    // An item whose moving view covers no token any more has nothing to solve: identity
+    // equations (a zero step) instead of a singular system; every other item is untouched.
+    const torch::Tensor nothing = (trace <= 0).to(torch::kDouble);
+    return std::make_pair(jm, jtj + (iclk.damping * trace / 6 + nothing) *
+                                        torch::eye(6, torch::kDouble).unsqueeze(0));
   };
   const int64_t width = ft.size(1) / static_cast<int64_t>(jacobian_sets[0].groups);
   std::vector<std::vector<double>> covered_t;
