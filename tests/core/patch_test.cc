@@ -250,6 +250,23 @@ TEST(Patch, PrunedFpsEqualsTheExhaustiveScan) {
   }
 }
 
+TEST(Patch, TokenWeightsSumMembersAndCoverageNeedsTheReference) {
+  const Points pool = RandomBlock(600, 12);
+  const auto centres = FpsCentres(pool, 8);
+  const PatchSet p = SoftGroup(pool, centres, 16, 0.3f);
+  const auto w = TokenWeights(p);
+  ASSERT_EQ(w.size(), 8u);
+  for (std::size_t t = 0; t < 8; ++t) {
+    double sum = 0;
+    for (std::size_t k = 0; k < 16; ++k) sum += p.weight[t * 16 + k];
+    EXPECT_DOUBLE_EQ(w[t], sum);
+    EXPECT_GT(w[t], 0.0);
+  }
+  EXPECT_TRUE(Covers(0.45, 1.0, 0.45));
+  EXPECT_FALSE(Covers(0.44, 1.0, 0.45));
+  EXPECT_FALSE(Covers(1.0, 0.0, 0.45));  // nothing to cover
+}
+
 TEST(Patch, MsFpsPatchExtentFollowsScaleNotRawDensity) {
   // A block dense on one half: KNN patches shrink where points crowd, msFPS patches do not.
   std::mt19937_64 rng(5);

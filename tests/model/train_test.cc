@@ -172,6 +172,9 @@ TEST(Train, LkObjectiveTrainsTheSolverItServes) {
   uncovered = s;
   uncovered.init = r.out;
   EXPECT_THROW(Train(uncovered), std::invalid_argument);
+  uncovered.lk_mask_attention = false;  // fine-tuning it: the model says so, with a coverage
+  uncovered.lk_coverage = 0;
+  EXPECT_THROW(Train(uncovered), std::invalid_argument);
   uncovered = s;
   uncovered.objective = "anchor";
   EXPECT_THROW(Train(uncovered), std::invalid_argument);

@@ -202,9 +202,11 @@ std::vector<Eigen::VectorXf> Model::TokenFeatures(const std::vector<patch::Patch
   if (!ignored.empty() && !blocks.empty()) {
     if (ignored.size() != blocks[0].groups)
       throw std::invalid_argument("one ignored flag per token is needed");
-    torch::Tensor flags = torch::zeros({static_cast<int64_t>(ignored.size())}, torch::kBool);
-    for (std::size_t t = 0; t < ignored.size(); ++t)
-      flags[static_cast<int64_t>(t)] = ignored[t] != 0;
+    // A copy (from_blob borrows), as bool; one row shared by every block.
+    const torch::Tensor flags =
+        torch::from_blob(const_cast<uint8_t*>(ignored.data()),
+                         {static_cast<int64_t>(ignored.size())}, torch::kUInt8)
+            .to(torch::kBool);
     batch.ignored = flags.unsqueeze(0).expand({static_cast<int64_t>(blocks.size()), -1});
   }
   const torch::Tensor t = impl_->net->Tokens(batch).flatten(1);

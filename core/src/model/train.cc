@@ -423,27 +423,25 @@ torch::Tensor LkLoss(detail::LprNet& net, const std::vector<LkItem>& items,
                                                p.centres, grouping.group_size, p.radius));
     }
   }
-  // Each token's member weight: the solver's coverage (RunLk's mask).
-  auto token_weights = [&](const patch::PatchSet& p) {
-    std::vector<double> w(p.groups, 0.0);
-    for (std::size_t t = 0; t < p.groups; ++t) {
-      for (std::size_t k = 0; k < p.group_size; ++k) w[t] += p.weight[t * p.group_size + k];
-    }
-    return w;
-  };
+  // The reference side's coverage (each token's member weight), for the solver's masks.
+  const auto tokens = static_cast<int64_t>(jacobian_sets[0].groups);
+  std::vector<std::vector<double>> covered_t;
+  for (int64_t i = 0; i < n; ++i)
+    covered_t.push_back(patch::TokenWeights(jacobian_sets[static_cast<std::size_t>(7 * i)]));
   // mask_uncovered models: the tokens the moving view covers at the drawn start, out of
   // attention on both sides for every step (the solver holds them for a level).
   torch::Tensor ignored;
   if (config.mask_uncovered) {
-    ignored = torch::zeros({n, static_cast<int64_t>(jacobian_sets[0].groups)}, torch::kBool);
+    std::vector<uint8_t> flags;
     for (int64_t i = 0; i < n; ++i) {
       const SoftPair& p = items[static_cast<std::size_t>(i)].pair;
-      const auto ct = token_weights(jacobian_sets[static_cast<std::size_t>(7 * i)]);
       const auto cs =
-          token_weights(patch::SoftGroup(p.pool_b, p.centres, grouping.group_size, p.radius));
+          patch::TokenWeights(patch::SoftGroup(p.pool_b, p.centres, grouping.group_size, p.radius));
+      const auto& ct = covered_t[static_cast<std::size_t>(i)];
       for (std::size_t t = 0; t < ct.size(); ++t)
-        ignored[i][static_cast<int64_t>(t)] = !(ct[t] > 0 && cs[t] >= s.lk_coverage * ct[t]);
+        flags.push_back(!patch::Covers(cs[t], ct[t], s.lk_coverage));
     }
+    ignored = torch::from_blob(flags.data(), {n, tokens}, torch::kUInt8).to(torch::kBool);
   }
   detail::Batch jacobian_batch = detail::ToBatch(jacobian_sets);
   if (ignored.defined()) jacobian_batch.ignored = ignored.repeat_interleave(7, 0);
@@ -462,10 +460,7 @@ torch::Tensor LkLoss(detail::LprNet& net, const std::vector<LkItem>& items,
     return std::make_pair(jm, jtj + (iclk.damping * trace / 6 + nothing) *
                                         torch::eye(6, torch::kDouble).unsqueeze(0));
   };
-  const int64_t width = ft.size(1) / static_cast<int64_t>(jacobian_sets[0].groups);
-  std::vector<std::vector<double>> covered_t;
-  for (int64_t i = 0; i < n; ++i)
-    covered_t.push_back(token_weights(jacobian_sets[static_cast<std::size_t>(7 * i)]));
+  const int64_t width = ft.size(1) / tokens;
   const auto [j_all, h_all] = normal(torch::Tensor());
   const torch::Tensor truth = MatrixTensor(truths);
   const torch::Tensor eye4 = torch::eye(4).unsqueeze(0);
@@ -484,18 +479,16 @@ torch::Tensor LkLoss(detail::LprNet& net, const std::vector<LkItem>& items,
     const torch::Tensor fs = net->Tokens(source_batch).flatten(1).to(torch::kDouble);
     torch::Tensor jm = j_all, h = h_all;
     if (s.lk_coverage > 0) {
-      torch::Tensor mask = torch::zeros({n, ft.size(1)}, torch::kDouble);
+      std::vector<double> kept;  // per token, widened to its feature entries below
       for (int64_t i = 0; i < n; ++i) {
-        const std::vector<double> covered_s = token_weights(sources[static_cast<std::size_t>(i)]);
-        const std::vector<double>& target = covered_t[static_cast<std::size_t>(i)];
-        for (std::size_t t = 0; t < target.size(); ++t) {
-          if (target[t] > 0 && covered_s[t] >= s.lk_coverage * target[t]) {
-            mask[i]
-                .slice(0, static_cast<int64_t>(t) * width, static_cast<int64_t>(t + 1) * width)
-                .fill_(1.0);
-          }
-        }
+        const auto cs = patch::TokenWeights(sources[static_cast<std::size_t>(i)]);
+        const auto& ct = covered_t[static_cast<std::size_t>(i)];
+        for (std::size_t t = 0; t < ct.size(); ++t)
+          kept.push_back(patch::Covers(cs[t], ct[t], s.lk_coverage) ? 1.0 : 0.0);
       }
+      const torch::Tensor mask = torch::from_blob(kept.data(), {n, tokens, 1}, torch::kDouble)
+                                     .expand({n, tokens, width})
+                                     .reshape({n, tokens * width});
       std::tie(jm, h) = normal(mask);
     }
     torch::Tensor xi =
@@ -555,6 +548,10 @@ TrainResult Train(const TrainSettings& s) {
   }
   Model model = s.init.empty() ? Model::Create(FreshConfig(s), s.seed) : Model::Load(s.init);
   const ModelConfig& config = model.config();
+  if (s.objective == "lk" && config.mask_uncovered && !(s.lk_coverage > 0)) {
+    throw std::invalid_argument(
+        "the model keeps uncovered tokens out of attention: lk training needs a coverage above 0");
+  }
   const Dataset data = LoadData(s.data, config);
   const long per_epoch = std::max<long>(1, static_cast<long>(data.blocks.size()) / s.batch);
   const long total = s.steps > 0 ? s.steps : per_epoch * s.epochs;

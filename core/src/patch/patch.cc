@@ -441,6 +441,15 @@ PatchSet SoftGroup(const Points& pool, const std::vector<Eigen::Vector3f>& centr
   return p;
 }
 
+std::vector<double> TokenWeights(const PatchSet& p) {
+  std::vector<double> w(p.groups, 0.0);
+  if (p.weight.empty()) return w;
+  for (std::size_t t = 0; t < p.groups; ++t) {
+    for (std::size_t k = 0; k < p.group_size; ++k) w[t] += p.weight[t * p.group_size + k];
+  }
+  return w;
+}
+
 Points Transformed(const Points& points, const Eigen::Matrix4f& m) {
   Points out;
   out.reserve(points.size());

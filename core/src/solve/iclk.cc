@@ -76,7 +76,7 @@ patch::PatchSet MoveMembers(const patch::PatchSet& p, const Eigen::Matrix4f& m) 
 // Features of the compared cloud under candidate motions (network frame).
 using FeatureFn = std::function<std::vector<Eigen::VectorXd>(const std::vector<Eigen::Matrix4f>&)>;
 // Per-token coverage (sum of member weights) of the compared cloud at one motion; soft only.
-using CoverageFn = std::function<Eigen::VectorXd(const Eigen::Matrix4f&)>;
+using CoverageFn = std::function<std::vector<double>(const Eigen::Matrix4f&)>;
 
 // One IC-LK run on one pair of feature functions, from and into `current` (network frame).
 // `reach` scales the Jacobian's step and the step clamp (a coarse level's patches are wider).
@@ -102,16 +102,17 @@ void RunLk(const FeatureFn& target_features, const FeatureFn& source_features,
   // residual says "pull points here", never "move", and biased the solve on occluded pairs.
   // The mask follows the current pose and is held within an iteration.
   const bool masking = s.min_coverage > 0 && target_coverage && source_coverage;
-  const Eigen::VectorXd covered_t =
-      masking ? target_coverage(Eigen::Matrix4f::Identity()) : Eigen::VectorXd();
+  const std::vector<double> covered_t =
+      masking ? target_coverage(Eigen::Matrix4f::Identity()) : std::vector<double>();
   Eigen::VectorXd mask;  // per feature entry; empty: every token counts
   auto make_mask = [&] {
     if (!masking) return;
-    const Eigen::VectorXd covered_s = source_coverage(current->cast<float>());
-    const auto tokens = covered_t.size(), width = ft.size() / tokens;
+    const std::vector<double> covered_s = source_coverage(current->cast<float>());
+    const auto tokens = static_cast<Eigen::Index>(covered_t.size()), width = ft.size() / tokens;
     mask = Eigen::VectorXd::Zero(ft.size());
     for (Eigen::Index t = 0; t < tokens; ++t) {
-      if (covered_t[t] > 0 && covered_s[t] >= s.min_coverage * covered_t[t])
+      const auto k = static_cast<std::size_t>(t);
+      if (patch::Covers(covered_s[k], covered_t[k], s.min_coverage))
         mask.segment(t * width, width).setOnes();
     }
   };
@@ -247,15 +248,7 @@ IclkResult RegisterIclk(const model::Model& model, const cloud::PointCloud& sour
       const float radius = target_levels[l].radius;
       // Coverage (each token's member weight) of the last batch a pool was grouped for: the
       // solver asks for the accepted candidate's, which needs no second grouping.
-      using Covered = std::vector<std::pair<Eigen::Matrix4f, Eigen::VectorXd>>;
-      auto weights = [](const patch::PatchSet& p) {
-        Eigen::VectorXd c = Eigen::VectorXd::Zero(static_cast<Eigen::Index>(p.groups));
-        for (std::size_t t = 0; t < p.groups; ++t) {
-          for (std::size_t k = 0; k < p.group_size; ++k)
-            c[static_cast<Eigen::Index>(t)] += p.weight[t * p.group_size + k];
-        }
-        return c;
-      };
+      using Covered = std::vector<std::pair<Eigen::Matrix4f, std::vector<double>>>;
       auto grouped = [&](const patch::Points& pool, Covered* covered) {
         return [&, radius, covered](const std::vector<Eigen::Matrix4f>& motions) {
           std::vector<patch::PatchSet> sets;
@@ -263,7 +256,7 @@ IclkResult RegisterIclk(const model::Model& model, const cloud::PointCloud& sour
           for (const auto& m : motions) {
             sets.push_back(
                 patch::SoftGroup(patch::Transformed(pool, m), centres, g.group_size, radius));
-            covered->emplace_back(m, weights(sets.back()));
+            covered->emplace_back(m, patch::TokenWeights(sets.back()));
           }
           return compare(sets);
         };
@@ -273,7 +266,7 @@ IclkResult RegisterIclk(const model::Model& model, const cloud::PointCloud& sour
           for (const auto& [motion, c] : *covered) {
             if (motion == m) return c;
           }
-          return weights(
+          return patch::TokenWeights(
               patch::SoftGroup(patch::Transformed(pool, m), centres, g.group_size, radius));
         };
       };
@@ -281,14 +274,14 @@ IclkResult RegisterIclk(const model::Model& model, const cloud::PointCloud& sour
       // tokens the source covers at the level's start (held for the level, as in training).
       ignored.clear();
       if (model.config().mask_uncovered && s.min_coverage > 0) {
-        const Eigen::VectorXd ct =
-            weights(patch::SoftGroup(target_levels[l].pool, centres, g.group_size, radius));
-        const Eigen::VectorXd cs = weights(
+        const auto ct = patch::TokenWeights(
+            patch::SoftGroup(target_levels[l].pool, centres, g.group_size, radius));
+        const auto cs = patch::TokenWeights(
             patch::SoftGroup(patch::Transformed(source_levels[l].pool, current.cast<float>()),
                              centres, g.group_size, radius));
-        ignored.assign(centres.size(), 0);
-        for (Eigen::Index t = 0; t < ct.size(); ++t)
-          ignored[static_cast<std::size_t>(t)] = !(ct[t] > 0 && cs[t] >= s.min_coverage * ct[t]);
+        ignored.assign(ct.size(), 0);
+        for (std::size_t t = 0; t < ct.size(); ++t)
+          ignored[t] = !patch::Covers(cs[t], ct[t], s.min_coverage);
       }
       Covered covered_target, covered_source;
       // The Jacobian's step a tenth of the radius: well inside the patches' smooth range.

@@ -91,6 +91,14 @@ std::vector<SoftLevel> SoftLevels(const Points& block, std::size_t input_points,
 PatchSet SoftGroup(const Points& pool, const std::vector<Eigen::Vector3f>& centres,
                    std::size_t group_size, float radius);
 
+/// Each soft patch's member weight: how much of the pool a token holds (its coverage).
+std::vector<double> TokenWeights(const PatchSet& p);
+/// Whether a moving cloud's token covers the reference's: the reference holds points there and
+/// the moving side at least `min_share` of their weight (the solver's and trainer's mask).
+inline bool Covers(double moving, double reference, double min_share) {
+  return reference > 0 && moving >= min_share * reference;
+}
+
 /// The points moved by a rigid motion (4x4), for regrouping after the move.
 Points Transformed(const Points& points, const Eigen::Matrix4f& motion);
 
