@@ -155,12 +155,18 @@ void AddProbe(CLI::App& app) {
   cmd->add_option("--model", *dir, "Model directory")->required();
   cmd->add_option("FILE", *file, "Point cloud")->required();
   cmd->add_option("--seed", *seed, "Seed of the two views")->capture_default_str();
+  auto coverage = std::make_shared<double>(patch::kMinCoverage);
+  cmd->add_option("--coverage", *coverage,
+                  "Soft models: compare only tokens the moved view covers with this share of the "
+                  "reference's weight, as the solve does (0: every token)")
+      ->check(CLI::Range(0.0, 0.95))
+      ->capture_default_str();
   cmd->add_flag("--json", *as_json, "Print one JSON object");
   cmd->callback([=] {
     const model::Model m = model::Model::Load(*dir);
     cloud::PointCloud c = io::ReadCloud(*file);
     preprocess::ToMetres(c);
-    const model::ProbeResult r = model::Probe(m, c, *seed);
+    const model::ProbeResult r = model::Probe(m, c, *seed, *coverage);
     const json j = {{"yaw_deg", r.yaw_deg},   {"mismatch", r.mismatch},
                     {"tilt_deg", r.tilt_deg}, {"tilt_mismatch", r.tilt_mismatch},
                     {"shift_m", r.shift_m},   {"shift_mismatch", r.shift_mismatch}};

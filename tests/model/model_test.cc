@@ -65,6 +65,40 @@ TEST(Network, EveryParameterGetsAGradient) {
   }
 }
 
+// Inference reorders the embedding's products (pn3's global columns once per patch, pn4 after a
+// weighted mean pool); it must compute what training computes, for plain and soft patches.
+TEST(Network, InferenceEmbedsAsTrainingDoes) {
+  for (const char* grouping : {"knn", "soft"}) {
+    ModelConfig c = ModelConfig::Preset("small");
+    c.grouping = grouping;
+    if (c.grouping == "soft") c.centres = "anchored";
+    Model m = Model::Create(c, 5);
+    auto& net = m.impl().net;
+    net->eval();
+    std::mt19937_64 rng(6);
+    std::uniform_real_distribution<float> u(-1.0f, 1.0f);
+    patch::Points pool;
+    for (int i = 0; i < 1500; ++i) pool.emplace_back(u(rng), u(rng), 0.1f * u(rng));
+    const patch::PatchSet block =
+        c.grouping == "soft"
+            ? patch::SoftGroup(pool,
+                               patch::FpsCentres(pool, static_cast<std::size_t>(m.config().groups)),
+                               m.Grouping().group_size, 0.2f)
+            : patch::Group(pool, m.Grouping());
+    const detail::Batch batch = detail::ToBatch({block, block});
+    const torch::Tensor trained = net->Tokens(batch).detach();
+    torch::Tensor served;
+    {
+      torch::NoGradGuard no_grad;
+      served = net->Tokens(batch);
+    }
+    ASSERT_TRUE(trained.requires_grad() == false && served.sizes() == trained.sizes());
+    const double scale = trained.abs().max().item<double>();
+    EXPECT_GT(scale, 0) << grouping;
+    EXPECT_LT((served - trained).abs().max().item<double>(), 1e-5 * scale) << grouping;
+  }
+}
+
 TEST(Network, AblationVariantsRun) {
   for (const char* grouping : {"knn", "msfps"}) {
     for (const char* embedding : {"pe", "fe", "re"}) {

@@ -202,6 +202,27 @@ TEST(Train, TheProbeOfASoftModelTakesTheBlocksPoints) {
   EXPECT_THROW(Probe(Model::Create(own, 1), tile, 1), std::invalid_argument);
 }
 
+// The probe compares what the solve compares: tokens the moved view does not cover are left
+// out. On these two view pairs of pc.las the shipped lk model's shift minimum sits at +0.25 m
+// over every token and at zero over the covered ones (issue 12).
+TEST(Train, TheProbeLeavesOutTheTokensTheSolveLeavesOut) {
+  const Model m = Model::Load(std::string(LPRNET_DEFAULT_MODEL) + "/../../lk/2");
+  cloud::PointCloud tile = io::ReadCloud(testing::DataFile("cross_source/pc.las"));
+  preprocess::ToMetres(tile);
+  auto shift_minimum = [](const ProbeResult& p) {
+    const auto i = std::min_element(p.shift_mismatch.begin(), p.shift_mismatch.end()) -
+                   p.shift_mismatch.begin();
+    return p.shift_m[static_cast<std::size_t>(i)];
+  };
+  for (uint64_t seed : {3, 8}) {
+    EXPECT_DOUBLE_EQ(shift_minimum(Probe(m, tile, seed, 0.0)), 0.25) << "seed " << seed;
+    const ProbeResult masked = Probe(m, tile, seed);
+    EXPECT_DOUBLE_EQ(shift_minimum(masked), 0.0) << "seed " << seed;
+    const auto yaw = std::min_element(masked.mismatch.begin(), masked.mismatch.end());
+    EXPECT_DOUBLE_EQ(masked.yaw_deg[static_cast<std::size_t>(yaw - masked.mismatch.begin())], 0.0);
+  }
+}
+
 TEST(Train, PoseTrainingPutsTheProbeMinimumAtZero) {
   testing::TempDir dir;
   const TrainResult r = Train(Quick(dir, "pose", 60));

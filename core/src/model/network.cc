@@ -179,14 +179,30 @@ std::pair<torch::Tensor, torch::Tensor> LprNetImpl::Embed(const Batch& batch) {
     if (soft) return (f * w).sum(2, keep) / (w.sum(2, keep) + 1.0);
     return std::get<0>(f.max(2, keep));
   };
-  torch::Tensor h;
-  if (re) {
-    const torch::Tensor global = pool(f2, true).expand({b, g, k, f2.size(3)});
-    h = torch::cat({f1, f2, global}, 3);
+  torch::Tensor token;  // (B, G, E)
+  if (re && !torch::GradMode::is_enabled()) {
+    // Inference (the solve's hundreds of passes per tile) computes the same function with
+    // fewer products: pn3's columns that see the patch's global feature act once per patch
+    // instead of once per member, and for the weighted mean pool the linear pn4 acts after
+    // pooling (sum w (W a + b) / (sum w + 1) = W pooled(a) + b sum w / (sum w + 1)): 2.7 times
+    // fewer multiply-adds per member at the small preset. Training keeps the plain order, so
+    // its runs stay bit for bit what they were.
+    const int64_t h1 = f1.size(3), h2 = f2.size(3);
+    const torch::Tensor w3 = pn3->weight;
+    const torch::Tensor members = F::linear(torch::cat({f1, f2}, 3), w3.slice(1, 0, h1 + h2));
+    const torch::Tensor global = F::linear(pool(f2, true), w3.slice(1, h1 + h2), pn3->bias);
+    const torch::Tensor a = torch::gelu(members + global);
+    if (soft) {
+      const torch::Tensor wsum = w.sum(2);
+      token = F::linear(pool(a, false), pn4->weight) + pn4->bias * (wsum / (wsum + 1.0));
+    } else {
+      token = pool(pn4(a), false);
+    }
   } else {
-    h = f2;
+    const torch::Tensor h =
+        re ? torch::cat({f1, f2, pool(f2, true).expand({b, g, k, f2.size(3)})}, 3) : f2;
+    token = pool(pn4(torch::gelu(pn3(h))), false);
   }
-  const torch::Tensor token = pool(pn4(torch::gelu(pn3(h))), false);  // (B, G, E)
   const torch::Tensor pos =
       re ? pos_embed->forward(PositionInput(batch.centres)) : torch::zeros({b, g, config.width});
   return {project(token), pos};

@@ -6,7 +6,8 @@
 
 namespace lprnet::model {
 
-ProbeResult Probe(const Model& model, const cloud::PointCloud& c, uint64_t seed) {
+ProbeResult Probe(const Model& model, const cloud::PointCloud& c, uint64_t seed,
+                  double min_coverage) {
   const ModelConfig& config = model.config();
   const patch::GroupSettings g = model.Grouping();
   const bool soft = g.grouping == patch::Grouping::kSoft;
@@ -30,7 +31,28 @@ ProbeResult Probe(const Model& model, const cloud::PointCloud& c, uint64_t seed)
   const bool anchored = config.centres == "anchored";
   // Own-centre models move the second view's patches; anchored ones regroup it per motion.
   const patch::PatchSet bb = anchored ? patch::PatchSet{} : patch::Group(b_points, g);
-  const Eigen::VectorXf fa = model.CompareFeatures({a})[0];
+  // Soft models are compared as IC-LK compares them near the truth: on the tokens the moving
+  // view covers at the true pose only (held for every offset, as the solve holds its mask within
+  // an iteration), also out of attention for models trained so.
+  std::vector<uint8_t> ignored, attention;
+  if (soft && anchored && min_coverage > 0) {
+    const std::vector<double> ca = patch::TokenWeights(a);
+    const std::vector<double> cb = patch::TokenWeights(
+        patch::SoftGroup(b_levels.back().pool, a.centres, g.group_size, a_levels.back().radius));
+    ignored.resize(ca.size());
+    for (std::size_t t = 0; t < ca.size(); ++t)
+      ignored[t] = !patch::Covers(cb[t], ca[t], min_coverage);
+    if (config.mask_uncovered) attention = ignored;
+  }
+  Eigen::VectorXf fa = model.CompareFeatures({a}, attention)[0];
+  Eigen::VectorXf keep = Eigen::VectorXf::Ones(fa.size());
+  if (!ignored.empty()) {
+    const auto width = fa.size() / static_cast<Eigen::Index>(ignored.size());
+    for (std::size_t t = 0; t < ignored.size(); ++t) {
+      if (ignored[t]) keep.segment(static_cast<Eigen::Index>(t) * width, width).setZero();
+    }
+  }
+  fa = fa.cwiseProduct(keep);
   const double norm = std::max(1e-12, static_cast<double>(fa.norm()));
 
   ProbeResult r;
@@ -46,11 +68,11 @@ ProbeResult Probe(const Model& model, const cloud::PointCloud& c, uint64_t seed)
                                                a.centres, g.group_size, a_levels.back().radius)
                             : patch::GroupAround(patch::Transformed(b_points, m), a.centres, g));
       }
-      features = model.CompareFeatures(sets);
+      features = model.CompareFeatures(sets, attention);
     } else {
       features = model.FeaturesUnderMotions(bb, motions);
     }
-    for (const auto& f : features) out->push_back((f - fa).norm() / norm);
+    for (const auto& f : features) out->push_back((f.cwiseProduct(keep) - fa).norm() / norm);
   };
   for (int d = -30; d <= 30; d += 5) {
     r.yaw_deg.push_back(d);

@@ -227,11 +227,17 @@ BaselineResult RunBaselineFile(Baseline method, const cloud::PointCloud& source,
     out.converged = reg.hasConverged();
     out.iterations = reg.Iterations();
   };
+  // PCL's ICP defaults (transformation epsilon 0) stop only on an update that is exactly the
+  // identity in float, so when it stopped depended on the machine (400 iterations on one, fewer
+  // on another): 1e-8 stops it once an update moves under 0.1 mm and 0.1 mrad.
+  constexpr double kIcpEpsilon = 1e-8;
   if (method == Baseline::kIcp) {
     Counted<pcl::IterativeClosestPoint<pcl::PointXYZ, pcl::PointXYZ>> icp;
+    icp.setTransformationEpsilon(kIcpEpsilon);
     run(icp, src, dst);
   } else if (method == Baseline::kIcpPlane) {
     Counted<pcl::IterativeClosestPointWithNormals<pcl::PointNormal, pcl::PointNormal>> icp;
+    icp.setTransformationEpsilon(kIcpEpsilon);
     run(icp, WithNormals(src, s.normal_radius_m), WithNormals(dst, s.normal_radius_m));
   } else if (method == Baseline::kGicp) {
     Counted<pcl::GeneralizedIterativeClosestPoint<pcl::PointXYZ, pcl::PointXYZ>> gicp;

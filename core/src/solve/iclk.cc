@@ -1,12 +1,16 @@
 #include "lprnet/solve/iclk.h"
 
+#include <ATen/Parallel.h>
+
 #include <Eigen/Cholesky>
 #include <algorithm>
 #include <cmath>
+#include <cstdlib>
 #include <functional>
 #include <random>
 #include <stdexcept>
 
+#include "lprnet/cloud/parallel.h"
 #include "lprnet/cloud/transform.h"
 #include "lprnet/patch/patch.h"
 #include "lprnet/solve/se3.h"
@@ -339,6 +343,12 @@ class ModelSolver final : public LearnedSolver {
 }  // namespace
 
 std::shared_ptr<const LearnedSolver> MakeLearnedSolver(const model::Model& model) {
+  // Debian's libtorch starts with one intra-op thread when OMP_NUM_THREADS is unset (OpenMP's
+  // default here is 1); the served solve takes the stages' cores instead: a dense 60 m tile's
+  // network passes 1.73 -> 1.21 s on 2 cores (docs/BENCHMARKS.md). Training is left as it is,
+  // so its runs stay reproducible.
+  if (!std::getenv("OMP_NUM_THREADS"))
+    at::set_num_threads(static_cast<int>(cloud::DefaultThreads()));
   return std::make_shared<ModelSolver>(model);
 }
 

@@ -47,7 +47,7 @@ struct TrainSettings {
   /// lk objective: tokens whose moving side holds under this share of the reference side's
   /// member weight are left out of each unrolled step, as the solver leaves them out
   /// (IclkSettings::min_coverage, the default: trained as it is served); 0 counts every token.
-  double lk_coverage = 0.45;
+  double lk_coverage = patch::kMinCoverage;
   /// lk objective, fresh soft transformer models: those tokens are also left out of attention
   /// on both sides (ModelConfig::mask_uncovered; needs lk_coverage > 0).
   bool lk_mask_attention = false;
@@ -100,6 +100,9 @@ struct ProbeResult {
 
 /// Two independently subsampled, occluded and noised views of the central block; mismatch =
 /// ||F(A) - F(offset * B)|| / ||F(A)|| for yaw and tilt in -30..30 deg and shifts in -2..2 m.
-ProbeResult Probe(const Model& model, const cloud::PointCloud& cloud_in_metres, uint64_t seed = 1);
+/// Soft models compare only the tokens B covers with >= min_coverage of A's weight at the truth,
+/// as the solve does (0: every token).
+ProbeResult Probe(const Model& model, const cloud::PointCloud& cloud_in_metres, uint64_t seed = 1,
+                  double min_coverage = patch::kMinCoverage);
 
 }  // namespace lprnet::model

@@ -93,6 +93,9 @@ PatchSet SoftGroup(const Points& pool, const std::vector<Eigen::Vector3f>& centr
 
 /// Each soft patch's member weight: how much of the pool a token holds (its coverage).
 std::vector<double> TokenWeights(const PatchSet& p);
+/// The share of a reference token's weight a moving cloud must hold for the token to count: the
+/// solver's default, which the lk trainer and the probe follow (docs/BENCHMARKS.md, issue 12).
+inline constexpr double kMinCoverage = 0.45;
 /// Whether a moving cloud's token covers the reference's: the reference holds points there and
 /// the moving side at least `min_share` of their weight (the solver's and trainer's mask).
 inline bool Covers(double moving, double reference, double min_share) {

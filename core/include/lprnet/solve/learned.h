@@ -10,6 +10,7 @@
 #include <Eigen/Core>
 
 #include "lprnet/cloud/point_cloud.h"
+#include "lprnet/patch/patch.h"
 
 namespace lprnet::solve {
 
@@ -29,7 +30,7 @@ struct IclkSettings {
   /// Measured with models/lk/1 on 60 paper pairs from 30 deg / 2 m: 0.45 gives 90 % loose,
   /// 52 % strict; 0.3: 90 %, 48 % (docs/BENCHMARKS.md). mask_uncovered models also keep those
   /// tokens out of attention (chosen at each level's start).
-  double min_coverage = 0.45;
+  double min_coverage = patch::kMinCoverage;
   /// Soft models with levels: how many of them to solve, the finest last (0: all). Models
   /// trained through the solver (lk objective) widen their basin coarse to fine: from 30 deg /
   /// 2 m, 85 % loose with all three levels against 25 % with the finest (20 paper pairs,
