@@ -64,8 +64,15 @@ target_compile_definitions(lprnet_model_tests PRIVATE LPRNET_DATA_DIR="${LPRNET_
                            LPRNET_DEFAULT_MODEL="${LPRNET_DEFAULT_MODEL_DIR}")
 lprnet_set_warnings(lprnet_model_tests)
 add_dependencies(lprnet_model_tests lprnet_modules_built)
-add_test(NAME lprnet_model_tests COMMAND lprnet_model_tests)
-set_tests_properties(lprnet_model_tests PROPERTIES TIMEOUT 1500)
+# Two entries, so that `ctest -j2` runs the two longest trainings beside the rest (326 s in one
+# process on a slow 2-core machine, 2026-12-21; each half ~150-180 s).
+set(LPRNET_SOFT_TRAINING_TESTS
+    "Train.LkObjectiveTrainsTheSolverItServes:Train.SoftPatchesTrainWithTheAnchorObjective")
+add_test(NAME lprnet_model_tests COMMAND lprnet_model_tests
+                                         --gtest_filter=-${LPRNET_SOFT_TRAINING_TESTS})
+add_test(NAME lprnet_model_tests_soft_training COMMAND lprnet_model_tests
+                                                       --gtest_filter=${LPRNET_SOFT_TRAINING_TESTS})
+set_tests_properties(lprnet_model_tests lprnet_model_tests_soft_training PROPERTIES TIMEOUT 1500)
 
 if(LPRNET_BUILD_SERVICE)
   add_executable(lprnet_server_tests server/server_process_test.cc server/service_test.cc)
