@@ -5,8 +5,12 @@
 
 #include "lprnet/cloud/transform.h"
 #include "lprnet/eval/metrics.h"
+#include "lprnet/io/formats.h"
 #include "lprnet/model/model.h"
+#include "lprnet/pipeline/bench.h"
 #include "lprnet/pipeline/register.h"
+#include "lprnet/preprocess/unify.h"
+#include "lprnet/sim/pairs.h"
 #include "lprnet/sim/scene.h"
 #include "lprnet/solve/iclk.h"
 #include "test_util.h"
@@ -37,6 +41,27 @@ TEST(LearnedChain, RecoversAKnownMotionThroughTheWholeChain) {
   EXPECT_GT(r.ground_source, 0u);
   ASSERT_GT(r.stage_ms.size(), 5u);
   EXPECT_EQ(r.stage_ms[5].first, "solve");  // after unify, coarse, verify, crop, ground
+}
+
+// Heterogeneous pair 57 of the benchmark (an autzen tile, 30 deg / 2 m): with models/lk/2 the
+// learned consensus passes the tile guard, but refined from it ICP ends 15 deg / 9 m off. The
+// refinement from the coarse pose explains more of the source, so it is delivered instead.
+TEST(LearnedChain, ALearnedStartThatRefinesWorseIsDropped) {
+  cloud::PointCloud lidar = io::ReadCloud(lprnet::testing::DataFile("lidar/autzen_trim.las"));
+  preprocess::ToMetres(lidar);
+  lidar.crs = cloud::Crs{};
+  const sim::SimulatedPair p = sim::SimulateHetero(BenchTile(lidar, 157, 3000), 1057);
+  const model::Model m = model::Model::Load(std::string(LPRNET_DEFAULT_MODEL) + "/../../lk/2");
+  RegisterSettings learned;
+  learned.learned = true;
+  const RegisterResult r = Register(p.source, p.target, learned, solve::MakeLearnedSolver(m).get());
+  EXPECT_FALSE(r.learned_accepted);
+  const Eigen::Vector3d pivot = cloud::Centroid(p.source);
+  EXPECT_LT(eval::RotationErrorDeg(r.transform, p.gt), 1.0);
+  EXPECT_LT(eval::TranslationErrorM(r.transform, p.gt, pivot), 0.1);
+  // The learned consensus itself was the wrong start the guard let through.
+  EXPECT_FALSE(r.tiles.empty());
+  EXPECT_GT(eval::TranslationErrorM(r.transform_learned, p.gt, pivot), 0.1);
 }
 
 TEST(LearnedChain, MostlyGroundTilesKeepTheirGround) {

@@ -450,17 +450,40 @@ class Chain {
     // thousand canopy points) let it run away, each tree's nearest points lying inside it
     // (traced: one pair to -2.2 % from a true +0.26 %; docs/BENCHMARKS.md).
     const bool similarity = s_.transform == TransformKind::kSimilarity;
-    icp.estimate_scale = similarity && source_all_.empty();
-    solve::IcpResult out = solve::RefineIcp(source_, Prepared(), start_, icp);
-    r_.iterations += out.iterations;
-    if (!source_all_.empty()) {
-      Check();
-      icp.estimate_scale = similarity;
-      icp.max_distance_m = s_.ground_gates_m;
-      out = solve::RefineIcp(source_all_, PreparedAll(), out.transform, icp);
+    const bool all = !source_all_.empty();
+    auto refine_from = [&](const Eigen::Matrix4d& from) {
+      solve::IcpSettings pass = icp;
+      pass.estimate_scale = similarity && !all;
+      solve::IcpResult out = solve::RefineIcp(source_, Prepared(), from, pass);
       r_.iterations += out.iterations;
+      if (all) {
+        Check();
+        pass.estimate_scale = similarity;
+        pass.max_distance_m = s_.ground_gates_m;
+        out = solve::RefineIcp(source_all_, PreparedAll(), out.transform, pass);
+        r_.iterations += out.iterations;
+      }
+      Check();
+      return out;
+    };
+    solve::IcpResult out = refine_from(start_);
+    // A learned start is verified as the coarse candidates are: refined from the coarse pose as
+    // well, the one that explains more of the source wins (the tile guard alone let one of 60
+    // heterogeneous pairs go 15 deg / 9 m off; docs/BENCHMARKS.md, issue 12).
+    if (r_.learned_accepted) {
+      const solve::IcpResult plain = refine_from(Eigen::Matrix4d::Identity());
+      const cloud::PointCloud& src = all ? source_all_ : source_;
+      const solve::IcpTarget& dst = all ? PreparedAll() : Prepared();
+      const double d = s_.verify.within_m;
+      if (solve::ShareWithin(src, dst, plain.transform, d) >
+          solve::ShareWithin(src, dst, out.transform, d)) {
+        out = plain;
+        r_.learned_accepted = false;
+        start_ = Eigen::Matrix4d::Identity();
+        const eval::NnStats unrefined = Nn(start_);
+        r_.rmse_unrefined = unrefined.counted > 0 ? unrefined.rmse : std::nan("");
+      }
     }
-    Check();
     final_ = out.transform;
     converged_ = out.converged;
   }
