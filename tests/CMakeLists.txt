@@ -65,7 +65,7 @@ target_compile_definitions(lprnet_model_tests PRIVATE LPRNET_DATA_DIR="${LPRNET_
 lprnet_set_warnings(lprnet_model_tests)
 add_dependencies(lprnet_model_tests lprnet_modules_built)
 # Two entries, so that `ctest -j2` runs the two longest trainings beside the rest (326 s in one
-# process on a slow 2-core machine, 2026-12-21; each half ~150-180 s).
+# process on a slow 2-core machine, 2026-12-21; side by side 176 s and 234 s).
 set(LPRNET_SOFT_TRAINING_TESTS
     "Train.LkObjectiveTrainsTheSolverItServes:Train.SoftPatchesTrainWithTheAnchorObjective")
 add_test(NAME lprnet_model_tests COMMAND lprnet_model_tests

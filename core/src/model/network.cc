@@ -184,9 +184,9 @@ std::pair<torch::Tensor, torch::Tensor> LprNetImpl::Embed(const Batch& batch) {
     // Inference (the solve's hundreds of passes per tile) computes the same function with
     // fewer products: pn3's columns that see the patch's global feature act once per patch
     // instead of once per member, and for the weighted mean pool the linear pn4 acts after
-    // pooling (sum w (W a + b) / (sum w + 1) = W pooled(a) + b sum w / (sum w + 1)): 2.7 times
-    // fewer multiply-adds per member at the small preset. Training keeps the plain order, so
-    // its runs stay bit for bit what they were.
+    // pooling (sum w (W a + b) / (sum w + 1) = W pooled(a) + b sum w / (sum w + 1)): for soft
+    // patches at the small preset 2.7 times fewer multiply-adds per member. Training keeps the
+    // plain order, so its runs stay bit for bit what they were.
     const int64_t h1 = f1.size(3), h2 = f2.size(3);
     const torch::Tensor w3 = pn3->weight;
     const torch::Tensor members = F::linear(torch::cat({f1, f2}, 3), w3.slice(1, 0, h1 + h2));

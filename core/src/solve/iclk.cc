@@ -345,8 +345,9 @@ class ModelSolver final : public LearnedSolver {
 std::shared_ptr<const LearnedSolver> MakeLearnedSolver(const model::Model& model) {
   // Debian's libtorch starts with one intra-op thread when OMP_NUM_THREADS is unset (OpenMP's
   // default here is 1); the served solve takes the stages' cores instead: a dense 60 m tile's
-  // network passes 1.73 -> 1.21 s on 2 cores (docs/BENCHMARKS.md). Training is left as it is,
-  // so its runs stay reproducible.
+  // network passes 1.73 -> 1.21 s on 2 cores (docs/BENCHMARKS.md). `lprnet train` keeps
+  // libtorch's setting, so its runs reproduce the shipped weights; in the server, jobs run at
+  // the server's thread count every time, so a resumed job still equals an uninterrupted one.
   if (!std::getenv("OMP_NUM_THREADS"))
     at::set_num_threads(static_cast<int>(cloud::DefaultThreads()));
   return std::make_shared<ModelSolver>(model);
