@@ -64,15 +64,27 @@ target_compile_definitions(lprnet_model_tests PRIVATE LPRNET_DATA_DIR="${LPRNET_
                            LPRNET_DEFAULT_MODEL="${LPRNET_DEFAULT_MODEL_DIR}")
 lprnet_set_warnings(lprnet_model_tests)
 add_dependencies(lprnet_model_tests lprnet_modules_built)
-# Two entries, so that `ctest -j2` runs the two longest trainings beside the rest (326 s in one
-# process on a slow 2-core machine, 2026-12-21; side by side 176 s and 234 s).
+# Three entries: `ctest -j2` runs the four-to-five longest trainings beside the rest (326 s in
+# one process on a slow 2-core machine, 2026-12-21), and the sanitizer pass leaves the two
+# training entries out (label `long`, tests/long_tests.cmake) while it runs every other model test.
 set(LPRNET_SOFT_TRAINING_TESTS
     "Train.LkObjectiveTrainsTheSolverItServes:Train.SoftPatchesTrainWithTheAnchorObjective")
-add_test(NAME lprnet_model_tests COMMAND lprnet_model_tests
-                                         --gtest_filter=-${LPRNET_SOFT_TRAINING_TESTS})
+set(LPRNET_TRAINING_TESTS
+    "Train.PoseTrainingPutsTheProbeMinimumAtZero:Train.AnchorObjectiveTrainsAnAnchoredModel:Train.LossFallsForEachObjective")
+add_test(NAME lprnet_model_tests
+         COMMAND lprnet_model_tests
+                 --gtest_filter=-${LPRNET_SOFT_TRAINING_TESTS}:${LPRNET_TRAINING_TESTS})
+add_test(NAME lprnet_model_tests_training COMMAND lprnet_model_tests
+                                                  --gtest_filter=${LPRNET_TRAINING_TESTS})
 add_test(NAME lprnet_model_tests_soft_training COMMAND lprnet_model_tests
                                                        --gtest_filter=${LPRNET_SOFT_TRAINING_TESTS})
-set_tests_properties(lprnet_model_tests lprnet_model_tests_soft_training PROPERTIES TIMEOUT 1500)
+set_tests_properties(lprnet_model_tests lprnet_model_tests_training
+                     lprnet_model_tests_soft_training PROPERTIES TIMEOUT 1500)
+set_tests_properties(lprnet_model_tests_training lprnet_model_tests_soft_training
+                     PROPERTIES LABELS long COST 175)
+# Seconds on a slow 2-core machine: a fresh build folder has no measured costs, and ctest then
+# starts the longest first instead of leaving one to run alone at the end.
+set_tests_properties(lprnet_model_tests PROPERTIES COST 60)
 
 if(LPRNET_BUILD_SERVICE)
   add_executable(lprnet_server_tests server/server_process_test.cc server/service_test.cc)
@@ -96,8 +108,11 @@ if(LPRNET_BUILD_SERVICE)
   add_test(NAME Python.ClientAgainstARealServer
            COMMAND ${LPRNET_PYTHON3} ${CMAKE_CURRENT_SOURCE_DIR}/client/python_client_test.py)
   set_tests_properties(Python.ClientAgainstARealServer PROPERTIES TIMEOUT 900 ENVIRONMENT
-    "LPRNET_BUILD=${CMAKE_BINARY_DIR};LPRNET_DATA_DIR=${LPRNET_DATA_DIR};PYTHONPATH=${CMAKE_BINARY_DIR}/python")
+    "LPRNET_BUILD=${CMAKE_BINARY_DIR};LPRNET_DATA_DIR=${LPRNET_DATA_DIR};PYTHONPATH=${CMAKE_BINARY_DIR}/python"
+    LABELS long COST 60)
 endif()
+# After the discovered tests' own include files, so that it can label them.
+set_property(DIRECTORY APPEND PROPERTY TEST_INCLUDE_FILES ${CMAKE_CURRENT_SOURCE_DIR}/long_tests.cmake)
 
 # The Kubernetes manifests, rendered and checked offline (kustomize and kubernetes-models from
 # npm, installed by setup.sh into LPRNET_K8S_TOOLS_DIR); fails, never skips, without them.

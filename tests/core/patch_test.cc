@@ -175,8 +175,12 @@ TEST(Patch, SoftGroupsWeightedMembersEqualAFullScan) {
       for (std::size_t j = weighted; j < 32; ++j) EXPECT_EQ(p.weight[g * 32 + j], 0.0f);
       if (weighted == 32) ++full;
     }
-    if (radius > 0.2f) EXPECT_GT(full, 0u);   // more than 32 within the radius
-    if (radius < 0.1f) EXPECT_LT(full, 40u);  // fewer
+    if (radius > 0.2f) {
+      EXPECT_GT(full, 0u);  // more than 32 within the radius
+    }
+    if (radius < 0.1f) {
+      EXPECT_LT(full, 40u);  // fewer
+    }
   }
 }
 

@@ -226,7 +226,7 @@ std::vector<Eigen::VectorXf> Model::FeaturesUnderMotions(
   const auto n = static_cast<int64_t>(motions.size());
   detail::Batch one = detail::ToBatch({block});
   detail::Batch many{one.centres.expand({n, -1, -1}), one.relative.expand({n, -1, -1, -1}),
-                     torch::Tensor()};
+                     torch::Tensor(), torch::Tensor()};
   torch::Tensor r = torch::empty({n, 3, 3}), t = torch::empty({n, 3});
   for (int64_t i = 0; i < n; ++i) {
     const Eigen::Matrix4f& m = motions[static_cast<std::size_t>(i)];

@@ -37,7 +37,7 @@ Batch ToBatch(const std::vector<patch::PatchSet>& sets) {
       }
     }
   }
-  return {centres, relative, weight};
+  return {centres, relative, weight, torch::Tensor()};
 }
 
 Batch MoveBatch(const Batch& batch, const torch::Tensor& rotation,
@@ -47,19 +47,26 @@ Batch MoveBatch(const Batch& batch, const torch::Tensor& rotation,
   out.centres = torch::einsum("bij,bgj->bgi", {rotation, batch.centres}) + translation.unsqueeze(1);
   out.relative = torch::einsum("bij,bgkj->bgki", {rotation, batch.relative});
   out.weight = batch.weight;
+  out.ignored = batch.ignored;  // a motion changes no token's membership
   return out;
 }
 
 Batch Cat(const std::vector<Batch>& parts) {
-  std::vector<torch::Tensor> c, r, w;
+  std::vector<torch::Tensor> c, r, w, ig;
   for (const auto& p : parts) {
     c.push_back(p.centres);
     r.push_back(p.relative);
     if (p.weight.defined()) w.push_back(p.weight);
+    if (p.ignored.defined()) ig.push_back(p.ignored);
   }
   if (!w.empty() && w.size() != parts.size())
     throw std::invalid_argument("soft and plain patch batches cannot be joined");
-  return {torch::cat(c, 0), torch::cat(r, 0), w.empty() ? torch::Tensor() : torch::cat(w, 0)};
+  if (!ig.empty() && ig.size() != parts.size())
+    throw std::invalid_argument("batches with and without ignored tokens cannot be joined");
+  auto joined = [](const std::vector<torch::Tensor>& v) {
+    return v.empty() ? torch::Tensor() : torch::cat(v, 0);
+  };
+  return {torch::cat(c, 0), torch::cat(r, 0), joined(w), joined(ig)};
 }
 
 torch::Tensor Se3Exp(const torch::Tensor& twist) {
