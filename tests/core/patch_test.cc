@@ -269,6 +269,9 @@ TEST(Patch, TokenWeightsSumMembersAndCoverageNeedsTheReference) {
   EXPECT_TRUE(Covers(0.45, 1.0, 0.45));
   EXPECT_FALSE(Covers(0.44, 1.0, 0.45));
   EXPECT_FALSE(Covers(1.0, 0.0, 0.45));  // nothing to cover
+  EXPECT_EQ(Uncovered({0.45, 0.44, 1.0, 2.0}, {1.0, 1.0, 0.0, 1.0}, 0.45),
+            (std::vector<uint8_t>{0, 1, 1, 0}));
+  EXPECT_THROW(Uncovered({1.0}, {1.0, 1.0}, 0.45), std::invalid_argument);
 }
 
 TEST(Patch, MsFpsPatchExtentFollowsScaleNotRawDensity) {

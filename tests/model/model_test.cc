@@ -170,6 +170,25 @@ TEST(Network, IgnoredTokensReachNoOtherToken) {
   EXPECT_THROW(c.Validate(), std::invalid_argument);
 }
 
+TEST(Network, MovedAndJoinedBatchesKeepTheirIgnoredTokens) {
+  std::mt19937_64 rng(9);
+  std::uniform_real_distribution<float> u(-1.0f, 1.0f);
+  patch::Points pool;
+  for (int i = 0; i < 400; ++i) pool.emplace_back(u(rng), u(rng), 0.1f * u(rng));
+  const patch::PatchSet a = patch::SoftGroup(pool, patch::FpsCentres(pool, 8), 16, 0.5f);
+  detail::Batch batch = detail::ToBatch({a, a});
+  batch.ignored = torch::zeros({2, 8}, torch::kBool);
+  batch.ignored[1][3] = true;
+  const detail::Batch moved =
+      detail::MoveBatch(batch, torch::eye(3).unsqueeze(0).expand({2, 3, 3}), torch::zeros({2, 3}));
+  ASSERT_TRUE(moved.ignored.defined());
+  EXPECT_TRUE(torch::equal(moved.ignored, batch.ignored));
+  const detail::Batch joined = detail::Cat({batch, moved});
+  ASSERT_TRUE(joined.ignored.defined());
+  EXPECT_TRUE(torch::equal(joined.ignored, torch::cat({batch.ignored, batch.ignored}, 0)));
+  EXPECT_THROW(detail::Cat({batch, detail::ToBatch({a})}), std::invalid_argument);
+}
+
 TEST(Network, MotionsEqualMovedBlocks) {
   const Model m = Model::Create(ModelConfig::Preset("small"), 5);
   const patch::PatchSet block = SomeBlock(m, 6);

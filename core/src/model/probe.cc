@@ -39,9 +39,7 @@ ProbeResult Probe(const Model& model, const cloud::PointCloud& c, uint64_t seed,
     const std::vector<double> ca = patch::TokenWeights(a);
     const std::vector<double> cb = patch::TokenWeights(
         patch::SoftGroup(b_levels.back().pool, a.centres, g.group_size, a_levels.back().radius));
-    ignored.resize(ca.size());
-    for (std::size_t t = 0; t < ca.size(); ++t)
-      ignored[t] = !patch::Covers(cb[t], ca[t], min_coverage);
+    ignored = patch::Uncovered(cb, ca, min_coverage);
     if (config.mask_uncovered) attention = ignored;
   }
   Eigen::VectorXf fa = model.CompareFeatures({a}, attention)[0];

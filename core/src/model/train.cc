@@ -437,9 +437,9 @@ torch::Tensor LkLoss(detail::LprNet& net, const std::vector<LkItem>& items,
       const SoftPair& p = items[static_cast<std::size_t>(i)].pair;
       const auto cs =
           patch::TokenWeights(patch::SoftGroup(p.pool_b, p.centres, grouping.group_size, p.radius));
-      const auto& ct = covered_t[static_cast<std::size_t>(i)];
-      for (std::size_t t = 0; t < ct.size(); ++t)
-        flags.push_back(!patch::Covers(cs[t], ct[t], s.lk_coverage));
+      const auto uncovered =
+          patch::Uncovered(cs, covered_t[static_cast<std::size_t>(i)], s.lk_coverage);
+      flags.insert(flags.end(), uncovered.begin(), uncovered.end());
     }
     ignored = torch::from_blob(flags.data(), {n, tokens}, torch::kUInt8).to(torch::kBool);
   }
@@ -481,10 +481,10 @@ torch::Tensor LkLoss(detail::LprNet& net, const std::vector<LkItem>& items,
     if (s.lk_coverage > 0) {
       std::vector<double> kept;  // per token, widened to its feature entries below
       for (int64_t i = 0; i < n; ++i) {
-        const auto cs = patch::TokenWeights(sources[static_cast<std::size_t>(i)]);
-        const auto& ct = covered_t[static_cast<std::size_t>(i)];
-        for (std::size_t t = 0; t < ct.size(); ++t)
-          kept.push_back(patch::Covers(cs[t], ct[t], s.lk_coverage) ? 1.0 : 0.0);
+        const auto uncovered =
+            patch::Uncovered(patch::TokenWeights(sources[static_cast<std::size_t>(i)]),
+                             covered_t[static_cast<std::size_t>(i)], s.lk_coverage);
+        for (const uint8_t u : uncovered) kept.push_back(u ? 0.0 : 1.0);
       }
       const torch::Tensor mask = torch::from_blob(kept.data(), {n, tokens, 1}, torch::kDouble)
                                      .expand({n, tokens, width})

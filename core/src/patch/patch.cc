@@ -450,6 +450,16 @@ std::vector<double> TokenWeights(const PatchSet& p) {
   return w;
 }
 
+std::vector<uint8_t> Uncovered(const std::vector<double>& moving,
+                               const std::vector<double>& reference, double min_share) {
+  if (moving.size() != reference.size())
+    throw std::invalid_argument("coverage needs one weight per token on both sides");
+  std::vector<uint8_t> out(reference.size());
+  for (std::size_t t = 0; t < out.size(); ++t)
+    out[t] = Covers(moving[t], reference[t], min_share) ? 0 : 1;
+  return out;
+}
+
 Points Transformed(const Points& points, const Eigen::Matrix4f& m) {
   Points out;
   out.reserve(points.size());

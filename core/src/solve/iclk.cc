@@ -113,11 +113,10 @@ void RunLk(const FeatureFn& target_features, const FeatureFn& source_features,
     if (!masking) return;
     const std::vector<double> covered_s = source_coverage(current->cast<float>());
     const auto tokens = static_cast<Eigen::Index>(covered_t.size()), width = ft.size() / tokens;
+    const std::vector<uint8_t> uncovered = patch::Uncovered(covered_s, covered_t, s.min_coverage);
     mask = Eigen::VectorXd::Zero(ft.size());
     for (Eigen::Index t = 0; t < tokens; ++t) {
-      const auto k = static_cast<std::size_t>(t);
-      if (patch::Covers(covered_s[k], covered_t[k], s.min_coverage))
-        mask.segment(t * width, width).setOnes();
+      if (!uncovered[static_cast<std::size_t>(t)]) mask.segment(t * width, width).setOnes();
     }
   };
   auto distance = [&](const Eigen::VectorXd& f) {
@@ -283,9 +282,7 @@ IclkResult RegisterIclk(const model::Model& model, const cloud::PointCloud& sour
         const auto cs = patch::TokenWeights(
             patch::SoftGroup(patch::Transformed(source_levels[l].pool, current.cast<float>()),
                              centres, g.group_size, radius));
-        ignored.assign(ct.size(), 0);
-        for (std::size_t t = 0; t < ct.size(); ++t)
-          ignored[t] = !patch::Covers(cs[t], ct[t], s.min_coverage);
+        ignored = patch::Uncovered(cs, ct, s.min_coverage);
       }
       Covered covered_target, covered_source;
       // The Jacobian's step a tenth of the radius: well inside the patches' smooth range.

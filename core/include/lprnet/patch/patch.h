@@ -101,6 +101,10 @@ inline constexpr double kMinCoverage = 0.45;
 inline bool Covers(double moving, double reference, double min_share) {
   return reference > 0 && moving >= min_share * reference;
 }
+/// Per token (both weight lists from TokenWeights, same length), 1 where the moving cloud does
+/// not cover the reference's token: the tokens the solve, the trainer and the probe leave out.
+std::vector<uint8_t> Uncovered(const std::vector<double>& moving,
+                               const std::vector<double>& reference, double min_share);
 
 /// The points moved by a rigid motion (4x4), for regrouping after the move.
 Points Transformed(const Points& points, const Eigen::Matrix4f& motion);
