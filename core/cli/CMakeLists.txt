@@ -6,12 +6,15 @@ add_executable(lprnet main.cc commands_io.cc commands_prep.cc commands_register.
 target_link_libraries(lprnet PRIVATE lprnet::core lprnet_modules CLI11::CLI11
                                      nlohmann_json::nlohmann_json)
 lprnet_set_warnings(lprnet)
-# The embedded default model shipped in the repository (models/default/1).
-target_compile_definitions(lprnet PRIVATE LPRNET_DEFAULT_MODEL="${LPRNET_DEFAULT_MODEL_DIR}"
-                                          LPRNET_BENCH_DATA="${CMAKE_SOURCE_DIR}/tests/data")
+# The embedded default model shipped in the repository (models/default/1) and the bench's data,
+# defined only where they are read: an absolute path in a command line makes ccache's direct
+# mode miss in another checkout (the image's build stage reuses this build's cache from /src).
+set_source_files_properties(cli_util.cc PROPERTIES
+                            COMPILE_DEFINITIONS LPRNET_DEFAULT_MODEL="${LPRNET_DEFAULT_MODEL_DIR}")
+set_source_files_properties(commands_bench.cc PROPERTIES
+                            COMPILE_DEFINITIONS LPRNET_BENCH_DATA="${CMAKE_SOURCE_DIR}/tests/data")
 
 lprnet_module(lprnet_torch torch torch_plugin_main.cc commands_model.cc cli_util.cc)
 target_link_libraries(lprnet_torch PRIVATE lprnet::learned lprnet::core CLI11::CLI11
                                            nlohmann_json::nlohmann_json ${TORCH_LIBRARIES})
-target_compile_definitions(lprnet_torch PRIVATE LPRNET_DEFAULT_MODEL="${LPRNET_DEFAULT_MODEL_DIR}")
 add_dependencies(lprnet lprnet_torch lprnet_modules_built)
