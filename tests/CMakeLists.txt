@@ -64,8 +64,8 @@ target_compile_definitions(lprnet_model_tests PRIVATE LPRNET_DATA_DIR="${LPRNET_
                            LPRNET_DEFAULT_MODEL="${LPRNET_DEFAULT_MODEL_DIR}")
 lprnet_set_warnings(lprnet_model_tests)
 add_dependencies(lprnet_model_tests lprnet_modules_built)
-# Three entries: `ctest -j2` runs the four-to-five longest trainings beside the rest (326 s in
-# one process on a slow 2-core machine, 2026-12-21), and the sanitizer pass leaves the two
+# Three entries: `ctest -j2` runs the five longest trainings (two entries) beside the rest (326 s
+# in one process on a slow 2-core machine, 2026-12-21), and the sanitizer pass leaves the two
 # training entries out (label `long`, tests/long_tests.cmake) while it runs every other model test.
 set(LPRNET_SOFT_TRAINING_TESTS
     "Train.LkObjectiveTrainsTheSolverItServes:Train.SoftPatchesTrainWithTheAnchorObjective")
