@@ -204,7 +204,7 @@ int main(int argc, char** argv) {
   reg->add_flag("--refine", refine, "Refine with ICP (default)");
   reg->add_flag("--no-refine", no_refine, "Report the learned solve without refinement");
   reg->add_flag("--no-learned", no_learned, "Skip the learned solve (the default)");
-  bool learned = false, no_ground_refine = false;
+  bool learned = false, no_ground_refine = false, learned_without_ground = false;
   std::string coarse, method, icp_metric;
   reg->add_flag("--learned", learned, "Add the paper's learned solve before ICP");
   reg->add_flag("--no-refine-with-ground", no_ground_refine, "ICP on non-ground points only");
@@ -214,6 +214,8 @@ int main(int argc, char** argv) {
                   "lprnet | fmr | pointnetlk | icp | icp-plane | gicp | ndt | fpfh-ransac | "
                   "robust-icp");
   reg->add_flag("--keep-ground", keep_ground, "Do not remove ground before solving");
+  reg->add_flag("--learned-without-ground", learned_without_ground,
+                "The learned solve sees the non-ground points only, as the paper's");
   reg->add_flag("--force-crs", force_crs, "Accept a CRS on one side only");
   double target_surface = 0;
   reg->add_option("--target-surface", target_surface,
@@ -256,6 +258,7 @@ int main(int argc, char** argv) {
     if (no_learned) ro.settings.set_learned(false);
     if (learned) ro.settings.set_learned(true);
     if (no_ground_refine) ro.settings.set_refine_with_ground(false);
+    if (learned_without_ground) ro.settings.set_learned_with_ground(false);
     // The wire's enum names are the CLI's names upper-cased behind a prefix.
     if (!coarse.empty())
       ro.settings.set_coarse(WireEnum<lprnet::v1::CoarseMode>("COARSE_", coarse, "--coarse",

@@ -46,6 +46,7 @@ pipeline::RegisterSettings ToCore(const v1::RegisterSettings& p) {
   if (p.has_refine()) s.refine = p.refine();
   if (p.has_learned()) s.learned = p.learned();
   if (p.has_refine_with_ground()) s.refine_with_ground = p.refine_with_ground();
+  if (p.has_learned_with_ground()) s.learned_with_ground = p.learned_with_ground();
   s.method =
       FromEnum(p.method(), Methods(), pipeline::Method::kLprnet, v1::METHOD_UNSPECIFIED, "method");
   s.coarse = FromEnum<v1::CoarseMode, pipeline::CoarseMode>(

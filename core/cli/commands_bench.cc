@@ -53,6 +53,9 @@ void AddBenchCommand(CLI::App& app) {
                   "rigid, or similarity: every method also solves the scale")
       ->check(CLI::IsMember({"rigid", "similarity"}))
       ->capture_default_str();
+  auto without_ground = std::make_shared<bool>(false);
+  cmd->add_flag("--learned-without-ground", *without_ground,
+                "Learned methods solve on the non-ground points only, as the paper does");
   cmd->add_option("--scene-size", o->scene_size_m, "Edge of the generated scenes (scene, m)")
       ->capture_default_str();
   cmd->add_option("--methods", *methods,
@@ -80,6 +83,7 @@ void AddBenchCommand(CLI::App& app) {
   cmd->add_flag("--json", *as_json, "Print the JSON result");
   cmd->callback([=] {
     o->transform = pipeline::ParseTransformKind(*transform_kind);
+    o->learned_with_ground = !*without_ground;
     if ((!o->cross_source.empty() || !o->cross_target.empty()) && o->protocol != "cross")
       throw std::invalid_argument("--source / --target name the pair of --protocol cross");
     o->methods.clear();

@@ -50,6 +50,10 @@ void AddRegisterCommand(CLI::App& app) {
   cmd->add_flag("--learned", *learned,
                 "Add the paper's learned solve (the model) before ICP; off by default");
   cmd->add_flag("--no-learned", *no_learned, "Skip the learned solve (the default)");
+  auto without_ground = std::make_shared<bool>(false);
+  cmd->add_flag("--learned-without-ground", *without_ground,
+                "The learned solve sees the non-ground points only, as the paper's (it sees "
+                "the ground too by default)");
   auto method = std::make_shared<std::string>("lprnet");
   cmd->add_option("--method", *method,
                   "lprnet, fmr, pointnetlk (learned, shared-MLP models), or a baseline: icp, "
@@ -128,6 +132,7 @@ void AddRegisterCommand(CLI::App& app) {
     if (*learned && *no_learned)
       throw std::invalid_argument("--learned and --no-learned exclude each other");
     s->learned = *learned;
+    s->learned_with_ground = !*without_ground;
     if (*ground_refine && *no_ground_refine)
       throw std::invalid_argument(
           "--refine-with-ground and --no-refine-with-ground exclude each other");

@@ -3,6 +3,7 @@
 
 #include <Eigen/LU>
 #include <limits>
+#include <tuple>
 
 #include "lprnet/cloud/transform.h"
 #include "lprnet/eval/metrics.h"
@@ -152,6 +153,45 @@ TEST(Pipeline, OnlyTheLearnedStageNeedsAModel) {
   EXPECT_THROW(ParseMethod("magic"), std::invalid_argument);
   EXPECT_THROW(ParseCoarseMode("height"), std::invalid_argument);
   EXPECT_EQ(ParseIcpMetric("point"), solve::IcpMetric::kPoint);
+}
+
+// A stand-in for the network that stays where it starts: the chain's tiles say what it was given.
+class StayingSolver : public solve::LearnedSolver {
+ public:
+  std::size_t MinTilePoints() const override { return 64; }
+  std::size_t MinPoints() const override { return 16; }
+  solve::IclkResult Solve(const cloud::PointCloud&, const cloud::PointCloud&,
+                          const Eigen::Matrix4d& initial,
+                          const solve::IclkSettings&) const override {
+    solve::IclkResult r;
+    r.transform = initial;
+    return r;
+  }
+};
+
+// The learned solve compares the clouds with their ground (issue 12: CSF cuts a surface model
+// and multi-return LiDAR differently); the paper's switch gives it the non-ground points, and
+// neither changes what ICP refines on.
+TEST(Pipeline, TheLearnedSolveSeesTheGroundUnlessAskedNotTo) {
+  const sim::Scene scene = lprnet::testing::UtmScene(8);
+  const StayingSolver solver;
+  RegisterSettings s;
+  s.learned = true;
+  s.coarse = CoarseMode::kOff;
+  auto given = [&](bool with_ground) {
+    s.learned_with_ground = with_ground;
+    const RegisterResult r = Register(scene.photo, scene.lidar, s, &solver);
+    std::size_t source = 0, target = 0;
+    for (const TileResult& t : r.tiles) source += t.source_points, target += t.target_points;
+    EXPECT_GT(r.ground_target, 0u);
+    return std::make_tuple(source, target, r);
+  };
+  const auto [source_all, target_all, with] = given(true);
+  const auto [source_ng, target_ng, without] = given(false);
+  EXPECT_GE(target_all, target_ng + with.ground_target / 2);
+  EXPECT_GT(source_all, source_ng);
+  EXPECT_TRUE(with.transform.isApprox(without.transform, 1e-9));
+  EXPECT_DOUBLE_EQ(with.rmse, without.rmse);
 }
 
 // Heterogeneous pair 2 of the benchmark (a tile of the single-strip Haus29 LiDAR, scan lattice

@@ -180,6 +180,26 @@ TEST(Service, ReturnsTravelAndALidarSourceIsNotSurfaceMatched) {
   EXPECT_NEAR(scaled.scale(), 1.0, 0.01);
 }
 
+// Whether the learned solve sees the ground travels: its tiles hold fewer points without it.
+TEST(Service, TheLearnedSolvesGroundSwitchTravels) {
+  TempDir dir;
+  Server server(Options(dir));
+  client::Client cl(Address(server));
+  auto tile_points = [&](bool with_ground) {
+    client::RegisterOptions o;
+    o.settings.set_learned(true);
+    o.settings.set_refine(false);
+    if (!with_ground) o.settings.set_learned_with_ground(false);
+    const auto r = cl.Register(SmallScene().photo, SmallScene().lidar, o).response;
+    uint64_t n = 0;
+    for (const auto& t : r.tiles()) n += t.target_points();
+    return n;
+  };
+  const uint64_t with = tile_points(true), without = tile_points(false);
+  EXPECT_GT(without, 0u);
+  EXPECT_GT(with, without);
+}
+
 // A valid request is answered OK whatever its verdict, unless the client asks for good only;
 // a fused cloud is streamed back only for the verdict the client accepts.
 TEST(Service, AFailedVerdictIsAnAnswerUnlessGoodIsRequired) {

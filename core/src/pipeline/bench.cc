@@ -253,6 +253,7 @@ BenchResult RunBench(const BenchOptions& o) {
           RegisterSettings rs = MethodSettings(o.methods[m]);
           rs.cancel = o.cancel;
           rs.transform = o.transform;
+          rs.learned_with_ground = o.learned_with_ground;
           const RegisterResult r = Register(p.source, p.target, rs, solvers[m].get());
           est = o.methods[m] == "lprnet-alone" ? r.transform_learned : r.transform;
           run.ms = r.ms;

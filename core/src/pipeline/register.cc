@@ -203,7 +203,7 @@ class Chain {
       Timed("surface", [&] { target_ = preprocess::UpperSurface(target_, s_.target_surface_m); });
     if (s_.remove_ground) Timed("ground", [&] { Ground(); });
     CheckEnough();
-    if (solver_ && (s_.learned || IsLearnedVariant(s_.method))) Timed("solve", [&] { Learned(); });
+    if (LearnedStage()) Timed("solve", [&] { Learned(); });
     Measure();
     if (baseline_) Timed(MethodName(s_.method), [&] { Baseline(); });
     if (s_.refine && (!baseline_ || *baseline_ == solve::Baseline::kFpfhRansac))
@@ -348,8 +348,9 @@ class Chain {
       r_.ground_kept = true;
       return;
     }
-    // The fine ICP gates may use the ground the solve does without.
-    if (s_.refine_with_ground) {
+    // The fine ICP gates and the learned solve may use the ground ICP's first pass does without.
+    ground_pass_ = s_.refine_with_ground;
+    if (ground_pass_ || (LearnedStage() && s_.learned_with_ground)) {
       source_all_ = std::move(source_);
       target_all_ = std::move(target_);
     }
@@ -370,12 +371,17 @@ class Chain {
 
   // Tiles over the target's footprint, each solved on its own, then their robust consensus;
   // used as the start only when a majority agrees and it fits better than the coarse pose.
+  bool LearnedStage() const { return solver_ && (s_.learned || IsLearnedVariant(s_.method)); }
+
   void Learned() {
+    const bool with_ground = s_.learned_with_ground && !source_all_.empty();
+    const cloud::PointCloud& source = with_ground ? source_all_ : source_;
+    const cloud::PointCloud& target = with_ground ? target_all_ : target_;
     preprocess::TileSettings ts;
     ts.size = s_.tile_size_m;
-    const auto rects = preprocess::MakeTileGrid(target_.ComputeBounds(), ts);
-    const auto target_members = preprocess::AssignToTiles(target_, rects);
-    const auto source_members = preprocess::AssignToTiles(source_, rects);
+    const auto rects = preprocess::MakeTileGrid(target.ComputeBounds(), ts);
+    const auto target_members = preprocess::AssignToTiles(target, rects);
+    const auto source_members = preprocess::AssignToTiles(source, rects);
     std::vector<Eigen::Vector3d> centres;
     const auto solve_tile = [&](const cloud::PointCloud& src, const cloud::PointCloud& dst,
                                 const preprocess::TileRect& rect) {
@@ -396,17 +402,17 @@ class Chain {
     const std::size_t min_points = solver_->MinTilePoints();
     for (std::size_t k = 0; k < rects.size(); ++k) {
       if (target_members[k].size() < min_points || source_members[k].size() < min_points) continue;
-      solve_tile(preprocess::Subset(source_, source_members[k]),
-                 preprocess::Subset(target_, target_members[k]), rects[k]);
+      solve_tile(preprocess::Subset(source, source_members[k]),
+                 preprocess::Subset(target, target_members[k]), rects[k]);
     }
     if (r_.tiles.empty()) {  // too small to tile: one solve over everything
-      const cloud::Bounds b = target_.ComputeBounds();
+      const cloud::Bounds b = target.ComputeBounds();
       preprocess::TileRect whole;
       whole.xmin = b.min.x();
       whole.ymin = b.min.y();
       whole.xmax = b.max.x();
       whole.ymax = b.max.y();
-      solve_tile(source_, target_, whole);
+      solve_tile(source, target, whole);
     }
     const Eigen::Matrix4d consensus =
         CombineTiles(r_.tiles, centres, s_.consensus_deg, s_.consensus_m);
@@ -432,7 +438,7 @@ class Chain {
   // A comparison method in place of the learned solve, on the same preprocessed clouds (with
   // the ground where the chain's refinement would use it).
   void Baseline() {
-    const bool all = !source_all_.empty();
+    const bool all = ground_pass_;
     const solve::BaselineResult b = solve::RunBaseline(
         *baseline_, all ? source_all_ : source_, all ? target_all_ : target_, start_, s_.baseline);
     start_ = b.transform;  // where ICP starts after the global method
@@ -450,7 +456,7 @@ class Chain {
     // thousand canopy points) let it run away, each tree's nearest points lying inside it
     // (traced: one pair to -2.2 % from a true +0.26 %; docs/BENCHMARKS.md).
     const bool similarity = s_.transform == TransformKind::kSimilarity;
-    const bool all = !source_all_.empty();
+    const bool all = ground_pass_;
     auto refine_from = [&](const Eigen::Matrix4d& from) {
       solve::IcpSettings pass = icp;
       pass.estimate_scale = similarity && !all;
@@ -493,13 +499,13 @@ class Chain {
   // resolve edges; sparse sources stay with ICP's planes (measured, docs/BENCHMARKS.md).
   bool MatchesHeights(const cloud::PointCloud& given) const {
     if (s_.surface_match != SurfaceMatch::kAuto) return s_.surface_match == SurfaceMatch::kOn;
-    const cloud::PointCloud& src = source_all_.empty() ? source_ : source_all_;
+    const cloud::PointCloud& src = ground_pass_ ? source_all_ : source_;
     return LooksLikeSurfaceModel(given) &&
            solve::PointsPerSquareMetre(src) >= s_.surface.min_density;
   }
 
   void MatchHeights() {
-    const bool all = !source_all_.empty();
+    const bool all = ground_pass_;
     solve::SurfaceMatchSettings ss = s_.surface;
     ss.cancel = s_.cancel;
     const solve::SurfaceMatchResult m = solve::MatchSurface(
@@ -517,7 +523,7 @@ class Chain {
     q.solved = true;
     const double d = s_.quality.inlier_distance_m;
     q.inlier_distance_m = d;
-    const bool all = !source_all_.empty();
+    const bool all = ground_pass_;
     const cloud::PointCloud& src = all ? source_all_ : source_;
     // Wider neighbourhoods than ICP's: the planes' noise would otherwise lift the smallest
     // eigenvalue of a single roof to that of a weakly pinned scene. The figures below are on
@@ -583,7 +589,10 @@ class Chain {
   const std::optional<solve::Baseline> baseline_;
   RegisterResult r_;
   preprocess::UnitScale units_;
+  // The clouds with their ground (kept for the ground pass or the learned solve), and whether
+  // the refinement's fine gates use them.
   cloud::PointCloud source_, target_, source_all_, target_all_;
+  bool ground_pass_ = false;
   cloud::PointCloud sd_, td_;  // voxel samples of the unified clouds, before cropping
   Eigen::Matrix4d coarse_ = Eigen::Matrix4d::Identity();
   Eigen::Matrix4d learned_ = Eigen::Matrix4d::Identity();

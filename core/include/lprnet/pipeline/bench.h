@@ -34,6 +34,8 @@ struct BenchOptions {
   double max_scale_ppm = 0;  ///< paper / hetero / surface: scale error of the source (ppm).
   /// Applied to every method's settings: kSimilarity lets the chains solve the scale.
   TransformKind transform = TransformKind::kRigid;
+  /// false: learned methods solve on the non-ground points, as the paper does.
+  bool learned_with_ground = true;
   /// The learned solver of a learned method (kLprnet: the default model; kFmr, kPointNetLk:
   /// the shared-MLP models of that name); asked once per method that needs one.
   std::function<std::shared_ptr<const solve::LearnedSolver>(Method)> solver;

@@ -113,6 +113,10 @@ struct RegisterSettings {
   std::size_t min_points_without_ground = 128;
   /// Fewer points than this on a side after cropping and ground removal is an error.
   std::size_t min_points = 32;
+  /// The learned solve compares the clouds with their ground (CSF's split is for ICP): ground
+  /// removal cuts a photogrammetric surface and multi-return LiDAR differently, and the paper's
+  /// non-ground-only solve lost on every protocol (docs/BENCHMARKS.md, issue 12).
+  bool learned_with_ground = true;
   double tile_size_m = 60.0;  ///< Tiles of the learned solve.
   solve::IclkSettings iclk;
   double consensus_deg = 2.0;  ///< Tiles agreeing within these bounds support each other.
