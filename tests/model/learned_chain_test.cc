@@ -18,8 +18,8 @@
 namespace lprnet::pipeline {
 namespace {
 
-// An exact copy moved by a known transform, through the whole chain (unify, coarse, crop, CSF,
-// tiles, IC-LK, consensus, ICP) at UTM-sized coordinates: nothing may be lost to precision.
+// An exact copy moved by a known transform, through the whole chain (unify, crop, CSF, tiles,
+// IC-LK of models/lk/2, consensus, ICP) at UTM-sized coordinates: nothing may be lost to precision.
 TEST(LearnedChain, RecoversAKnownMotionThroughTheWholeChain) {
   const sim::Scene scene = lprnet::testing::UtmScene(3);
   const cloud::PointCloud& target = scene.lidar;
@@ -28,9 +28,10 @@ TEST(LearnedChain, RecoversAKnownMotionThroughTheWholeChain) {
       cloud::RigidAboutPivot(Eigen::Vector3d(0.1, -0.1, 1), 0.04, cloud::Centroid(target),
                              Eigen::Vector3d(0.5, 0.3, -0.2));
   cloud::TransformInPlace(source, motion);
-  const model::Model m = model::Model::Create(model::ModelConfig::Preset("small"), 4);
+  const model::Model m = model::Model::Load(std::string(LPRNET_DEFAULT_MODEL) + "/../../lk/2");
   RegisterSettings learned;
-  learned.learned = true;  // the paper's chain, learned solve included
+  learned.learned = true;  // the learned solve where the coarse stage was, then ICP
+  learned.coarse = CoarseMode::kOff;
   const RegisterResult r = Register(source, target, learned, solve::MakeLearnedSolver(m).get());
   EXPECT_TRUE(r.learned_accepted);
   EXPECT_FALSE(r.tiles.empty());
@@ -39,29 +40,40 @@ TEST(LearnedChain, RecoversAKnownMotionThroughTheWholeChain) {
   EXPECT_LT(eval::TranslationErrorM(r.transform, truth, cloud::Centroid(source)), 0.005);
   EXPECT_LT(r.rmse, r.rmse_initial);
   EXPECT_GT(r.ground_source, 0u);
-  ASSERT_GT(r.stage_ms.size(), 5u);
-  EXPECT_EQ(r.stage_ms[5].first, "solve");  // after unify, coarse, verify, crop, ground
+  ASSERT_GT(r.stage_ms.size(), 3u);
+  EXPECT_EQ(r.stage_ms[3].first, "solve");  // after unify, crop, ground
+  EXPECT_LT(eval::TranslationErrorM(r.transform_learned, truth, cloud::Centroid(source)),
+            eval::TranslationErrorM(Eigen::Matrix4d::Identity(), truth, cloud::Centroid(source)));
 }
 
-// Heterogeneous pair 57 of the benchmark (an autzen tile, 30 deg / 2 m): with models/lk/2 the
-// learned consensus passes the tile guard, but refined from it ICP ends 15 deg / 9 m off. The
-// refinement from the coarse pose explains more of the source, so it is delivered instead.
+// Heterogeneous pair 57 of the benchmark (an autzen tile, 30 deg / 2 m). On the non-ground
+// points (the paper's solve) the learned consensus of models/lk/2 passes the tile guard, but
+// refined from it ICP ends 15 deg / 9 m off; the refinement from the coarse pose explains more
+// of the source, so it is delivered instead. With the ground (the default) the learned start
+// is right and is kept.
 TEST(LearnedChain, ALearnedStartThatRefinesWorseIsDropped) {
   cloud::PointCloud lidar = io::ReadCloud(lprnet::testing::DataFile("lidar/autzen_trim.las"));
   preprocess::ToMetres(lidar);
   lidar.crs = cloud::Crs{};
   const sim::SimulatedPair p = sim::SimulateHetero(BenchTile(lidar, 157, 3000), 1057);
   const model::Model m = model::Model::Load(std::string(LPRNET_DEFAULT_MODEL) + "/../../lk/2");
+  const auto solver = solve::MakeLearnedSolver(m);
+  const Eigen::Vector3d pivot = cloud::Centroid(p.source);
   RegisterSettings learned;
   learned.learned = true;
-  const RegisterResult r = Register(p.source, p.target, learned, solve::MakeLearnedSolver(m).get());
+  learned.learned_with_ground = false;
+  const RegisterResult r = Register(p.source, p.target, learned, solver.get());
   EXPECT_FALSE(r.learned_accepted);
-  const Eigen::Vector3d pivot = cloud::Centroid(p.source);
   EXPECT_LT(eval::RotationErrorDeg(r.transform, p.gt), 1.0);
   EXPECT_LT(eval::TranslationErrorM(r.transform, p.gt, pivot), 0.1);
   // The learned consensus itself was the wrong start the guard let through.
   EXPECT_FALSE(r.tiles.empty());
   EXPECT_GT(eval::TranslationErrorM(r.transform_learned, p.gt, pivot), 0.1);
+  learned.learned_with_ground = true;
+  const RegisterResult g = Register(p.source, p.target, learned, solver.get());
+  EXPECT_TRUE(g.learned_accepted);
+  EXPECT_LT(eval::TranslationErrorM(g.transform_learned, p.gt, pivot), 0.1);
+  EXPECT_LT(eval::TranslationErrorM(g.transform, p.gt, pivot), 0.1);
 }
 
 TEST(LearnedChain, MostlyGroundTilesKeepTheirGround) {
