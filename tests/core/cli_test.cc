@@ -293,6 +293,27 @@ TEST(Cli, RegisterContractWithTheEmbeddedModel) {
       0);
 }
 
+// --learned-without-ground gives the learned solve the non-ground points only (the paper's);
+// by default its tiles hold the ground too.
+TEST(Cli, TheLearnedSolveSeesTheGroundUnlessToldNotTo) {
+  lprnet::testing::TempDir dir;
+  const std::string scene = dir.File("scene");
+  ASSERT_EQ(RunCli("scene --seed 4 --size 70 " + scene, dir).code, 0);
+  auto tile_points = [&](const std::string& flag) {
+    const CliRun r = RunCli("register --json --learned --no-refine --accept failed --source " +
+                                scene + "/photo.las --target " + scene + "/lidar.las" + flag,
+                            dir);
+    EXPECT_EQ(r.code, 0) << r.err;
+    const auto json = nlohmann::json::parse(r.out);
+    std::size_t n = 0;
+    for (const auto& t : json["tiles"]) n += t["target_points"].get<std::size_t>();
+    return n;
+  };
+  const std::size_t with = tile_points(""), without = tile_points(" --learned-without-ground");
+  EXPECT_GT(without, 0u);
+  EXPECT_GT(with, without);
+}
+
 TEST(Cli, RegisterReadsAndWritesLaz) {
   lprnet::testing::TempDir dir;
   const std::string scene = dir.File("scene");
