@@ -83,6 +83,12 @@ void AddRegisterCommand(CLI::App& app) {
   cmd->add_option("--icp-points", s->icp.max_points, "Source points ICP uses (evenly strided)")
       ->capture_default_str();
   cmd->add_option("--tile-size", s->tile_size_m, "Tile edge (m)")->capture_default_str();
+  cmd->add_option("--learned-target-surface", s->learned_target_surface_m,
+                  "For surface-model sources the learned solve compares them with the target's "
+                  "highest point per cell of this size (m; 0: the whole target); ICP keeps the "
+                  "whole target")
+      ->check(CLI::Range(0.0, 10.0))
+      ->capture_default_str();
   cmd->add_option("--target-surface", s->target_surface_m,
                   "Solve against the target's upper surface: its highest point per cell of this "
                   "size (m; 0: off), for surface-model sources")

@@ -178,6 +178,7 @@ TEST(Pipeline, TheLearnedSolveSeesTheGroundUnlessAskedNotTo) {
   RegisterSettings s;
   s.learned = true;
   s.coarse = CoarseMode::kOff;
+  s.learned_target_surface_m = 0;  // the whole target: the ground alone decides its size
   auto given = [&](bool with_ground) {
     s.learned_with_ground = with_ground;
     const RegisterResult r = Register(scene.photo, scene.lidar, s, &solver);
@@ -192,6 +193,31 @@ TEST(Pipeline, TheLearnedSolveSeesTheGroundUnlessAskedNotTo) {
   EXPECT_GT(source_all, source_ng);
   EXPECT_TRUE(with.transform.isApprox(without.transform, 1e-9));
   EXPECT_DOUBLE_EQ(with.rmse, without.rmse);
+}
+
+// A surface-model source (no intensity, single returns) is solved against the target's upper
+// surface, a LiDAR source against the whole target; ICP's result is the same either way.
+TEST(Pipeline, ASurfaceModelIsSolvedAgainstTheTargetsUpperSurface) {
+  const sim::Scene scene = lprnet::testing::UtmScene(8);
+  const StayingSolver solver;
+  RegisterSettings s;
+  s.learned = true;
+  s.coarse = CoarseMode::kOff;
+  auto target_points = [&](const cloud::PointCloud& source, double cell) {
+    s.learned_target_surface_m = cell;
+    const RegisterResult r = Register(source, scene.lidar, s, &solver);
+    std::size_t n = 0;
+    for (const TileResult& t : r.tiles) n += t.target_points;
+    return std::make_pair(n, r.rmse);
+  };
+  ASSERT_TRUE(LooksLikeSurfaceModel(scene.photo));
+  const auto upper = target_points(scene.photo, 0.5), whole = target_points(scene.photo, 0);
+  EXPECT_LT(upper.first, whole.first);
+  EXPECT_GT(upper.first, whole.first / 10);
+  EXPECT_DOUBLE_EQ(upper.second, whole.second);
+  cloud::PointCloud lidar_source = scene.lidar;  // intensity and returns: not a surface model
+  ASSERT_FALSE(LooksLikeSurfaceModel(lidar_source));
+  EXPECT_EQ(target_points(lidar_source, 0.5).first, target_points(lidar_source, 0).first);
 }
 
 // Heterogeneous pair 2 of the benchmark (a tile of the single-strip Haus29 LiDAR, scan lattice

@@ -190,6 +190,7 @@ class Chain {
   RegisterResult Run(const cloud::PointCloud& source, const cloud::PointCloud& target) {
     const auto start = Clock::now();
     r_.method = s_.method;
+    surface_source_ = LooksLikeSurfaceModel(source);
     Timed("unify", [&] { Unify(source, target); });
     if (s_.refuse_distant_footprints && !source.crs.Empty() && !target.crs.Empty() &&
         FootprintsApart(source.crs)) {
@@ -376,7 +377,13 @@ class Chain {
   void Learned() {
     const bool with_ground = s_.learned_with_ground && !source_all_.empty();
     const cloud::PointCloud& source = with_ground ? source_all_ : source_;
-    const cloud::PointCloud& target = with_ground ? target_all_ : target_;
+    // A surface model against the LiDAR's upper surface: with the ground, like with like
+    // (docs/BENCHMARKS.md; on the non-ground points it did worse, session 12).
+    cloud::PointCloud upper;
+    if (surface_source_ && s_.learned_target_surface_m > 0)
+      upper = preprocess::UpperSurface(with_ground ? target_all_ : target_,
+                                       s_.learned_target_surface_m);
+    const cloud::PointCloud& target = !upper.empty() ? upper : with_ground ? target_all_ : target_;
     preprocess::TileSettings ts;
     ts.size = s_.tile_size_m;
     const auto rects = preprocess::MakeTileGrid(target.ComputeBounds(), ts);
@@ -593,7 +600,8 @@ class Chain {
   // the refinement's fine gates use them.
   cloud::PointCloud source_, target_, source_all_, target_all_;
   bool ground_pass_ = false;
-  cloud::PointCloud sd_, td_;  // voxel samples of the unified clouds, before cropping
+  bool surface_source_ = false;  // the given source looks like a surface model
+  cloud::PointCloud sd_, td_;    // voxel samples of the unified clouds, before cropping
   Eigen::Matrix4d coarse_ = Eigen::Matrix4d::Identity();
   Eigen::Matrix4d learned_ = Eigen::Matrix4d::Identity();
   Eigen::Matrix4d start_ = Eigen::Matrix4d::Identity();

@@ -117,6 +117,10 @@ struct RegisterSettings {
   /// removal cuts a photogrammetric surface and multi-return LiDAR differently, and the paper's
   /// non-ground-only solve lost on every protocol (docs/BENCHMARKS.md, issue 12).
   bool learned_with_ground = true;
+  /// > 0: for surface-model sources (LooksLikeSurfaceModel) the learned solve compares them
+  /// with the target's upper surface (highest point per cell of this size), like with like;
+  /// ICP keeps the whole target. 0: off.
+  double learned_target_surface_m = 0.5;
   double tile_size_m = 60.0;  ///< Tiles of the learned solve.
   solve::IclkSettings iclk;
   double consensus_deg = 2.0;  ///< Tiles agreeing within these bounds support each other.
