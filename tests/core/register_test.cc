@@ -3,7 +3,7 @@
 
 #include <Eigen/LU>
 #include <limits>
-#include <tuple>
+#include <utility>
 
 #include "lprnet/cloud/transform.h"
 #include "lprnet/eval/metrics.h"
@@ -169,26 +169,39 @@ class StayingSolver : public solve::LearnedSolver {
   }
 };
 
+// The chain with StayingSolver as its learned stage, coarse stage off.
+RegisterSettings LearnedStaying() {
+  RegisterSettings s;
+  s.learned = true;
+  s.coarse = CoarseMode::kOff;
+  return s;
+}
+
+// Source and target points the learned stage was given, over every tile.
+std::pair<std::size_t, std::size_t> TilePoints(const RegisterResult& r) {
+  std::size_t source = 0, target = 0;
+  for (const TileResult& t : r.tiles) source += t.source_points, target += t.target_points;
+  return {source, target};
+}
+
 // The learned solve compares the clouds with their ground (issue 12: CSF cuts a surface model
 // and multi-return LiDAR differently); the paper's switch gives it the non-ground points, and
 // neither changes what ICP refines on.
 TEST(Pipeline, TheLearnedSolveSeesTheGroundUnlessAskedNotTo) {
   const sim::Scene scene = lprnet::testing::UtmScene(8);
   const StayingSolver solver;
-  RegisterSettings s;
-  s.learned = true;
-  s.coarse = CoarseMode::kOff;
+  RegisterSettings s = LearnedStaying();
   s.learned_target_surface_m = 0;  // the whole target: the ground alone decides its size
   auto given = [&](bool with_ground) {
     s.learned_with_ground = with_ground;
     const RegisterResult r = Register(scene.photo, scene.lidar, s, &solver);
-    std::size_t source = 0, target = 0;
-    for (const TileResult& t : r.tiles) source += t.source_points, target += t.target_points;
     EXPECT_GT(r.ground_target, 0u);
-    return std::make_tuple(source, target, r);
+    return std::make_pair(TilePoints(r), r);
   };
-  const auto [source_all, target_all, with] = given(true);
-  const auto [source_ng, target_ng, without] = given(false);
+  const auto [all, with] = given(true);
+  const auto [ng, without] = given(false);
+  const auto [source_all, target_all] = all;
+  const auto [source_ng, target_ng] = ng;
   EXPECT_GE(target_all, target_ng + with.ground_target / 2);
   EXPECT_GT(source_all, source_ng);
   EXPECT_TRUE(with.transform.isApprox(without.transform, 1e-9));
@@ -200,15 +213,11 @@ TEST(Pipeline, TheLearnedSolveSeesTheGroundUnlessAskedNotTo) {
 TEST(Pipeline, ASurfaceModelIsSolvedAgainstTheTargetsUpperSurface) {
   const sim::Scene scene = lprnet::testing::UtmScene(8);
   const StayingSolver solver;
-  RegisterSettings s;
-  s.learned = true;
-  s.coarse = CoarseMode::kOff;
+  RegisterSettings s = LearnedStaying();
   auto target_points = [&](const cloud::PointCloud& source, double cell) {
     s.learned_target_surface_m = cell;
     const RegisterResult r = Register(source, scene.lidar, s, &solver);
-    std::size_t n = 0;
-    for (const TileResult& t : r.tiles) n += t.target_points;
-    return std::make_pair(n, r.rmse);
+    return std::make_pair(TilePoints(r).second, r.rmse);
   };
   ASSERT_TRUE(LooksLikeSurfaceModel(scene.photo));
   const auto upper = target_points(scene.photo, 0.5), whole = target_points(scene.photo, 0);
