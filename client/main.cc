@@ -216,6 +216,11 @@ int main(int argc, char** argv) {
   reg->add_flag("--keep-ground", keep_ground, "Do not remove ground before solving");
   reg->add_flag("--learned-without-ground", learned_without_ground,
                 "The learned solve sees the non-ground points only, as the paper's");
+  double learned_surface = -1;
+  reg->add_option("--learned-target-surface", learned_surface,
+                  "For surface-model sources the learned solve compares them with the target's "
+                  "highest point per cell of this size (m; 0: the whole target; default 0.5)")
+      ->check(CLI::Range(0.0, 10.0));
   reg->add_flag("--force-crs", force_crs, "Accept a CRS on one side only");
   double target_surface = 0;
   reg->add_option("--target-surface", target_surface,
@@ -259,6 +264,7 @@ int main(int argc, char** argv) {
     if (learned) ro.settings.set_learned(true);
     if (no_ground_refine) ro.settings.set_refine_with_ground(false);
     if (learned_without_ground) ro.settings.set_learned_with_ground(false);
+    if (learned_surface >= 0) ro.settings.set_learned_target_surface_m(learned_surface);
     // The wire's enum names are the CLI's names upper-cased behind a prefix.
     if (!coarse.empty())
       ro.settings.set_coarse(WireEnum<lprnet::v1::CoarseMode>("COARSE_", coarse, "--coarse",

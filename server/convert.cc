@@ -77,6 +77,12 @@ pipeline::RegisterSettings ToCore(const v1::RegisterSettings& p) {
   if (p.target_surface_m() != 0 && !(p.target_surface_m() >= 0.1 && p.target_surface_m() <= 10))
     throw std::invalid_argument("target_surface_m must be 0 (off) or 0.1..10 m");
   s.target_surface_m = p.target_surface_m();
+  if (p.has_learned_target_surface_m()) {
+    const double m = p.learned_target_surface_m();
+    if (m != 0 && !(m >= 0.1 && m <= 10))
+      throw std::invalid_argument("learned_target_surface_m must be 0 (off) or 0.1..10 m");
+    s.learned_target_surface_m = m;
+  }
   if (p.icp_gates_m_size() > 12) throw std::invalid_argument("icp_gates_m holds at most 12 gates");
   for (int i = 0; i < p.icp_gates_m_size(); ++i) {
     const double g = p.icp_gates_m(i);

@@ -180,15 +180,17 @@ TEST(Service, ReturnsTravelAndALidarSourceIsNotSurfaceMatched) {
   EXPECT_NEAR(scaled.scale(), 1.0, 0.01);
 }
 
-// Whether the learned solve sees the ground travels: its tiles hold fewer points without it.
+// Whether the learned solve sees the ground, and the target's upper surface, travels: its tiles
+// hold fewer points without either.
 TEST(Service, TheLearnedSolvesGroundSwitchTravels) {
   TempDir dir;
   Server server(Options(dir));
   client::Client cl(Address(server));
-  auto tile_points = [&](bool with_ground) {
+  auto tile_points = [&](bool with_ground, double upper_surface_m = 0) {
     client::RegisterOptions o;
     o.settings.set_learned(true);
     o.settings.set_refine(false);
+    o.settings.set_learned_target_surface_m(upper_surface_m);
     if (!with_ground) o.settings.set_learned_with_ground(false);
     const auto r = cl.Register(SmallScene().photo, SmallScene().lidar, o).response;
     uint64_t n = 0;
@@ -198,6 +200,17 @@ TEST(Service, TheLearnedSolvesGroundSwitchTravels) {
   const uint64_t with = tile_points(true), without = tile_points(false);
   EXPECT_GT(without, 0u);
   EXPECT_GT(with, without);
+  // The photogrammetric source is compared with the target's upper surface when asked.
+  EXPECT_LT(tile_points(true, 0.5), with);
+  client::RegisterOptions bad;
+  bad.settings.set_learned_target_surface_m(0.01);
+  try {
+    cl.Register(SmallScene().photo, SmallScene().lidar, bad);
+    ADD_FAILURE() << "a 1 cm upper-surface cell was accepted";
+  } catch (const client::RpcError& e) {
+    EXPECT_EQ(e.code, grpc::StatusCode::INVALID_ARGUMENT) << e.what();
+    EXPECT_NE(std::string(e.what()).find("learned_target_surface_m"), std::string::npos);
+  }
 }
 
 // A valid request is answered OK whatever its verdict, unless the client asks for good only;

@@ -370,10 +370,10 @@ class Chain {
     }
   }
 
-  // Tiles over the target's footprint, each solved on its own, then their robust consensus;
-  // used as the start only when a majority agrees and it fits better than the coarse pose.
   bool LearnedStage() const { return solver_ && (s_.learned || IsLearnedVariant(s_.method)); }
 
+  // Tiles over the target's footprint, each solved on its own, then their robust consensus;
+  // used as the start only when a majority agrees and it fits better than the coarse pose.
   void Learned() {
     const bool with_ground = s_.learned_with_ground && !source_all_.empty();
     const cloud::PointCloud& source = with_ground ? source_all_ : source_;
