@@ -428,7 +428,9 @@ int main(int argc, char** argv) {
   train->add_option("--name", name, "Model name to add a version to")->required();
   train->add_option("--init", base, "Fine-tune from this server model name[/version]");
   train->add_option("--preset", preset, "small | paper (fresh models)");
-  train->add_option("--objective", objective, "mae | pose | mae+pose");
+  train->add_option("--objective", objective,
+                    "mae | pose | mae+pose | anchor | mae+anchor | lk (default: the base "
+                    "model's, else pose)");
   train->add_option("--steps", steps, "Total steps");
   train->add_option("--epochs", epochs, "Epochs (when --steps is not given)");
   train->add_option("--batch", batch, "Blocks per step");

@@ -1,11 +1,20 @@
 #!/usr/bin/env bash
 # Trains the embedded default model on scenes the project generates itself (no outside data).
-# Usage: models/train_default.sh [STEPS]   (from the repository root, after ./setup.sh)
+#   2 (the default since session 15): the soft anchored lk recipe, see models/train_lk.sh.
+#   1: session 4's model (own FPS centres, the pose objective), kept for comparison.
+# Usage: models/train_default.sh [VERSION=2] [STEPS]   (from the repository root, after
+# ./setup.sh)
 set -euo pipefail
 cd "$(dirname "$0")/.."
-steps=${1:-1500}
+version=${1:-2}
+case "$version" in
+  2) exec models/train_lk.sh "${2:-600}" default ;;
+  1) ;;
+  *) echo "VERSION must be 1 or 2" >&2; exit 2 ;;
+esac
+steps=${2:-1500}
 lprnet=build/core/cli/lprnet
 source models/training_scenes.sh
 training_scenes 11 12 13 14 15 16
 "$lprnet" train --data "${data[@]}" --preset small --objective pose --steps "$steps" --seed 1 \
-  --out models/default/1 --json | tee models/default/training.json
+  --out models/default/1 --json | tee models/default/training-1.json

@@ -3,6 +3,7 @@
 #include <regex>
 
 #include "lprnet/io/formats.h"
+#include "lprnet/model/train.h"
 #include "services.h"
 
 namespace lprnet::server {
@@ -17,10 +18,6 @@ grpc::Status CheckHeader(Shared& shared, const v1::TrainHeader& h) {
   }
   if (!h.preset().empty() && h.preset() != "small" && h.preset() != "paper")
     return Invalid("unknown preset '" + h.preset() + "' (small, paper)");
-  if (!h.objective().empty() && h.objective() != "mae" && h.objective() != "pose" &&
-      h.objective() != "mae+pose") {
-    return Invalid("unknown objective '" + h.objective() + "' (mae, pose, mae+pose)");
-  }
   if (h.steps() < 0 || h.steps() > 1000000) return Invalid("steps must be 0..1000000");
   if (h.epochs() < 0 || h.epochs() > 1000) return Invalid("epochs must be 0..1000");
   if (h.batch() < 0 || h.batch() > 64) return Invalid("batch must be 0..64");
@@ -28,10 +25,18 @@ grpc::Status CheckHeader(Shared& shared, const v1::TrainHeader& h) {
     return Invalid("learning_rate must be 0 (default) or in (0, 1]");
   if (h.clouds_size() == 0) return Invalid("the header names no training clouds");
   if (h.clouds_size() > 64) return Invalid("at most 64 training clouds per job");
+  // The objective must train the model it starts from, checked now rather than in a failed job.
+  model::ModelConfig config = model::ModelConfig::Preset(h.preset().empty() ? "small" : h.preset());
+  std::string objective = h.objective().empty() ? "pose" : h.objective();
   if (!h.base_model().empty()) {
     std::shared_ptr<const LoadedModel> base;
     if (grpc::Status s = ResolveModel(shared, h.base_model(), &base); !s.ok()) return s;
+    config = base->model.config();
+    if (h.objective().empty() && !base->model.metadata().objective.empty())
+      objective = base->model.metadata().objective;
   }
+  if (const std::string why = model::ObjectiveMismatch(config, objective); !why.empty())
+    return Invalid("objective '" + objective + "': " + why);
   return grpc::Status::OK;
 }
 

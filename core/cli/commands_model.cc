@@ -41,8 +41,7 @@ void AddTrain(CLI::App& app) {
       ->check(CLI::IsMember({"small", "paper"}));
   cmd->add_option("--objective", s->objective,
                   "mae | pose | mae+pose | anchor | mae+anchor | lk (lk: soft models trained "
-                  "through unrolled IC-LK)")
-      ->capture_default_str()
+                  "through unrolled IC-LK; default: the --init model's, else pose)")
       ->check(CLI::IsMember({"mae", "pose", "mae+pose", "anchor", "mae+anchor", "lk"}));
   cmd->add_option("--ball-radius", s->ball_radius_m, "Patch radius of ball grouping (m)");
   cmd->add_option("--input-points", s->input_points,
@@ -72,11 +71,12 @@ void AddTrain(CLI::App& app) {
                   "lk objective: largest drawn misalignment, in patch radii")
       ->capture_default_str()
       ->check(CLI::Range(0.05, 10.0));
-  cmd->add_option("--lk-surface-share", s->lk_surface_share,
-                  "lk objective: share of samples whose moving view is a simulated surface "
-                  "model (photogrammetry against LiDAR)")
-      ->capture_default_str()
-      ->check(CLI::Range(0.0, 1.0));
+  auto surface_share = std::make_shared<double>(0.0);
+  auto* surface_opt = cmd->add_option("--lk-surface-share", *surface_share,
+                                      "lk objective: share of samples whose moving view is a "
+                                      "simulated surface model (photogrammetry against LiDAR; "
+                                      "default: the --init model's, else 0)")
+                          ->check(CLI::Range(0.0, 1.0));
   cmd->add_option("--lk-coverage", s->lk_coverage,
                   "lk objective: leave out tokens the moving view covers with under this share "
                   "of the reference's member weight, as the solver does (0: every token)")
@@ -85,10 +85,11 @@ void AddTrain(CLI::App& app) {
   cmd->add_flag("--lk-mask-attention", s->lk_mask_attention,
                 "lk objective, fresh soft models: those tokens are left out of attention too "
                 "(the solver then does the same)");
-  cmd->add_option("--unroll-steps", s->unroll_steps,
-                  "pose and lk objectives: IC-LK steps unrolled per sample")
-      ->capture_default_str()
-      ->check(CLI::Range(1, 32));
+  auto unroll = std::make_shared<int>(4);
+  auto* unroll_opt = cmd->add_option("--unroll-steps", *unroll,
+                                     "pose and lk objectives: IC-LK steps unrolled per sample "
+                                     "(default: the --init model's, else 4)")
+                         ->check(CLI::Range(1, 32));
   cmd->add_option("--epochs", s->epochs, "Epochs")->capture_default_str();
   cmd->add_option("--steps", s->steps, "Total steps (overrides epochs)");
   cmd->add_option("--batch", s->batch, "Blocks per step")->capture_default_str();
@@ -100,6 +101,8 @@ void AddTrain(CLI::App& app) {
   cmd->add_option("--init", s->init, "Start from this model directory (fine-tuning)");
   cmd->add_flag("--json", *as_json, "Print one final JSON object");
   cmd->callback([=] {
+    if (surface_opt->count()) s->lk_surface_share = *surface_share;
+    if (unroll_opt->count()) s->unroll_steps = *unroll;
     s->progress = ProgressBar;
     const Stopwatch clock;
     const model::TrainResult r = model::Train(*s);
@@ -108,7 +111,7 @@ void AddTrain(CLI::App& app) {
                     {"steps", r.steps},
                     {"blocks", r.blocks},
                     {"out", r.out},
-                    {"objective", s->objective},
+                    {"objective", r.objective},
                     {"seconds", clock.Ms() / 1000}};
     if (*as_json) {
       std::cout << j.dump() << "\n";

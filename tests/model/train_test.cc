@@ -149,12 +149,14 @@ TEST(Train, LkObjectiveTrainsTheSolverItServes) {
   knn.grouping = "knn";
   knn.out = dir.File("knn");
   EXPECT_THROW(Train(knn), std::invalid_argument);
-  for (auto bad :
-       {&TrainSettings::lk_reach, &TrainSettings::lk_surface_share, &TrainSettings::lk_coverage}) {
+  for (auto bad : {&TrainSettings::lk_reach, &TrainSettings::lk_coverage}) {
     TrainSettings b = s;
     b.*bad = -1;
     EXPECT_THROW(Train(b), std::invalid_argument);
   }
+  TrainSettings share = s;
+  share.lk_surface_share = -1;
+  EXPECT_THROW(Train(share), std::invalid_argument);
   // Offsets far beyond the patches leave some items covering no token: they take no step
   // (measured: a singular solve stopped training before).
   TrainSettings far = s;
@@ -181,6 +183,48 @@ TEST(Train, LkObjectiveTrainsTheSolverItServes) {
   TrainSettings unrolled = s;
   unrolled.unroll_steps = 1000;
   EXPECT_THROW(Train(unrolled), std::invalid_argument);
+}
+
+// A fine-tune continues its model's recipe unless told otherwise: the embedded default is an
+// lk model, and the pose objective (the fresh default) cannot train it.
+TEST(Train, AFineTuneContinuesItsModelsRecipe) {
+  testing::TempDir dir;
+  TrainSettings fresh = QuickSoft(dir, "lk", 1);
+  fresh.unroll_steps = 2;
+  fresh.lk_surface_share = 0.5;
+  const TrainResult r = Train(fresh);
+  const ModelMetadata& recorded = Model::Load(r.out).metadata();
+  EXPECT_EQ(recorded.unroll_steps, 2);
+  EXPECT_DOUBLE_EQ(recorded.lk_surface_share, 0.5);
+
+  TrainSettings tune;
+  tune.data = fresh.data;
+  tune.steps = 1;
+  tune.init = r.out;
+  tune.out = dir.File("tuned");
+  const TrainResult t = Train(tune);
+  EXPECT_EQ(t.objective, "lk");
+  const ModelMetadata& continued = Model::Load(t.out).metadata();
+  EXPECT_EQ(continued.objective, "lk");
+  EXPECT_EQ(continued.unroll_steps, 2);
+  EXPECT_DOUBLE_EQ(continued.lk_surface_share, 0.5);
+
+  tune.unroll_steps = 1;  // what is named wins
+  tune.lk_surface_share = 0;
+  tune.out = dir.File("named");
+  const ModelMetadata& named = Model::Load(Train(tune).out).metadata();
+  EXPECT_EQ(named.unroll_steps, 1);
+  EXPECT_DOUBLE_EQ(named.lk_surface_share, 0);
+  tune.objective = "pose";
+  tune.out = dir.File("pose");
+  EXPECT_THROW(Train(tune), std::invalid_argument);
+  EXPECT_NE(ObjectiveMismatch(Model::Load(r.out).config(), "pose"), "");
+
+  TrainSettings self = Quick(dir, "", 1);  // a fresh model without an objective: pose
+  const TrainResult p = Train(self);
+  EXPECT_EQ(p.objective, "pose");
+  EXPECT_EQ(Model::Load(p.out).metadata().unroll_steps, 4);
+  EXPECT_EQ(ObjectiveMismatch(Model::Load(p.out).config(), "pose"), "");
 }
 
 // The probe takes a soft model's pool from what the block has, as IC-LK does on a tile: a

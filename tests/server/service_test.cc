@@ -51,6 +51,12 @@ ServerOptions Options(const TempDir& dir) {
   return o;
 }
 
+// The embedded model as the registry names it: <name>/<version> of its folder.
+std::string EmbeddedName() {
+  const fs::path dir(LPRNET_DEFAULT_MODEL);
+  return dir.parent_path().filename().string() + "/" + dir.filename().string();
+}
+
 std::string Address(const Server& s) { return "127.0.0.1:" + std::to_string(s.port()); }
 
 // What the server sees of a cloud: float32 offsets from per-chunk origins.
@@ -702,6 +708,42 @@ TEST(Service, JobsThatCannotRunFailWithTheirReasonAndBadUploadsLeaveNothing) {
   EXPECT_EQ(folders(), before);
 }
 
+// The embedded model is a soft lk model: a fine-tune of it without an objective continues its
+// own (and its unrolled steps and surface share); an objective that cannot train the model it
+// starts from is refused before the upload, not left to fail in a job.
+TEST(Service, AFineTuneContinuesItsBaseModelsObjective) {
+  TempDir dir;
+  Server server(Options(dir));
+  client::Client c(Address(server));
+  const std::vector<cloud::PointCloud> data = {SmallScene().lidar, SmallScene().photo};
+  v1::TrainHeader h = SmallJob("tuned", 1);
+  h.set_base_model(EmbeddedName());
+  h.set_batch(1);
+  for (const char* objective : {"pose", "mae", "reconstruct"}) {
+    h.set_objective(objective);
+    try {
+      c.Train(data, h);
+      ADD_FAILURE() << objective << " was accepted for a soft model";
+    } catch (const client::RpcError& e) {
+      EXPECT_EQ(e.code, grpc::StatusCode::INVALID_ARGUMENT) << e.what();
+      EXPECT_NE(std::string(e.what()).find(objective), std::string::npos) << e.what();
+    }
+  }
+  v1::TrainHeader fresh = SmallJob("fresh", 1);
+  fresh.set_objective("lk");  // a fresh model of a preset has own centres
+  EXPECT_THROW(c.Train(data, fresh), client::RpcError);
+  h.clear_objective();
+  const v1::Job done = c.WatchJob(c.Train(data, h).id());
+  ASSERT_EQ(done.state(), v1::JOB_SUCCEEDED) << done.message();
+  nlohmann::json meta;
+  std::ifstream(dir.path() / "models" / "tuned" / "1" / "metadata.json") >> meta;
+  const model::ModelMetadata base = model::Model::Load(LPRNET_DEFAULT_MODEL).metadata();
+  EXPECT_EQ(meta["objective"], base.objective);
+  EXPECT_EQ(meta["unroll_steps"], base.unroll_steps);
+  EXPECT_EQ(meta["lk_surface_share"], base.lk_surface_share);
+  EXPECT_EQ(base.objective, "lk");
+}
+
 TEST(Service, HotSwapDuringConcurrentRegistrationsLosesNoRequest) {
   TempDir dir;
   ServerOptions o = Options(dir);
@@ -746,7 +788,7 @@ TEST(Service, HotSwapDuringConcurrentRegistrationsLosesNoRequest) {
   swapper.join();
   EXPECT_EQ(ok, 6);
   EXPECT_EQ(failed, 0);
-  for (const auto& s : served) EXPECT_TRUE(s == "a/1" || s == "b/1" || s == "default/1") << s;
+  for (const auto& s : served) EXPECT_TRUE(s == "a/1" || s == "b/1" || s == EmbeddedName()) << s;
 }
 
 TEST(Service, EvaluateScoresATransformAndRunsASeededBenchmark) {
@@ -800,7 +842,7 @@ TEST(Service, ServingReplicasFollowTheDefaultSetByTheTrainerAndRefuseTraining) {
   client::RegisterOptions learned;
   learned.settings.set_learned(true);  // only the learned chain uses (and reports) a model
   EXPECT_EQ(r.Register(SmallScene().photo, SmallScene().lidar, learned).response.model(),
-            "default/1");
+            EmbeddedName());
   t.SetDefaultModel("b");
   std::string served;
   for (int i = 0; i < 100 && served != "b/7"; ++i) {

@@ -41,9 +41,13 @@ void SyncToDisk(const fs::path& p) {
 }
 
 nlohmann::json MetadataJson(const ModelMetadata& m) {
-  return {{"name", m.name},           {"version", m.version},   {"objective", m.objective},
-          {"steps", m.steps},         {"epochs", m.epochs},     {"loss_first", m.loss_first},
-          {"loss_last", m.loss_last}, {"data", m.data_summary}, {"created", m.created}};
+  nlohmann::json j = {
+      {"name", m.name},           {"version", m.version},   {"objective", m.objective},
+      {"steps", m.steps},         {"epochs", m.epochs},     {"loss_first", m.loss_first},
+      {"loss_last", m.loss_last}, {"data", m.data_summary}, {"created", m.created}};
+  if (m.unroll_steps > 0) j["unroll_steps"] = m.unroll_steps;
+  if (m.lk_surface_share >= 0) j["lk_surface_share"] = m.lk_surface_share;
+  return j;
 }
 
 ModelMetadata MetadataFromJson(const nlohmann::json& j) {
@@ -51,6 +55,8 @@ ModelMetadata MetadataFromJson(const nlohmann::json& j) {
   m.name = j.value("name", "");
   m.version = j.value("version", "");
   m.objective = j.value("objective", "");
+  m.unroll_steps = j.value("unroll_steps", 0);
+  m.lk_surface_share = j.value("lk_surface_share", -1.0);
   m.steps = j.value("steps", 0L);
   m.epochs = j.value("epochs", 0);
   m.loss_first = j.value("loss_first", 0.0);

@@ -155,7 +155,7 @@ torch::Tensor PoseLoss(detail::LprNet& net, const detail::Batch& target,
   const torch::Tensor eye4 = torch::eye(4).unsqueeze(0);
   torch::Tensor g = torch::eye(4).unsqueeze(0).repeat({b, 1, 1});
   torch::Tensor loss = torch::zeros({});
-  for (int k = 0; k < s.unroll_steps; ++k) {
+  for (int k = 0; k < *s.unroll_steps; ++k) {
     const detail::Batch moved =
         detail::MoveBatch(source, g.slice(1, 0, 3).slice(2, 0, 3), g.slice(1, 0, 3).select(2, 3));
     const torch::Tensor residual = (net->Feature(moved) - ft).to(torch::kDouble);  // (B, D)
@@ -172,7 +172,7 @@ torch::Tensor PoseLoss(detail::LprNet& net, const detail::Batch& target,
     loss = loss +
            torch::sqrt(rot + s.translation_weight * s.translation_weight * trans + 1e-12).mean();
   }
-  loss = loss / s.unroll_steps;
+  loss = loss / *s.unroll_steps;
   const detail::Batch aligned = detail::MoveBatch(source, g_true.slice(1, 0, 3).slice(2, 0, 3),
                                                   g_true.slice(1, 0, 3).select(2, 3));
   const torch::Tensor fa = net->Feature(aligned);
@@ -371,7 +371,7 @@ LkItem DrawLkItem(const patch::Points& block, const ModelConfig& config,
                   const patch::GroupSettings& grouping, const TrainSettings& s,
                   std::mt19937_64& rng) {
   auto [a, b] = TwoViews(block, config, grouping, rng);
-  if (std::uniform_real_distribution<double>(0, 1)(rng) < s.lk_surface_share) {
+  if (std::uniform_real_distribution<double>(0, 1)(rng) < *s.lk_surface_share) {
     b = SurfaceView(block, config, rng);
   }
   LkItem item{DrawSoftPair(a, b, grouping, rng)};
@@ -467,7 +467,7 @@ torch::Tensor LkLoss(detail::LprNet& net, const std::vector<LkItem>& items,
   const auto half_block = static_cast<float>(config.block_size_m / (2 * config.scale_m));
   torch::Tensor estimate = eye4.repeat({n, 1, 1});
   torch::Tensor loss = torch::zeros({});
-  for (int k = 0; k < s.unroll_steps; ++k) {
+  for (int k = 0; k < *s.unroll_steps; ++k) {
     std::vector<patch::PatchSet> sources;
     for (int64_t i = 0; i < n; ++i) {
       const SoftPair& p = items[static_cast<std::size_t>(i)].pair;
@@ -502,7 +502,7 @@ torch::Tensor LkLoss(detail::LprNet& net, const std::vector<LkItem>& items,
     const torch::Tensor trans = d.slice(1, 0, 3).select(2, 3).pow(2).sum(1);
     loss = loss + (torch::sqrt(rot * half_block * half_block + trans + 1e-12) / radius).mean();
   }
-  return loss / s.unroll_steps;
+  return loss / *s.unroll_steps;
 }
 
 // The preset with the ablation switches applied (checked by Validate).
@@ -524,15 +524,53 @@ ModelConfig FreshConfig(const TrainSettings& s) {
 
 }  // namespace
 
-TrainResult Train(const TrainSettings& s) {
-  if (s.objective != "mae" && s.objective != "pose" && s.objective != "mae+pose" &&
-      s.objective != "anchor" && s.objective != "mae+anchor" && s.objective != "lk") {
-    throw std::invalid_argument("objective must be mae, pose, mae+pose, anchor, mae+anchor or lk");
+std::string ObjectiveMismatch(const ModelConfig& config, const std::string& objective) {
+  if (objective != "mae" && objective != "pose" && objective != "mae+pose" &&
+      objective != "anchor" && objective != "mae+anchor" && objective != "lk") {
+    return "objective must be mae, pose, mae+pose, anchor, mae+anchor or lk";
   }
+  const bool anchor = objective.find("anchor") != std::string::npos;
+  if (objective.find("pose") != std::string::npos && config.centres == "anchored") {
+    return "the pose objective moves self-centred patches; an anchored model trains with the "
+           "anchor or lk objective";
+  }
+  if (config.grouping == "soft" && objective != "anchor" && objective != "lk")
+    return "soft patches train with the anchor or lk objectives only";
+  if (objective == "lk" && config.grouping != "soft")
+    return "the lk objective trains soft anchored models (--centres anchored --grouping soft)";
+  if (anchor && config.centres != "anchored")
+    return "the anchor objective trains anchored models (--centres anchored for a fresh model)";
+  return "";
+}
+
+namespace {
+
+// A fine-tune continues the recipe its model was trained with unless the settings name
+// another: fine-tuning a soft model with the pose objective fails, and with lk but other unrolled
+// steps or surface share it would train what the model was not.
+TrainSettings WithRecipe(TrainSettings s, const ModelMetadata* base) {
+  if (s.objective.empty())
+    s.objective = base && !base->objective.empty() ? base->objective : "pose";
+  if (!s.unroll_steps) s.unroll_steps = base && base->unroll_steps > 0 ? base->unroll_steps : 4;
+  if (!s.lk_surface_share) {
+    s.lk_surface_share = base && base->lk_surface_share >= 0 ? base->lk_surface_share : 0.0;
+  }
+  return s;
+}
+
+}  // namespace
+
+TrainResult Train(const TrainSettings& requested) {
+  Model model = requested.init.empty() ? Model::Create(FreshConfig(requested), requested.seed)
+                                       : Model::Load(requested.init);
+  const TrainSettings s =
+      WithRecipe(requested, requested.init.empty() ? nullptr : &model.metadata());
+  if (const std::string why = ObjectiveMismatch(model.config(), s.objective); !why.empty())
+    throw std::invalid_argument(why);
   // Each unrolled step holds a batch of network activations for the backward pass.
-  if (s.unroll_steps > 32) throw std::invalid_argument("unroll steps must be at most 32");
+  if (*s.unroll_steps > 32) throw std::invalid_argument("unroll steps must be at most 32");
   if (!(s.lk_reach > 0 && s.lk_reach <= 10) ||
-      !(s.lk_surface_share >= 0 && s.lk_surface_share <= 1) ||
+      !(*s.lk_surface_share >= 0 && *s.lk_surface_share <= 1) ||
       !(s.lk_coverage >= 0 && s.lk_coverage < 1)) {
     throw std::invalid_argument(
         "lk reach must be in (0, 10] radii, the surface share in [0, 1] and the coverage in "
@@ -543,10 +581,9 @@ TrainResult Train(const TrainSettings& s) {
         "--lk-mask-attention needs the lk objective, a coverage above 0 and a fresh model");
   }
   if (s.out.empty()) throw std::invalid_argument("training needs an output directory");
-  if (s.batch < 1 || s.epochs < 1 || s.learning_rate <= 0 || s.unroll_steps < 1) {
+  if (s.batch < 1 || s.epochs < 1 || s.learning_rate <= 0 || *s.unroll_steps < 1) {
     throw std::invalid_argument("batch, epochs, unroll steps and learning rate must be positive");
   }
-  Model model = s.init.empty() ? Model::Create(FreshConfig(s), s.seed) : Model::Load(s.init);
   const ModelConfig& config = model.config();
   if (s.objective == "lk" && config.mask_uncovered && !(s.lk_coverage > 0)) {
     throw std::invalid_argument(
@@ -586,26 +623,11 @@ TrainResult Train(const TrainSettings& s) {
   TrainResult result;
   result.blocks = static_cast<long>(data.blocks.size());
   result.out = s.out;
+  result.objective = s.objective;
   const bool use_anchor = s.objective.find("anchor") != std::string::npos;
   const bool use_mae = s.objective.find("mae") != std::string::npos;
   const bool use_pose = s.objective.find("pose") != std::string::npos;
   const bool use_lk = s.objective == "lk";
-  if (use_pose && config.centres == "anchored") {
-    throw std::invalid_argument(
-        "the pose objective moves self-centred patches; an anchored "
-        "model trains with the anchor objective");
-  }
-  if (config.grouping == "soft" && s.objective != "anchor" && !use_lk) {
-    throw std::invalid_argument("soft patches train with the anchor or lk objectives only");
-  }
-  if (use_lk && config.grouping != "soft") {
-    throw std::invalid_argument(
-        "the lk objective trains soft anchored models (--centres anchored --grouping soft)");
-  }
-  if (use_anchor && config.centres != "anchored") {
-    throw std::invalid_argument(
-        "the anchor objective trains anchored models (--centres anchored for a fresh model)");
-  }
   auto save_checkpoint = [&](long at) {
     checkpoint.Save(net, opt,
                     {{"step", at},
@@ -731,6 +753,8 @@ TrainResult Train(const TrainSettings& s) {
   meta.name = fs::path(s.out).parent_path().filename().string();
   meta.version = fs::path(s.out).filename().string();
   meta.objective = s.objective;
+  meta.unroll_steps = *s.unroll_steps;
+  meta.lk_surface_share = *s.lk_surface_share;
   meta.steps = total;
   meta.epochs = epochs;
   meta.loss_first = result.loss_first;

@@ -18,7 +18,10 @@ namespace lprnet::model {
 struct ModelMetadata {
   std::string name;
   std::string version;
-  std::string objective;  ///< mae | pose | mae+pose
+  std::string objective;  ///< mae | pose | mae+pose | anchor | mae+anchor | lk
+  /// The recipe a fine-tune continues unless told otherwise (0 / -1: not recorded).
+  int unroll_steps = 0;
+  double lk_surface_share = -1;
   long steps = 0;
   int epochs = 0;
   double loss_first = 0;

@@ -5,6 +5,7 @@
 #include <atomic>
 #include <cstdint>
 #include <functional>
+#include <optional>
 #include <string>
 #include <vector>
 
@@ -32,7 +33,9 @@ struct TrainSettings {
   int input_points = 0;            ///< Fresh models; 0 keeps the preset's.
   int groups = 0, group_size = 0;  ///< Fresh models' patches and members; 0 keeps the preset's.
   int levels = 0;  ///< Fresh soft models: coarse-to-fine levels; 0 keeps the preset's (1).
-  std::string objective = "pose";  ///< mae | pose | mae+pose | anchor | mae+anchor | lk
+  /// mae | pose | mae+pose | anchor | mae+anchor | lk; "" continues the init model's
+  /// objective (fresh models: pose).
+  std::string objective;
   /// Fresh models: "anchored" groups compared clouds around the reference's centres (issue 12;
   /// the anchor objective needs it); "" keeps the preset's ("own").
   std::string centres;
@@ -43,7 +46,8 @@ struct TrainSettings {
   double lk_reach = 1.0;
   /// lk objective: share of items whose moving view is a simulated surface model (hetero
   /// training: LiDAR against photogrammetry, still no ground truth).
-  double lk_surface_share = 0.0;
+  /// Unset: the init model's recorded share, else 0.
+  std::optional<double> lk_surface_share;
   /// lk objective: tokens whose moving side holds under this share of the reference side's
   /// member weight are left out of each unrolled step, as the solver leaves them out
   /// (IclkSettings::min_coverage, the default: trained as it is served); 0 counts every token.
@@ -64,7 +68,7 @@ struct TrainSettings {
   bool resume = false;  ///< Continue from <out>.checkpoint.
   std::string init;     ///< Start from this model directory (fine-tuning).
   // Pose objective (beyond the paper; PointNetLK / FMR-style unrolled IC-LK).
-  int unroll_steps = 4;
+  std::optional<int> unroll_steps;  ///< Unset: the init model's recorded count, else 4.
   double max_rotation_deg = 30.0;
   double max_translation_m = 2.0;
   double translation_weight = 20.0;  ///< Weight of the translation part of ||g_est g_true^-1 - I||.
@@ -85,7 +89,11 @@ struct TrainResult {
   long blocks = 0;         ///< Blocks in the dataset.
   bool cancelled = false;  ///< Stopped by the flag; a checkpoint was written, no model.
   std::string out;
+  std::string objective;  ///< The objective trained with (the init model's when not named).
 };
+
+/// Why `objective` cannot train a model of this config ("" when it can).
+std::string ObjectiveMismatch(const ModelConfig& config, const std::string& objective);
 
 /// Trains and writes the model directory (and a checkpoint per epoch) atomically; throws
 /// std::invalid_argument for unusable settings or data.
