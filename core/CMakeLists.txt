@@ -47,7 +47,7 @@ target_link_libraries(lprnet_eval PUBLIC lprnet_cloud PRIVATE lprnet_io PNG::PNG
 lprnet_set_warnings(lprnet_eval)
 
 # Patching, and cutting clouds into network blocks (torch-free: the bench tiles with it too).
-add_library(lprnet_patch src/patch/patch.cc src/model/blocks.cc)
+add_library(lprnet_patch src/patch/patch.cc src/model/blocks.cc src/model/repository.cc)
 add_library(lprnet::patch ALIAS lprnet_patch)
 target_include_directories(lprnet_patch PUBLIC $<BUILD_INTERFACE:${CMAKE_CURRENT_SOURCE_DIR}/include>)
 target_link_libraries(lprnet_patch PUBLIC lprnet_cloud Eigen3::Eigen)

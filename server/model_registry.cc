@@ -12,14 +12,6 @@
 namespace lprnet::server {
 namespace fs = std::filesystem;
 
-bool VersionLess(const std::string& a, const std::string& b) {
-  const auto numeric = [](const std::string& s) {
-    return !s.empty() && std::all_of(s.begin(), s.end(), ::isdigit);
-  };
-  if (numeric(a) && numeric(b)) return a.size() != b.size() ? a.size() < b.size() : a < b;
-  return a < b;
-}
-
 namespace {
 
 // The embedded model is named by its folder: <...>/<name>/<version>.

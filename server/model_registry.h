@@ -11,6 +11,7 @@
 #include <vector>
 
 #include "lprnet/model/model.h"
+#include "lprnet/model/repository.h"
 #include "lprnet/solve/learned.h"
 
 namespace lprnet::server {
@@ -72,7 +73,6 @@ class ModelRegistry {
   std::list<std::shared_ptr<const LoadedModel>> resident_;  // most recently used first
 };
 
-/// Numeric versions compare as numbers, others as text.
-bool VersionLess(const std::string& a, const std::string& b);
+using model::VersionLess;
 
 }  // namespace lprnet::server

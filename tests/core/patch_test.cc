@@ -4,10 +4,13 @@
 #include <Eigen/Geometry>
 #include <algorithm>
 #include <cmath>
+#include <filesystem>
 #include <limits>
 #include <random>
 
+#include "lprnet/model/repository.h"
 #include "lprnet/patch/patch.h"
+#include "test_util.h"
 
 namespace lprnet::patch {
 namespace {
@@ -348,3 +351,24 @@ TEST(Patch, MaskRatioAndContiguousBlocks) {
 
 }  // namespace
 }  // namespace lprnet::patch
+
+namespace lprnet::model {
+namespace {
+
+// The CLI's `--method pointnetlk` and the server's name-only model specs take the newest
+// version: numbers compare as numbers, and a folder without a config is no version.
+TEST(Repository, TheLatestVersionIsTheHighestNumberWithAConfig) {
+  testing::TempDir dir;
+  for (const char* v : {"2", "9", "10", "11"}) std::filesystem::create_directories(dir.File(v));
+  for (const char* v : {"2", "9", "10"}) testing::WriteText(dir.File(v) + "/config.json", "{}");
+  EXPECT_EQ(LatestVersion(dir.path().string()), "10");
+  EXPECT_TRUE(VersionLess("9", "10"));
+  EXPECT_FALSE(VersionLess("10", "9"));
+  EXPECT_EQ(LatestVersion(dir.File("none")), "");
+  const std::string shipped = std::string(LPRNET_SOURCE_DIR) + "/models/";
+  EXPECT_EQ(LatestVersion(shipped + "pointnetlk"), "2");
+  EXPECT_EQ(LatestVersion(shipped + "default"), "2");
+}
+
+}  // namespace
+}  // namespace lprnet::model

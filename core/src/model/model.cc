@@ -1,4 +1,5 @@
 #include "lprnet/model/model.h"
+#include "lprnet/model/repository.h"
 
 #include <fcntl.h>
 
@@ -120,23 +121,8 @@ Model Model::LoadFromRepository(const std::string& root, const std::string& name
   const fs::path base = fs::path(root) / name;
   if (!fs::is_directory(base))
     throw std::runtime_error("model '" + name + "' not found under " + root);
-  std::string chosen = version;
-  if (version == "latest") {
-    std::vector<std::string> versions;
-    for (const auto& e : fs::directory_iterator(base)) {
-      if (e.is_directory() && fs::exists(e.path() / "config.json"))
-        versions.push_back(e.path().filename());
-    }
-    if (versions.empty()) throw std::runtime_error("model '" + name + "' has no versions");
-    // Numeric versions compare as numbers, others as text.
-    std::sort(versions.begin(), versions.end(), [](const std::string& a, const std::string& b) {
-      const bool na = !a.empty() && std::all_of(a.begin(), a.end(), ::isdigit);
-      const bool nb = !b.empty() && std::all_of(b.begin(), b.end(), ::isdigit);
-      if (na && nb) return a.size() != b.size() ? a.size() < b.size() : a < b;
-      return a < b;
-    });
-    chosen = versions.back();
-  }
+  const std::string chosen = version == "latest" ? LatestVersion(base.string()) : version;
+  if (chosen.empty()) throw std::runtime_error("model '" + name + "' has no versions");
   return Load((base / chosen).string());
 }
 
