@@ -16,7 +16,7 @@ spec:
           image: lprnet
           command: ["lprnet", "train", "--data", "/data/survey.las",
                     "--init", "/usr/local/share/lprnet/models/default/2",
-                    "--out", "/models/survey/2", "--resume", "--steps", "3000"]
+                    "--out", "/models/survey/2", "--resume", "--steps", "600"]
           resources:
             requests: {cpu: "4", memory: 8Gi}
           volumeMounts:
