@@ -2,6 +2,7 @@
 #include <gtest/gtest.h>
 
 #include <Eigen/LU>
+#include <cmath>
 
 #include "lprnet/cloud/transform.h"
 #include "lprnet/eval/metrics.h"
@@ -74,6 +75,28 @@ TEST(LearnedChain, ALearnedStartThatRefinesWorseIsDropped) {
   EXPECT_TRUE(g.learned_accepted);
   EXPECT_LT(eval::TranslationErrorM(g.transform_learned, p.gt, pivot), 0.1);
   EXPECT_LT(eval::TranslationErrorM(g.transform, p.gt, pivot), 0.1);
+}
+
+// Heterogeneous pair 34 of the benchmark (a pc.las tile, 30 deg / 2 m off), the paper's chain
+// (learned solve, then plain ICP): the embedded model's consensus is right, and the chain used
+// to drop it because the NN-RMSE of the points within 1 m was lower at the start, where none
+// was within reach (an RMSE over no points: 0), than at the consensus; refined from the unmoved
+// start it then ended 1.6 deg / 1.07 m off. Judged with every point counted, the consensus is
+// kept.
+TEST(LearnedChain, ARightLearnedPoseIsNotJudgedOnlyOnThePointsWithinReach) {
+  cloud::PointCloud lidar = io::ReadCloud(lprnet::testing::DataFile("cross_source/pc.las"));
+  preprocess::ToMetres(lidar);
+  lidar.crs = cloud::Crs{};
+  const sim::SimulatedPair p = sim::SimulateHetero(BenchTile(lidar, 134, 3000), 1034);
+  const auto solver = solve::MakeLearnedSolver(model::Model::Load(LPRNET_DEFAULT_MODEL));
+  const Eigen::Vector3d pivot = cloud::Centroid(p.source);
+  const RegisterResult r = Register(p.source, p.target, MethodSettings("paper"), solver.get());
+  ASSERT_LT(eval::RotationErrorDeg(r.transform_learned, p.gt), 1.0);
+  EXPECT_TRUE(r.learned_accepted);
+  EXPECT_LT(eval::RotationErrorDeg(r.transform, p.gt), 1.0);
+  EXPECT_LT(eval::TranslationErrorM(r.transform, p.gt, pivot), 0.1);
+  EXPECT_TRUE(std::isnan(r.rmse_initial));  // no source point within 1 m at the start
+  EXPECT_LT(r.rmse_unrefined, 0.5);
 }
 
 TEST(LearnedChain, MostlyGroundTilesKeepTheirGround) {

@@ -89,6 +89,8 @@ constexpr double kPeakShiftM = 2.0, kPeakYawDeg = 3.0;
 
 // The NN-RMSE figures' sample (every bench tile is smaller: all its points count).
 constexpr std::size_t kNnPoints = 250000;
+// NN distances beyond this count as this much (partial overlap), metres.
+constexpr double kNnCap = 1.0;
 
 // Shifts of +-shift along x and y, and +-yaw about the vertical through the pivot.
 std::vector<Eigen::Matrix4d> PeakMoves(const Eigen::Vector3d& pivot, double shift, double yaw_deg) {
@@ -426,9 +428,14 @@ class Chain {
     learned_ = consensus;
     const auto inliers = static_cast<std::size_t>(std::count_if(
         r_.tiles.begin(), r_.tiles.end(), [](const TileResult& t) { return t.inlier; }));
-    const double rmse_consensus = Nn(consensus).rmse,
-                 rmse_coarse = Nn(Eigen::Matrix4d::Identity()).rmse;
-    r_.learned_accepted = 2 * inliers > r_.tiles.size() && rmse_consensus <= rmse_coarse;
+    // Every point counts, those beyond the cap at the cap: the capped RMSE alone is over the
+    // points within it, so a start far off that leaves most points out can score below a right
+    // consensus whose noisy points all count (hetero pair 34 was lost so; docs/BENCHMARKS.md).
+    const auto truncated = [](const eval::NnStats& n) {
+      return n.inlier_fraction * n.rmse * n.rmse + (1 - n.inlier_fraction) * kNnCap * kNnCap;
+    };
+    r_.learned_accepted = 2 * inliers > r_.tiles.size() &&
+                          truncated(Nn(consensus)) <= truncated(Nn(Eigen::Matrix4d::Identity()));
     if (r_.learned_accepted) start_ = consensus;
   }
 
@@ -588,7 +595,7 @@ class Chain {
     for (std::size_t i = 0; i < source_.size(); i += stride) moved.xyz.push_back(source_.xyz[i]);
     cloud::TransformInPlace(moved, t);
     // target_ no longer changes once the solve begins: one tree serves every measurement.
-    return eval::NearestNeighbourRmse(moved, target_, solve::TreeOf(Prepared()), 1.0);
+    return eval::NearestNeighbourRmse(moved, target_, solve::TreeOf(Prepared()), kNnCap);
   }
 
   const RegisterSettings& s_;

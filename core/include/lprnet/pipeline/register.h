@@ -192,9 +192,10 @@ struct RegisterResult {
   double coarse_score = 0;        ///< Correlation of the best peak (0..1).
   double coarse_share = 0;        ///< Share of the source within verify.within_m of the winner.
   bool coarse_converged = false;  ///< The winner's quick ICP settled (not on its cap).
-  /// The learned consensus was used (a majority of tiles agreed, it lowered the NN-RMSE of the
-  /// solved points and, refined, it explained no less of the source than the coarse pose
-  /// refined); otherwise the result is refined from the coarse stage's pose.
+  /// The learned consensus was used (a majority of tiles agreed, it lowered the solved points'
+  /// NN cost with every point counted, those beyond 1 m at 1 m, and, refined, it explained no
+  /// less of the source than the coarse pose refined); otherwise the result is refined from
+  /// the coarse stage's pose.
   bool learned_accepted = false;
   std::size_t ground_source = 0, ground_target = 0;
   bool ground_kept = false;      ///< Ground removal would have left too few points; it was skipped.
