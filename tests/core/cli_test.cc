@@ -228,6 +228,32 @@ TEST(Cli, TrainEmbedProbeContract) {
   EXPECT_NE(RunCli("train --data " + data + " --objective nope --out " + model, dir).code, 0);
 }
 
+// `lprnet train --init` without an objective fine-tunes the embedded (lk) model with its own
+// recipe; a named one that cannot train it is refused, and what is named wins.
+TEST(Cli, AFineTuneOfTheDefaultModelContinuesItsRecipe) {
+  lprnet::testing::TempDir dir;
+  ASSERT_EQ(RunCli("scene --seed 5 --size 60 " + dir.File("s"), dir).code, 0);
+  const std::string data = dir.File("s/lidar.las");  // blocks of the 4 096 points it takes
+  const std::string init = std::string(LPRNET_SOURCE_DIR) + "/models/default/2";
+  const std::string base = "train --json --steps 1 --batch 1 --data " + data + " --init " + init;
+  CliRun r = RunCli(base + " --out " + dir.File("m/1"), dir);
+  ASSERT_EQ(r.code, 0) << r.err;
+  EXPECT_EQ(nlohmann::json::parse(r.out)["objective"], "lk");
+  nlohmann::json meta, shipped;
+  std::ifstream(dir.File("m/1/metadata.json")) >> meta;
+  std::ifstream(init + "/metadata.json") >> shipped;
+  EXPECT_EQ(meta["unroll_steps"], shipped["unroll_steps"]);
+  EXPECT_EQ(meta["lk_surface_share"], shipped["lk_surface_share"]);
+  r = RunCli(base + " --unroll-steps 1 --lk-surface-share 0 --out " + dir.File("m/2"), dir);
+  ASSERT_EQ(r.code, 0) << r.err;
+  std::ifstream(dir.File("m/2/metadata.json")) >> meta;
+  EXPECT_EQ(meta["unroll_steps"], 1);
+  EXPECT_EQ(meta["lk_surface_share"], 0.0);
+  r = RunCli(base + " --objective pose --out " + dir.File("m/3"), dir);
+  EXPECT_NE(r.code, 0);
+  EXPECT_NE(r.err.find("anchored model trains with the anchor or lk"), std::string::npos) << r.err;
+}
+
 }  // namespace
 
 namespace {

@@ -1,5 +1,4 @@
 #include "lprnet/model/model.h"
-#include "lprnet/model/repository.h"
 
 #include <fcntl.h>
 
@@ -13,6 +12,7 @@
 #include <sstream>
 #include <stdexcept>
 
+#include "lprnet/model/repository.h"
 #include "model_impl.h"
 
 namespace lprnet::model {

@@ -21,7 +21,7 @@ std::string LatestVersion(const std::string& name_dir) {
   std::error_code ec;
   for (const auto& e : fs::directory_iterator(name_dir, ec)) {
     const std::string v = e.path().filename().string();
-    if (e.is_directory() && fs::exists(e.path() / "config.json") &&
+    if (e.is_directory(ec) && fs::exists(e.path() / "config.json", ec) &&
         (best.empty() || VersionLess(best, v))) {
       best = v;
     }
