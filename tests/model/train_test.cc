@@ -193,7 +193,7 @@ TEST(Train, AFineTuneContinuesItsModelsRecipe) {
   fresh.unroll_steps = 2;
   fresh.lk_surface_share = 0.5;
   const TrainResult r = Train(fresh);
-  const ModelMetadata& recorded = Model::Load(r.out).metadata();
+  const ModelMetadata recorded = Model::Load(r.out).metadata();
   EXPECT_EQ(recorded.unroll_steps, 2);
   EXPECT_DOUBLE_EQ(recorded.lk_surface_share, 0.5);
 
@@ -204,7 +204,7 @@ TEST(Train, AFineTuneContinuesItsModelsRecipe) {
   tune.out = dir.File("tuned");
   const TrainResult t = Train(tune);
   EXPECT_EQ(t.objective, "lk");
-  const ModelMetadata& continued = Model::Load(t.out).metadata();
+  const ModelMetadata continued = Model::Load(t.out).metadata();
   EXPECT_EQ(continued.objective, "lk");
   EXPECT_EQ(continued.unroll_steps, 2);
   EXPECT_DOUBLE_EQ(continued.lk_surface_share, 0.5);
@@ -212,7 +212,7 @@ TEST(Train, AFineTuneContinuesItsModelsRecipe) {
   tune.unroll_steps = 1;  // what is named wins
   tune.lk_surface_share = 0;
   tune.out = dir.File("named");
-  const ModelMetadata& named = Model::Load(Train(tune).out).metadata();
+  const ModelMetadata named = Model::Load(Train(tune).out).metadata();
   EXPECT_EQ(named.unroll_steps, 1);
   EXPECT_DOUBLE_EQ(named.lk_surface_share, 0);
   tune.objective = "pose";
