@@ -44,6 +44,8 @@ find_package(PCL 1.13 REQUIRED COMPONENTS common io kdtree search filters featur
 find_package(PNG REQUIRED)
 find_package(nanoflann CONFIG REQUIRED)  # header-only k-d tree behind ICP and the metrics
 find_package(Torch REQUIRED)
+# libtorch's OpenMP runtime (libgomp), for the per-thread team size of the tiled learned solve.
+find_package(OpenMP REQUIRED COMPONENTS CXX)
 find_package(spdlog REQUIRED)
 find_package(CLI11 CONFIG REQUIRED)
 find_package(nlohmann_json 3 REQUIRED)

@@ -56,7 +56,7 @@ lprnet_set_warnings(lprnet_patch)
 # The classical solvers: SE(3), ICP, the coarse search; the baselines through the PCL module.
 # Torch-free and PCL-free.
 add_library(lprnet_solve src/solve/se3.cc src/solve/icp.cc src/solve/coarse.cc
-                         src/solve/surface.cc src/solve/baseline_names.cc)
+                         src/solve/surface.cc src/solve/baseline_names.cc src/solve/learned.cc)
 add_library(lprnet::solve ALIAS lprnet_solve)
 target_link_libraries(lprnet_solve PUBLIC lprnet_cloud PRIVATE lprnet_modules nanoflann::nanoflann)
 lprnet_set_warnings(lprnet_solve)
@@ -85,7 +85,7 @@ add_library(lprnet_learned src/model/config.cc src/model/network.cc src/model/mo
 add_library(lprnet::learned ALIAS lprnet_learned)
 target_link_libraries(lprnet_learned PUBLIC lprnet_solve lprnet_patch lprnet_cloud
                                      PRIVATE lprnet_io lprnet_preprocess lprnet_sim ${TORCH_LIBRARIES}
-                                             nlohmann_json::nlohmann_json)
+                                             ${OpenMP_CXX_LIBRARIES} nlohmann_json::nlohmann_json)
 lprnet_set_warnings(lprnet_learned)
 
 

@@ -2,6 +2,15 @@
 
 #include <gtest/gtest.h>
 
+#include <atomic>
+#include <chrono>
+#include <stdexcept>
+#include <string>
+#include <thread>
+#include <vector>
+
+#include "lprnet/cloud/parallel.h"
+
 namespace lprnet::cloud {
 namespace {
 
@@ -47,6 +56,30 @@ TEST(PointCloud, BoundsAndNames) {
   EXPECT_EQ(b.max, Eigen::Vector3d(3, 6, 9));
   EXPECT_EQ(c.AttributeNames(), std::vector<std::string>{"intensity"});
   EXPECT_TRUE(PointCloud().ComputeBounds().Empty());
+}
+
+// Pieces of uneven size: every index runs once, a free thread takes the next (one slow piece
+// does not hold the indices behind it), and the lowest failing index's error is the one seen.
+TEST(Parallel, EveryIndexRunsOnceAndTheFirstErrorByIndexIsRethrown) {
+  std::vector<std::atomic<int>> runs(40);
+  std::vector<std::thread::id> by(runs.size());
+  ParallelFor(runs.size(), 2, [&](std::size_t i) {
+    if (i == 0) std::this_thread::sleep_for(std::chrono::milliseconds(500));
+    ++runs[i];
+    by[i] = std::this_thread::get_id();
+  });
+  for (const auto& r : runs) EXPECT_EQ(r.load(), 1);
+  std::size_t beside_the_slow_one = 0;
+  for (std::size_t i = 1; i < by.size(); ++i) beside_the_slow_one += by[i] != by[0];
+  EXPECT_EQ(beside_the_slow_one, by.size() - 1);
+  try {
+    ParallelFor(10, 3, [](std::size_t i) {
+      if (i == 7 || i == 4) throw std::runtime_error(std::to_string(i));
+    });
+    FAIL() << "no error";
+  } catch (const std::runtime_error& e) {
+    EXPECT_STREQ(e.what(), "4");
+  }
 }
 
 }  // namespace

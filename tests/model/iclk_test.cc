@@ -4,6 +4,8 @@
 #include <Eigen/Geometry>
 #include <Eigen/LU>
 #include <algorithm>
+#include <atomic>
+#include <memory>
 #include <random>
 
 #include "lprnet/cloud/transform.h"
@@ -11,6 +13,7 @@
 #include "lprnet/patch/patch.h"
 #include "lprnet/sim/scene.h"
 #include "lprnet/solve/iclk.h"
+#include "lprnet/solve/learned.h"
 #include "test_util.h"
 
 namespace lprnet::solve {
@@ -202,6 +205,45 @@ TEST(Iclk, StartingAtTheTruthStaysThere) {
   cloud::PointCloud tiny;
   tiny.xyz.assign(5, Eigen::Vector3d::Zero());
   EXPECT_THROW(RegisterIclk(m, tiny, target), std::invalid_argument);
+}
+
+// Tiles solved side by side (one thread each) give what they give one by one, in the tiles'
+// order; a check that throws stops the solve with its error.
+TEST(Iclk, TilesSideBySideEqualTilesOneByOne) {
+  model::ModelConfig config = model::ModelConfig::Preset("small");
+  config.centres = "anchored";
+  config.grouping = "soft";
+  config.levels = 2;
+  const std::shared_ptr<const LearnedSolver> solver =
+      MakeLearnedSolver(model::Model::Create(config, 4));
+  std::vector<TilePair> tiles;
+  for (uint64_t seed = 1; seed <= 3; ++seed) {
+    const cloud::PointCloud target = LidarTile(seed);
+    cloud::PointCloud source = target;
+    cloud::TransformInPlace(source, cloud::RigidAboutPivot(Eigen::Vector3d(0, 0, 1), 0.02 * seed,
+                                                           cloud::Centroid(target),
+                                                           Eigen::Vector3d(0.3, -0.1 * seed, 0)));
+    tiles.push_back({source, target});
+  }
+  const TileMaker make = [&](std::size_t i) { return tiles[i]; };
+  const IclkSettings settings;
+  const std::vector<IclkResult> apart = solver->SolveTiles(tiles.size(), make, settings, 2);
+  ASSERT_EQ(apart.size(), tiles.size());
+  for (std::size_t i = 0; i < tiles.size(); ++i) {
+    const IclkResult alone =
+        solver->Solve(tiles[i].source, tiles[i].target, Eigen::Matrix4d::Identity(), settings);
+    const Eigen::Vector3d at = cloud::Centroid(tiles[i].source);
+    EXPECT_GT(alone.iterations, 0);
+    EXPECT_EQ(apart[i].iterations, alone.iterations) << "tile " << i;
+    EXPECT_LT(eval::RotationErrorDeg(apart[i].transform, alone.transform), 1e-3) << "tile " << i;
+    EXPECT_LT(eval::TranslationErrorM(apart[i].transform, alone.transform, at), 1e-4);
+  }
+  std::atomic<int> checked{0};
+  EXPECT_THROW(solver->SolveTiles(tiles.size(), make, settings, 2,
+                                  [&] {
+                                    if (++checked == 2) throw std::runtime_error("cancelled");
+                                  }),
+               std::runtime_error);
 }
 
 }  // namespace

@@ -1,6 +1,7 @@
 #include "lprnet/cloud/parallel.h"
 
 #include <algorithm>
+#include <atomic>
 #include <cstdlib>
 #include <exception>
 #include <thread>
@@ -24,9 +25,10 @@ void ParallelFor(std::size_t n, unsigned threads, const std::function<void(std::
   }
   std::vector<std::exception_ptr> errors(n);
   std::vector<std::thread> pool;
+  std::atomic<std::size_t> next{0};  // taken in order by whichever thread is free
   for (unsigned w = 0; w < t; ++w) {
-    pool.emplace_back([&, w] {
-      for (std::size_t i = w; i < n; i += t) {
+    pool.emplace_back([&] {
+      for (std::size_t i = next++; i < n; i = next++) {
         try {
           job(i);
         } catch (...) {

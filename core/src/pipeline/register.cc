@@ -24,6 +24,15 @@ namespace {
 
 using Clock = std::chrono::steady_clock;
 
+// cloud::Centroid of the points at `indices` (the same sums, without the subset's copy).
+Eigen::Vector3d Centroid(const cloud::PointCloud& c, const std::vector<std::size_t>& indices) {
+  Eigen::Vector3d sum = Eigen::Vector3d::Zero();
+  if (indices.empty()) return sum;
+  const Eigen::Vector3d base = c.xyz[indices.front()];
+  for (const std::size_t i : indices) sum += c.xyz[i] - base;
+  return base + sum / static_cast<double>(indices.size());
+}
+
 // One table per enum: the name each value has on the command line and the wire.
 template <class E>
 using Names = std::vector<std::pair<E, const char*>>;
@@ -391,37 +400,51 @@ class Chain {
     const auto rects = preprocess::MakeTileGrid(target.ComputeBounds(), ts);
     const auto target_members = preprocess::AssignToTiles(target, rects);
     const auto source_members = preprocess::AssignToTiles(source, rects);
-    std::vector<Eigen::Vector3d> centres;
-    const auto solve_tile = [&](const cloud::PointCloud& src, const cloud::PointCloud& dst,
-                                const preprocess::TileRect& rect) {
-      Check();
-      const solve::IclkResult tile = solver_->Solve(src, dst, Eigen::Matrix4d::Identity(), s_.iclk);
-      TileResult& tr = r_.tiles.emplace_back();
-      tr.rect = rect;
-      tr.source_points = src.size();
-      tr.target_points = dst.size();
-      tr.transform = tile.transform;
-      tr.iterations = tile.iterations;
-      tr.converged = tile.converged;
-      tr.mismatch_initial = tile.mismatch_initial;
-      tr.mismatch_final = tile.mismatch_final;
-      r_.iterations += tile.iterations;
-      centres.push_back(cloud::Centroid(dst));
-    };
+    std::vector<std::size_t> solved;  // the tiles with enough points a side
     const std::size_t min_points = solver_->MinTilePoints();
     for (std::size_t k = 0; k < rects.size(); ++k) {
-      if (target_members[k].size() < min_points || source_members[k].size() < min_points) continue;
-      solve_tile(preprocess::Subset(source, source_members[k]),
-                 preprocess::Subset(target, target_members[k]), rects[k]);
+      if (target_members[k].size() >= min_points && source_members[k].size() >= min_points)
+        solved.push_back(k);
     }
-    if (r_.tiles.empty()) {  // too small to tile: one solve over everything
+    std::vector<Eigen::Vector3d> centres;
+    std::vector<solve::IclkResult> results;
+    if (!solved.empty()) {
+      results = solver_->SolveTiles(
+          solved.size(),
+          [&](std::size_t i) {
+            const std::size_t k = solved[i];
+            return solve::TilePair{preprocess::Subset(source, source_members[k]),
+                                   preprocess::Subset(target, target_members[k])};
+          },
+          s_.iclk, cloud::DefaultThreads(), [&] { Check(); });
+      for (const std::size_t k : solved) {
+        TileResult& tr = r_.tiles.emplace_back();
+        tr.rect = rects[k];
+        tr.source_points = source_members[k].size();
+        tr.target_points = target_members[k].size();
+        centres.push_back(Centroid(target, target_members[k]));
+      }
+    } else {  // too small to tile: one solve over everything
+      Check();
+      results.push_back(solver_->Solve(source, target, Eigen::Matrix4d::Identity(), s_.iclk));
       const cloud::Bounds b = target.ComputeBounds();
-      preprocess::TileRect whole;
-      whole.xmin = b.min.x();
-      whole.ymin = b.min.y();
-      whole.xmax = b.max.x();
-      whole.ymax = b.max.y();
-      solve_tile(source, target, whole);
+      TileResult& tr = r_.tiles.emplace_back();
+      tr.rect.xmin = b.min.x();
+      tr.rect.ymin = b.min.y();
+      tr.rect.xmax = b.max.x();
+      tr.rect.ymax = b.max.y();
+      tr.source_points = source.size();
+      tr.target_points = target.size();
+      centres.push_back(cloud::Centroid(target));
+    }
+    for (std::size_t k = 0; k < results.size(); ++k) {
+      TileResult& tr = r_.tiles[k];
+      tr.transform = results[k].transform;
+      tr.iterations = results[k].iterations;
+      tr.converged = results[k].converged;
+      tr.mismatch_initial = results[k].mismatch_initial;
+      tr.mismatch_final = results[k].mismatch_final;
+      r_.iterations += results[k].iterations;
     }
     const Eigen::Matrix4d consensus =
         CombineTiles(r_.tiles, centres, s_.consensus_deg, s_.consensus_m);

@@ -1,6 +1,7 @@
 #include "lprnet/solve/iclk.h"
 
 #include <ATen/Parallel.h>
+#include <omp.h>
 
 #include <Eigen/Cholesky>
 #include <algorithm>
@@ -210,9 +211,13 @@ IclkResult RegisterIclk(const model::Model& model, const cloud::PointCloud& sour
   const patch::Points target_points = ToFrame(target, Eigen::Matrix4d::Identity(), centre, scale);
   const patch::Points source_points = ToFrame(source, initial, centre, scale);
   std::vector<uint8_t> ignored;  // tokens left out of attention (mask_uncovered models)
+  // One patch set per pass: a batch of the Jacobian's seven sets streams ~16 MB of
+  // intermediates through memory, one set's stay in cache (a dense 60 m tile's solve 2.1 ->
+  // 1.75 s on one core, and tiles side by side then scale over cores; docs/BENCHMARKS.md).
   auto compare = [&](const std::vector<patch::PatchSet>& sets) {
     std::vector<Eigen::VectorXd> out;
-    for (const auto& f : model.CompareFeatures(sets, ignored)) out.push_back(f.cast<double>());
+    for (const auto& set : sets)
+      out.push_back(model.CompareFeatures({set}, ignored).front().cast<double>());
     return out;
   };
   IclkResult r;
@@ -331,6 +336,27 @@ class ModelSolver final : public LearnedSolver {
   IclkResult Solve(const cloud::PointCloud& source, const cloud::PointCloud& target,
                    const Eigen::Matrix4d& initial, const IclkSettings& settings) const override {
     return RegisterIclk(model_, source, target, initial, settings);
+  }
+  // A tile's passes are small matrices (a few thousand members, ~150 tokens) that two intra-op
+  // threads speed up 1.4 times (docs/BENCHMARKS.md); tiles side by side, one thread each, scale
+  // with the cores. The worker's OpenMP team size is its own (thread-local), so libtorch's
+  // global setting, which concurrent requests share, is left alone.
+  std::vector<IclkResult> SolveTiles(std::size_t count, const TileMaker& make,
+                                     const IclkSettings& settings, unsigned threads,
+                                     const std::function<void()>& check) const override {
+    if (count < 2 || threads < 2) return LearnedSolver::SolveTiles(count, make, settings, 1, check);
+    std::vector<IclkResult> out(count);
+    cloud::ParallelFor(count, threads, [&](std::size_t i) {
+      // libtorch sets a thread's team size from its global count at the thread's first call
+      // (get_num_threads makes that call, inside libtorch); then this thread's own size.
+      at::get_num_threads();
+      omp_set_num_threads(1);
+      if (check) check();
+      const TilePair tile = make(i);
+      out[i] =
+          RegisterIclk(model_, tile.source, tile.target, Eigen::Matrix4d::Identity(), settings);
+    });
+    return out;
   }
 
  private:

@@ -10,8 +10,8 @@ namespace lprnet::cloud {
 /// Threads the stages use: $LPRNET_THREADS when set (1..256), else the machine's cores.
 unsigned DefaultThreads();
 
-/// Runs job(i) for i in [0, n) on up to `threads` threads (index i on thread i mod threads);
-/// the first exception by index is rethrown once all have finished.
+/// Runs job(i) for i in [0, n) on up to `threads` threads, each taking the next index when free
+/// (pieces of uneven size); the first exception by index is rethrown once all have finished.
 void ParallelFor(std::size_t n, unsigned threads, const std::function<void(std::size_t)>& job);
 
 }  // namespace lprnet::cloud

@@ -4,6 +4,7 @@
 #pragma once
 
 #include <cstdint>
+#include <functional>
 #include <memory>
 #include <vector>
 
@@ -54,6 +55,13 @@ struct IclkResult {
   std::vector<double> mismatch;
 };
 
+/// One tile of a tiled solve: the clouds it compares.
+struct TilePair {
+  cloud::PointCloud source, target;
+};
+/// Makes tile i when a thread takes it, so that only the tiles in flight are held.
+using TileMaker = std::function<TilePair(std::size_t)>;
+
 /// A learned solver with its weights resident; thread-safe for concurrent Solve calls.
 class LearnedSolver {
  public:
@@ -65,6 +73,11 @@ class LearnedSolver {
   /// IC-LK from `initial` (source -> target); throws std::invalid_argument on too few points.
   virtual IclkResult Solve(const cloud::PointCloud& source, const cloud::PointCloud& target,
                            const Eigen::Matrix4d& initial, const IclkSettings& settings) const = 0;
+  /// Solves `count` tiles from identity on up to `threads` threads, results in the tiles'
+  /// order; `check` runs before each tile (it throws to stop). The default calls Solve on each.
+  virtual std::vector<IclkResult> SolveTiles(std::size_t count, const TileMaker& make,
+                                             const IclkSettings& settings, unsigned threads,
+                                             const std::function<void()>& check = {}) const;
 };
 
 }  // namespace lprnet::solve
