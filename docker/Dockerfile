@@ -36,7 +36,7 @@ COPY models/default /usr/local/share/lprnet/models/default
 COPY models/fmr /usr/local/share/lprnet/models/fmr
 COPY models/pointnetlk /usr/local/share/lprnet/models/pointnetlk
 COPY models/lk /usr/local/share/lprnet/models/lk
-ENV LPRNET_DEFAULT_MODEL=/usr/local/share/lprnet/models/default/2
+ENV LPRNET_DEFAULT_MODEL=/usr/local/share/lprnet/models/default/3
 USER lprnet
 WORKDIR /var/lib/lprnet
 # The model repository (<root>/<name>/<version>/, DEFAULT, training's .jobs/): a volume, so

@@ -5,13 +5,16 @@
 # the solver serves it; on the project's own generated scenes (no outside data, none of the
 # bench's files).
 #   2        models/lk/2: LiDAR views only.
-#   default  models/default/2, the embedded default since session 15: the same recipe with half
-#            the moving views photogrammetry-like (`--lk-surface-share 0.5`), better on LiDAR /
-#            photogrammetry pairs, a little worse on LiDAR / LiDAR ones (docs/BENCHMARKS.md).
-#            Session 14 trained it with this command as models/lk/3 (its log still says so).
+#   default  models/default/3, the embedded default since session 16: half the moving views
+#            photogrammetry-like (`--lk-surface-share 0.5`), each compared, as the solver
+#            compares a surface model, with the LiDAR view's highest point per 0.5 m cell
+#            (`--lk-surface-reference`, 0.5 by default since session 16; docs/BENCHMARKS.md).
+#            Session 16 trained it with this command into /tmp/d3 (its log says so).
+#   default2 models/default/2 (session 15's default, session 14's models/lk/3): the same with
+#            the surface views compared with the whole LiDAR view (`--lk-surface-reference 0`).
 # models/lk/1 (session 10) is lk/2's recipe with `--lk-coverage 0`, four steps and without
 # `--lk-mask-attention`.
-# Usage: models/train_lk.sh [STEPS=600] [2|default]   (from the repository root, after
+# Usage: models/train_lk.sh [STEPS=600] [2|default|default2]   (from the repository root, after
 # ./setup.sh; ~8 min on 2 cores for 2, ~20 min for default on a slower machine)
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -19,8 +22,12 @@ steps=${1:-600}
 which=${2:-2}
 case "$which" in
   2) extra=() out=models/lk/2 log=models/lk/training-2.json ;;
-  default) extra=(--lk-surface-share 0.5) out=models/default/2 log=models/default/training-2.json ;;
-  *) echo "the second argument must be 2 or default" >&2; exit 2 ;;
+  default) extra=(--lk-surface-share 0.5) out=models/default/3 log=models/default/training-3.json ;;
+  default2)
+    extra=(--lk-surface-share 0.5 --lk-surface-reference 0)
+    out=models/default/2 log=models/default/training-2.json
+    ;;
+  *) echo "the second argument must be 2, default or default2" >&2; exit 2 ;;
 esac
 lprnet=build/core/cli/lprnet
 source models/training_scenes.sh

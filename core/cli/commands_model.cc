@@ -77,6 +77,13 @@ void AddTrain(CLI::App& app) {
                                       "simulated surface model (photogrammetry against LiDAR; "
                                       "default: the --init model's, else 0)")
                           ->check(CLI::Range(0.0, 1.0));
+  auto surface_reference = std::make_shared<double>(0.5);
+  auto* reference_opt =
+      cmd->add_option("--lk-surface-reference", *surface_reference,
+                      "lk objective: those samples compare with the LiDAR view's highest point "
+                      "per cell of this size (m), as the solver compares a surface model (0: the "
+                      "whole view; default: the --init model's, else 0.5)")
+          ->check(CLI::Range(0.0, 5.0));
   cmd->add_option("--lk-coverage", s->lk_coverage,
                   "lk objective: leave out tokens the moving view covers with under this share "
                   "of the reference's member weight, as the solver does (0: every token)")
@@ -102,6 +109,7 @@ void AddTrain(CLI::App& app) {
   cmd->add_flag("--json", *as_json, "Print one final JSON object");
   cmd->callback([=] {
     if (surface_opt->count()) s->lk_surface_share = *surface_share;
+    if (reference_opt->count()) s->lk_surface_reference_m = *surface_reference;
     if (unroll_opt->count()) s->unroll_steps = *unroll;
     s->progress = ProgressBar;
     const Stopwatch clock;

@@ -234,7 +234,7 @@ TEST(Cli, AFineTuneOfTheDefaultModelContinuesItsRecipe) {
   lprnet::testing::TempDir dir;
   ASSERT_EQ(RunCli("scene --seed 5 --size 60 " + dir.File("s"), dir).code, 0);
   const std::string data = dir.File("s/lidar.las");  // blocks of the 4 096 points it takes
-  const std::string init = std::string(LPRNET_SOURCE_DIR) + "/models/default/2";
+  const std::string init = std::string(LPRNET_SOURCE_DIR) + "/models/default/3";
   const std::string base = "train --json --steps 1 --batch 1 --data " + data + " --init " + init;
   CliRun r = RunCli(base + " --out " + dir.File("m/1"), dir);
   ASSERT_EQ(r.code, 0) << r.err;
@@ -244,11 +244,15 @@ TEST(Cli, AFineTuneOfTheDefaultModelContinuesItsRecipe) {
   std::ifstream(init + "/metadata.json") >> shipped;
   EXPECT_EQ(meta["unroll_steps"], shipped["unroll_steps"]);
   EXPECT_EQ(meta["lk_surface_share"], shipped["lk_surface_share"]);
-  r = RunCli(base + " --unroll-steps 1 --lk-surface-share 0 --out " + dir.File("m/2"), dir);
+  EXPECT_EQ(meta["lk_surface_reference_m"], shipped["lk_surface_reference_m"]);
+  r = RunCli(base + " --unroll-steps 1 --lk-surface-share 0.5 --lk-surface-reference 1 --out " +
+                 dir.File("m/2"),
+             dir);
   ASSERT_EQ(r.code, 0) << r.err;
   std::ifstream(dir.File("m/2/metadata.json")) >> meta;
   EXPECT_EQ(meta["unroll_steps"], 1);
-  EXPECT_EQ(meta["lk_surface_share"], 0.0);
+  EXPECT_EQ(meta["lk_surface_share"], 0.5);
+  EXPECT_EQ(meta["lk_surface_reference_m"], 1.0);
   r = RunCli(base + " --objective pose --out " + dir.File("m/3"), dir);
   EXPECT_NE(r.code, 0);
   EXPECT_NE(r.err.find("anchored model trains with the anchor or lk"), std::string::npos) << r.err;
@@ -622,6 +626,27 @@ TEST(Cli, BenchStartScoresTheMisalignmentItself) {
       EXPECT_NEAR(std::hypot(h, v), (*run)["rte_m"].get<double>(), 1e-9);
     }
   }
+}
+
+// A learned method's runs carry the learned stage's own time and tile count (the per-tile
+// cost the benchmarks report); a classical run has neither.
+TEST(Cli, BenchRunsCarryTheLearnedSolvesTimeAndTiles) {
+  lprnet::testing::TempDir dir;
+  const std::string data = lprnet::testing::DataDir().string();
+  const CliRun r = RunCli(
+      "bench --protocol paper --pairs 1 --seed 1000 --methods "
+      "default,lprnet-alone --out " +
+          dir.File("b") + " --data " + data + " --json",
+      dir);
+  ASSERT_EQ(r.code, 0) << r.err;
+  const auto j = nlohmann::json::parse(r.out);
+  ASSERT_EQ(j["runs"].size(), 2u);
+  EXPECT_FALSE(j["runs"][0].contains("solve_ms"));
+  const auto& learned = j["runs"][1];
+  ASSERT_EQ(learned["method"], "lprnet-alone");
+  EXPECT_GE(learned["tiles"].get<int>(), 1);
+  EXPECT_GT(learned["solve_ms"].get<double>(), 0.0);
+  EXPECT_LT(learned["solve_ms"].get<double>(), learned["ms"].get<double>());
 }
 
 // --max-rotation / --max-translation bound the simulated misalignment (a solver's basin) and

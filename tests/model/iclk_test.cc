@@ -208,7 +208,9 @@ TEST(Iclk, StartingAtTheTruthStaysThere) {
 }
 
 // Tiles solved side by side (one thread each) give what they give one by one, in the tiles'
-// order; a check that throws stops the solve with its error.
+// order, and a lone tile's passes spread over threads give what one thread gives: every pass
+// runs on an OpenMP team of one, so the figures do not depend on the threads. A check that
+// throws stops the solve with its error.
 TEST(Iclk, TilesSideBySideEqualTilesOneByOne) {
   model::ModelConfig config = model::ModelConfig::Preset("small");
   config.centres = "anchored";
@@ -229,14 +231,18 @@ TEST(Iclk, TilesSideBySideEqualTilesOneByOne) {
   const IclkSettings settings;
   const std::vector<IclkResult> apart = solver->SolveTiles(tiles.size(), make, settings, 2);
   ASSERT_EQ(apart.size(), tiles.size());
+  IclkSettings spread = settings, single = settings;
+  spread.threads = 2;
+  single.threads = 1;
   for (std::size_t i = 0; i < tiles.size(); ++i) {
-    const IclkResult alone =
-        solver->Solve(tiles[i].source, tiles[i].target, Eigen::Matrix4d::Identity(), settings);
-    const Eigen::Vector3d at = cloud::Centroid(tiles[i].source);
+    const auto& [source, target] = tiles[i];
+    const IclkResult alone = solver->Solve(source, target, Eigen::Matrix4d::Identity(), spread);
     EXPECT_GT(alone.iterations, 0);
     EXPECT_EQ(apart[i].iterations, alone.iterations) << "tile " << i;
-    EXPECT_LT(eval::RotationErrorDeg(apart[i].transform, alone.transform), 1e-3) << "tile " << i;
-    EXPECT_LT(eval::TranslationErrorM(apart[i].transform, alone.transform, at), 1e-4);
+    EXPECT_EQ(apart[i].transform, alone.transform) << "tile " << i;
+    EXPECT_EQ(solver->Solve(source, target, Eigen::Matrix4d::Identity(), single).transform,
+              alone.transform)
+        << "tile " << i;
   }
   std::atomic<int> checked{0};
   EXPECT_THROW(solver->SolveTiles(tiles.size(), make, settings, 2,

@@ -196,6 +196,7 @@ TEST(Train, AFineTuneContinuesItsModelsRecipe) {
   const ModelMetadata recorded = Model::Load(r.out).metadata();
   EXPECT_EQ(recorded.unroll_steps, 2);
   EXPECT_DOUBLE_EQ(recorded.lk_surface_share, 0.5);
+  EXPECT_DOUBLE_EQ(recorded.lk_surface_reference_m, 0.5);  // a fresh model's: as served
 
   TrainSettings tune;
   tune.data = fresh.data;
@@ -208,13 +209,21 @@ TEST(Train, AFineTuneContinuesItsModelsRecipe) {
   EXPECT_EQ(continued.objective, "lk");
   EXPECT_EQ(continued.unroll_steps, 2);
   EXPECT_DOUBLE_EQ(continued.lk_surface_share, 0.5);
+  EXPECT_DOUBLE_EQ(continued.lk_surface_reference_m, 0.5);
 
   tune.unroll_steps = 1;  // what is named wins
-  tune.lk_surface_share = 0;
+  tune.lk_surface_share = 0.25;
+  tune.lk_surface_reference_m = 0;  // the whole LiDAR view: nothing recorded
   tune.out = dir.File("named");
   const ModelMetadata named = Model::Load(Train(tune).out).metadata();
   EXPECT_EQ(named.unroll_steps, 1);
-  EXPECT_DOUBLE_EQ(named.lk_surface_share, 0);
+  EXPECT_DOUBLE_EQ(named.lk_surface_share, 0.25);
+  EXPECT_DOUBLE_EQ(named.lk_surface_reference_m, -1);
+  TrainSettings again = tune;  // a model that records none compared with the whole view
+  again.init = tune.out;
+  again.lk_surface_reference_m.reset();
+  again.out = dir.File("again");
+  EXPECT_DOUBLE_EQ(Model::Load(Train(again).out).metadata().lk_surface_reference_m, -1);
   tune.objective = "pose";
   tune.out = dir.File("pose");
   EXPECT_THROW(Train(tune), std::invalid_argument);

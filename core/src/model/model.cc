@@ -48,6 +48,7 @@ nlohmann::json MetadataJson(const ModelMetadata& m) {
       {"loss_last", m.loss_last}, {"data", m.data_summary}, {"created", m.created}};
   if (m.unroll_steps > 0) j["unroll_steps"] = m.unroll_steps;
   if (m.lk_surface_share >= 0) j["lk_surface_share"] = m.lk_surface_share;
+  if (m.lk_surface_reference_m > 0) j["lk_surface_reference_m"] = m.lk_surface_reference_m;
   return j;
 }
 
@@ -58,6 +59,7 @@ ModelMetadata MetadataFromJson(const nlohmann::json& j) {
   m.objective = j.value("objective", "");
   m.unroll_steps = j.value("unroll_steps", 0);
   m.lk_surface_share = j.value("lk_surface_share", -1.0);
+  m.lk_surface_reference_m = j.value("lk_surface_reference_m", -1.0);
   m.steps = j.value("steps", 0L);
   m.epochs = j.value("epochs", 0);
   m.loss_first = j.value("loss_first", 0.0);

@@ -355,6 +355,23 @@ patch::Points SurfaceView(const patch::Points& block, const ModelConfig& config,
   return out;
 }
 
+// What a camera sees of a LiDAR view (network frame): its highest point per `cell_m` column,
+// the reference the solver gives a surface model. A view too sparse to keep a block's worth of
+// points stays whole.
+patch::Points UpperSurfaceView(const patch::Points& view, const ModelConfig& config,
+                               double cell_m) {
+  cloud::PointCloud metres;
+  metres.xyz.reserve(view.size());
+  for (const auto& p : view) metres.xyz.push_back(p.cast<double>() * config.scale_m);
+  const cloud::PointCloud top = preprocess::UpperSurface(metres, cell_m);
+  if (top.size() < 2 * static_cast<std::size_t>(std::max(config.groups, config.group_size)))
+    return view;
+  patch::Points out;
+  out.reserve(top.size());
+  for (const auto& p : top.xyz) out.push_back((p / config.scale_m).cast<float>());
+  return out;
+}
+
 // The lk objective (issue 12): soft anchored patches trained through the solver they serve,
 // as PointNetLK trains its feature through unrolled IC-LK. An item is a misaligned pair of
 // views (the trainer draws the misalignment: self-supervised). The target's Jacobian comes
@@ -373,6 +390,7 @@ LkItem DrawLkItem(const patch::Points& block, const ModelConfig& config,
   auto [a, b] = TwoViews(block, config, grouping, rng);
   if (std::uniform_real_distribution<double>(0, 1)(rng) < *s.lk_surface_share) {
     b = SurfaceView(block, config, rng);
+    if (*s.lk_surface_reference_m > 0) a = UpperSurfaceView(a, config, *s.lk_surface_reference_m);
   }
   LkItem item{DrawSoftPair(a, b, grouping, rng)};
   std::uniform_real_distribution<double> u(0, 1);
@@ -555,6 +573,12 @@ TrainSettings WithRecipe(TrainSettings s, const ModelMetadata* base) {
   if (!s.lk_surface_share) {
     s.lk_surface_share = base && base->lk_surface_share >= 0 ? base->lk_surface_share : 0.0;
   }
+  // Models that record no reference compared their surface views with the whole LiDAR view.
+  if (!s.lk_surface_reference_m) {
+    s.lk_surface_reference_m = !base                              ? 0.5
+                               : base->lk_surface_reference_m > 0 ? base->lk_surface_reference_m
+                                                                  : 0.0;
+  }
   return s;
 }
 
@@ -571,10 +595,11 @@ TrainResult Train(const TrainSettings& requested) {
   if (*s.unroll_steps > 32) throw std::invalid_argument("unroll steps must be at most 32");
   if (!(s.lk_reach > 0 && s.lk_reach <= 10) ||
       !(*s.lk_surface_share >= 0 && *s.lk_surface_share <= 1) ||
+      !(*s.lk_surface_reference_m >= 0 && *s.lk_surface_reference_m <= 5) ||
       !(s.lk_coverage >= 0 && s.lk_coverage < 1)) {
     throw std::invalid_argument(
-        "lk reach must be in (0, 10] radii, the surface share in [0, 1] and the coverage in "
-        "[0, 1)");
+        "lk reach must be in (0, 10] radii, the surface share in [0, 1], the surface reference's "
+        "cell in [0, 5] m and the coverage in [0, 1)");
   }
   if (s.lk_mask_attention && (s.objective != "lk" || !(s.lk_coverage > 0) || !s.init.empty())) {
     throw std::invalid_argument(
@@ -755,6 +780,8 @@ TrainResult Train(const TrainSettings& requested) {
   meta.objective = s.objective;
   meta.unroll_steps = *s.unroll_steps;
   meta.lk_surface_share = *s.lk_surface_share;
+  if (s.objective == "lk" && *s.lk_surface_share > 0)
+    meta.lk_surface_reference_m = *s.lk_surface_reference_m;
   meta.steps = total;
   meta.epochs = epochs;
   meta.loss_first = result.loss_first;

@@ -257,6 +257,10 @@ BenchResult RunBench(const BenchOptions& o) {
           const RegisterResult r = Register(p.source, p.target, rs, solvers[m].get());
           est = o.methods[m] == "lprnet-alone" ? r.transform_learned : r.transform;
           run.ms = r.ms;
+          for (const auto& [stage, ms] : r.stage_ms) {
+            if (stage == "solve") run.solve_ms = ms;
+          }
+          run.tiles = static_cast<int>(r.tiles.size());
         } catch (const Cancelled&) {
           throw;
         } catch (const std::exception& e) {

@@ -341,6 +341,10 @@ json BenchJson(const BenchResult& r) {
                 {"scale_ppm", x.scale_ppm},
                 {"true_scale_ppm", x.true_scale_ppm},
                 {"ms", x.ms}};
+    if (x.tiles > 0) {
+      run["solve_ms"] = x.solve_ms;
+      run["tiles"] = x.tiles;
+    }
     if (!x.error.empty()) run["error"] = x.error;
     runs.push_back(run);
   }

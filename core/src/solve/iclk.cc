@@ -6,7 +6,6 @@
 #include <Eigen/Cholesky>
 #include <algorithm>
 #include <cmath>
-#include <cstdlib>
 #include <functional>
 #include <random>
 #include <stdexcept>
@@ -18,6 +17,24 @@
 
 namespace lprnet::solve {
 namespace {
+
+// Holds the calling thread's OpenMP team (libtorch's and OpenBLAS's intra-op threads) at one
+// for a scope: the solve spreads its passes over threads itself, and intra-op threads left
+// spinning between a pass's small products took the cores those threads needed (a bench
+// tile's solve 337 -> 255 ms on 2 cores without them; docs/BENCHMARKS.md). libtorch sets a
+// thread's team from its global count at the thread's first call (get_num_threads makes that
+// call, inside libtorch); what is set after it is this thread's own, so the global count that
+// concurrent requests share is left alone.
+class OneOpenMpThread {
+ public:
+  OneOpenMpThread() : before_(at::get_num_threads()) { omp_set_num_threads(1); }
+  ~OneOpenMpThread() { omp_set_num_threads(before_); }
+  OneOpenMpThread(const OneOpenMpThread&) = delete;
+  OneOpenMpThread& operator=(const OneOpenMpThread&) = delete;
+
+ private:
+  int before_;
+};
 
 // The network frame: (p - centre) / scale, float32 only after the subtraction.
 patch::Points ToFrame(const cloud::PointCloud& c, const Eigen::Matrix4d& pre,
@@ -214,11 +231,25 @@ IclkResult RegisterIclk(const model::Model& model, const cloud::PointCloud& sour
   // One patch set per pass: a batch of the Jacobian's seven sets streams ~16 MB of
   // intermediates through memory, one set's stay in cache (a dense 60 m tile's solve 2.1 ->
   // 1.75 s on one core, and tiles side by side then scale over cores; docs/BENCHMARKS.md).
+  auto compare_one = [&](const patch::PatchSet& set) -> Eigen::VectorXd {
+    return model.CompareFeatures({set}, ignored).front().cast<double>();
+  };
   auto compare = [&](const std::vector<patch::PatchSet>& sets) {
     std::vector<Eigen::VectorXd> out;
-    for (const auto& set : sets)
-      out.push_back(model.CompareFeatures({set}, ignored).front().cast<double>());
+    for (const auto& set : sets) out.push_back(compare_one(set));
     return out;
+  };
+  // A step's independent passes side by side, each thread with an OpenMP team of one.
+  const unsigned fan_out = std::max(1u, s.threads);
+  auto for_each = [&](std::size_t n, const std::function<void(std::size_t)>& job) {
+    if (n < 2 || fan_out < 2) {
+      for (std::size_t k = 0; k < n; ++k) job(k);
+      return;
+    }
+    cloud::ParallelFor(n, fan_out, [&](std::size_t k) {
+      const OneOpenMpThread one;
+      job(k);
+    });
   };
   IclkResult r;
   Eigen::Matrix4d current = Eigen::Matrix4d::Identity();  // network frame, on top of `initial`
@@ -259,14 +290,15 @@ IclkResult RegisterIclk(const model::Model& model, const cloud::PointCloud& sour
       using Covered = std::vector<std::pair<Eigen::Matrix4f, std::vector<double>>>;
       auto grouped = [&](const patch::Points& pool, Covered* covered) {
         return [&, radius, covered](const std::vector<Eigen::Matrix4f>& motions) {
-          std::vector<patch::PatchSet> sets;
-          covered->clear();
-          for (const auto& m : motions) {
-            sets.push_back(
-                patch::SoftGroup(patch::Transformed(pool, m), centres, g.group_size, radius));
-            covered->emplace_back(m, patch::TokenWeights(sets.back()));
-          }
-          return compare(sets);
+          std::vector<Eigen::VectorXd> out(motions.size());
+          covered->assign(motions.size(), {});
+          for_each(motions.size(), [&](std::size_t k) {
+            const patch::PatchSet set = patch::SoftGroup(patch::Transformed(pool, motions[k]),
+                                                         centres, g.group_size, radius);
+            (*covered)[k] = {motions[k], patch::TokenWeights(set)};
+            out[k] = compare_one(set);
+          });
+          return out;
         };
       };
       auto coverage = [&](const patch::Points& pool, const Covered* covered) {
@@ -335,26 +367,25 @@ class ModelSolver final : public LearnedSolver {
   std::size_t MinPoints() const override { return model_.Grouping().groups; }
   IclkResult Solve(const cloud::PointCloud& source, const cloud::PointCloud& target,
                    const Eigen::Matrix4d& initial, const IclkSettings& settings) const override {
-    return RegisterIclk(model_, source, target, initial, settings);
+    IclkSettings s = settings;
+    if (s.threads == 0) s.threads = cloud::DefaultThreads();
+    const OneOpenMpThread one;
+    return RegisterIclk(model_, source, target, initial, s);
   }
-  // A tile's passes are small matrices (a few thousand members, ~150 tokens) that two intra-op
-  // threads speed up 1.4 times (docs/BENCHMARKS.md); tiles side by side, one thread each, scale
-  // with the cores. The worker's OpenMP team size is its own (thread-local), so libtorch's
-  // global setting, which concurrent requests share, is left alone.
+  // Tiles side by side, one thread each (their passes are small products that intra-op
+  // threads do not speed up; docs/BENCHMARKS.md).
   std::vector<IclkResult> SolveTiles(std::size_t count, const TileMaker& make,
                                      const IclkSettings& settings, unsigned threads,
                                      const std::function<void()>& check) const override {
     if (count < 2 || threads < 2) return LearnedSolver::SolveTiles(count, make, settings, 1, check);
+    IclkSettings each = settings;
+    if (each.threads == 0) each.threads = 1;
     std::vector<IclkResult> out(count);
     cloud::ParallelFor(count, threads, [&](std::size_t i) {
-      // libtorch sets a thread's team size from its global count at the thread's first call
-      // (get_num_threads makes that call, inside libtorch); then this thread's own size.
-      at::get_num_threads();
-      omp_set_num_threads(1);
+      const OneOpenMpThread one;
       if (check) check();
       const TilePair tile = make(i);
-      out[i] =
-          RegisterIclk(model_, tile.source, tile.target, Eigen::Matrix4d::Identity(), settings);
+      out[i] = RegisterIclk(model_, tile.source, tile.target, Eigen::Matrix4d::Identity(), each);
     });
     return out;
   }
@@ -366,13 +397,6 @@ class ModelSolver final : public LearnedSolver {
 }  // namespace
 
 std::shared_ptr<const LearnedSolver> MakeLearnedSolver(const model::Model& model) {
-  // Debian's libtorch starts with one intra-op thread when OMP_NUM_THREADS is unset (OpenMP's
-  // default here is 1); the served solve takes the stages' cores instead: a dense 60 m tile's
-  // network passes 1.73 -> 1.21 s on 2 cores (docs/BENCHMARKS.md). `lprnet train` keeps
-  // libtorch's setting, so its runs reproduce the shipped weights; in the server, jobs run at
-  // the server's thread count every time, so a resumed job still equals an uninterrupted one.
-  if (!std::getenv("OMP_NUM_THREADS"))
-    at::set_num_threads(static_cast<int>(cloud::DefaultThreads()));
   return std::make_shared<ModelSolver>(model);
 }
 

@@ -22,6 +22,9 @@ struct ModelMetadata {
   /// The recipe a fine-tune continues unless told otherwise (0 / -1: not recorded).
   int unroll_steps = 0;
   double lk_surface_share = -1;
+  /// lk models with surface items: the cell of the LiDAR reference's upper surface (-1: the
+  /// whole LiDAR view, or not recorded).
+  double lk_surface_reference_m = -1;
   long steps = 0;
   int epochs = 0;
   double loss_first = 0;

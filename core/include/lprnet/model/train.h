@@ -48,6 +48,11 @@ struct TrainSettings {
   /// training: LiDAR against photogrammetry, still no ground truth).
   /// Unset: the init model's recorded share, else 0.
   std::optional<double> lk_surface_share;
+  /// lk objective: such items compare with the LiDAR view's highest point per cell of this
+  /// size, as the solver compares a surface model (RegisterSettings::learned_target_surface_m);
+  /// 0 compares with the whole LiDAR view. Unset: the init model's (0 where it records none,
+  /// as the models before session 16), else 0.5.
+  std::optional<double> lk_surface_reference_m;
   /// lk objective: tokens whose moving side holds under this share of the reference side's
   /// member weight are left out of each unrolled step, as the solver leaves them out
   /// (IclkSettings::min_coverage, the default: trained as it is served); 0 counts every token.

@@ -37,6 +37,10 @@ struct IclkSettings {
   /// 2 m, 85 % loose with all three levels against 25 % with the finest (20 paper pairs,
   /// docs/BENCHMARKS.md).
   int levels = 0;
+  /// Soft models: threads for a step's independent passes (the Jacobian's perturbations, the
+  /// step's halvings), one OpenMP thread each; 0: the solver's choice (its cores for a lone
+  /// tile, one per tile when tiles run side by side).
+  unsigned threads = 0;
   int subsamples = 1;  ///< > 1: features averaged over random subsamples (own centres).
   uint64_t seed = 1;   ///< Of the subsamples.
 };
