@@ -99,6 +99,25 @@ TEST(LearnedChain, ARightLearnedPoseIsNotJudgedOnlyOnThePointsWithinReach) {
   EXPECT_LT(r.rmse_unrefined, 0.5);
 }
 
+// Surface-model pair 22 of the benchmark (a pc.las tile, 30 deg / 2 m), the `learned` chain
+// (the learned solve in place of the coarse stage): the learned pose is right, and ICP's pass on
+// the non-ground points (332 on a flat tile) slid it 90 deg; the refinement from the unmoved
+// start failed too, so the pair ended 138 deg / 11 m off. A non-ground pass that moves a
+// verified learned start beyond the learned solve's own error is dropped.
+TEST(LearnedChain, ICPDoesNotSlideAVerifiedLearnedStartAway) {
+  cloud::PointCloud lidar = io::ReadCloud(lprnet::testing::DataFile("cross_source/pc.las"));
+  preprocess::ToMetres(lidar);
+  lidar.crs = cloud::Crs{};
+  const sim::SimulatedPair p = sim::SimulateSurface(BenchTile(lidar, 122, 3000), 1022);
+  const auto solver = solve::MakeLearnedSolver(model::Model::Load(LPRNET_DEFAULT_MODEL));
+  const Eigen::Vector3d pivot = cloud::Centroid(p.source);
+  const RegisterResult r = Register(p.source, p.target, MethodSettings("learned"), solver.get());
+  ASSERT_LT(eval::RotationErrorDeg(r.transform_learned, p.gt), 1.0);
+  EXPECT_TRUE(r.learned_accepted);
+  EXPECT_LT(eval::RotationErrorDeg(r.transform, p.gt), 1.0);
+  EXPECT_LT(eval::TranslationErrorM(r.transform, p.gt, pivot), 0.1);
+}
+
 TEST(LearnedChain, MostlyGroundTilesKeepTheirGround) {
   sim::SceneSettings s;
   s.size_m = 60;

@@ -96,6 +96,9 @@ constexpr int kConstraintNeighbours = 30;
 constexpr std::size_t kConstraintPoints = 5000;
 constexpr double kPeakShiftM = 2.0, kPeakYawDeg = 3.0;
 
+// A refinement of a verified learned start that moves it further than this slid, not polished.
+constexpr double kLearnedSlideDeg = 5.0, kLearnedSlideM = 1.0;
+
 // The NN-RMSE figures' sample (every bench tile is smaller: all its points count).
 constexpr std::size_t kNnPoints = 250000;
 // NN distances beyond this count as this much (partial overlap), metres.
@@ -494,11 +497,20 @@ class Chain {
     // (traced: one pair to -2.2 % from a true +0.26 %; docs/BENCHMARKS.md).
     const bool similarity = s_.transform == TransformKind::kSimilarity;
     const bool all = ground_pass_;
-    auto refine_from = [&](const Eigen::Matrix4d& from) {
+    // `polish`: from a verified learned start, a non-ground pass that moves it beyond the
+    // learned solve's own error is dropped and the ground pass starts from it instead (surface
+    // pair 22: 332 non-ground points on a flat tile slid a 0.3 deg start to 90 deg).
+    auto refine_from = [&](const Eigen::Matrix4d& from, bool polish) {
       solve::IcpSettings pass = icp;
       pass.estimate_scale = similarity && !all;
       solve::IcpResult out = solve::RefineIcp(source_, Prepared(), from, pass);
       r_.iterations += out.iterations;
+      if (polish && all &&
+          (eval::RotationErrorDeg(out.transform, from) > kLearnedSlideDeg ||
+           eval::TranslationErrorM(out.transform, from, cloud::Centroid(source_)) >
+               kLearnedSlideM)) {
+        out.transform = from;
+      }
       if (all) {
         Check();
         pass.estimate_scale = similarity;
@@ -509,12 +521,12 @@ class Chain {
       Check();
       return out;
     };
-    solve::IcpResult out = refine_from(start_);
+    solve::IcpResult out = refine_from(start_, r_.learned_accepted);
     // A learned start is verified as the coarse candidates are: refined from the coarse pose as
     // well, the one that explains more of the source wins (the tile guard alone let one of 60
     // heterogeneous pairs go 15 deg / 9 m off; docs/BENCHMARKS.md, issue 12).
     if (r_.learned_accepted) {
-      const solve::IcpResult plain = refine_from(Eigen::Matrix4d::Identity());
+      const solve::IcpResult plain = refine_from(Eigen::Matrix4d::Identity(), false);
       const cloud::PointCloud& src = all ? source_all_ : source_;
       const solve::IcpTarget& dst = all ? PreparedAll() : Prepared();
       const double d = s_.verify.within_m;
