@@ -208,7 +208,7 @@ int main(int argc, char** argv) {
   std::string coarse, method, icp_metric;
   reg->add_flag("--learned", learned, "Add the paper's learned solve before ICP");
   reg->add_flag("--no-refine-with-ground", no_ground_refine, "ICP on non-ground points only");
-  reg->add_option("--coarse", coarse, "auto | off");
+  reg->add_option("--coarse", coarse, "auto | off | fallback");
   reg->add_option("--icp-metric", icp_metric, "plane | point (ICP distances)");
   reg->add_option("--method", method,
                   "lprnet | fmr | pointnetlk | icp | icp-plane | gicp | ndt | fpfh-ransac | "

@@ -52,7 +52,8 @@ pipeline::RegisterSettings ToCore(const v1::RegisterSettings& p) {
   s.coarse = FromEnum<v1::CoarseMode, pipeline::CoarseMode>(
       p.coarse(),
       {{v1::COARSE_AUTO, pipeline::CoarseMode::kAuto},
-       {v1::COARSE_OFF, pipeline::CoarseMode::kOff}},
+       {v1::COARSE_OFF, pipeline::CoarseMode::kOff},
+       {v1::COARSE_FALLBACK, pipeline::CoarseMode::kFallback}},
       pipeline::CoarseMode::kAuto, v1::COARSE_MODE_UNSPECIFIED, "coarse mode");
   s.icp.metric = FromEnum<v1::IcpMetric, solve::IcpMetric>(
       p.icp_metric(),
@@ -183,6 +184,7 @@ void ToProto(const pipeline::RegisterResult& r, v1::RegisterResponse* out) {
   out->set_rmse_initial(r.rmse_initial);
   out->set_rmse_unrefined(r.rmse_unrefined);
   out->set_learned_accepted(r.learned_accepted);
+  out->set_coarse_searched(r.coarse_searched);
   out->set_ground_source(r.ground_source);
   out->set_ground_target(r.ground_target);
   out->set_ground_kept(r.ground_kept);

@@ -62,7 +62,8 @@ void AddRegisterCommand(CLI::App& app) {
   auto coarse = std::make_shared<std::string>("auto");
   cmd->add_option("--coarse", *coarse,
                   "Coarse stage for large offsets: auto (yaw peaks and the delivered pose, each "
-                  "verified by a quick ICP) or off")
+                  "verified by a quick ICP), off, or fallback (off, and the search as well when "
+                  "the result is not good: the better result is delivered)")
       ->capture_default_str();
   auto ground_refine = std::make_shared<bool>(false),
        no_ground_refine = std::make_shared<bool>(false);

@@ -629,7 +629,7 @@ TEST(Cli, BenchStartScoresTheMisalignmentItself) {
 }
 
 // A learned method's runs carry the learned stage's own time and tile count (the per-tile
-// cost the benchmarks report); a classical run has neither.
+// cost the benchmarks report), a classical run neither; every registered run its verdict.
 TEST(Cli, BenchRunsCarryTheLearnedSolvesTimeAndTiles) {
   lprnet::testing::TempDir dir;
   const std::string data = lprnet::testing::DataDir().string();
@@ -642,6 +642,10 @@ TEST(Cli, BenchRunsCarryTheLearnedSolvesTimeAndTiles) {
   const auto j = nlohmann::json::parse(r.out);
   ASSERT_EQ(j["runs"].size(), 2u);
   EXPECT_FALSE(j["runs"][0].contains("solve_ms"));
+  for (const auto& run : j["runs"]) {
+    const std::string verdict = run["verdict"];
+    EXPECT_TRUE(verdict == "good" || verdict == "uncertain" || verdict == "failed") << verdict;
+  }
   const auto& learned = j["runs"][1];
   ASSERT_EQ(learned["method"], "lprnet-alone");
   EXPECT_GE(learned["tiles"].get<int>(), 1);

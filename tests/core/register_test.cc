@@ -2,6 +2,7 @@
 #include <gtest/gtest.h>
 
 #include <Eigen/LU>
+#include <algorithm>
 #include <limits>
 #include <utility>
 
@@ -182,6 +183,44 @@ std::pair<std::size_t, std::size_t> TilePoints(const RegisterResult& r) {
   std::size_t source = 0, target = 0;
   for (const TileResult& t : r.tiles) source += t.source_points, target += t.target_points;
   return {source, target};
+}
+
+// --coarse fallback: a good result from the delivered (learned) start is kept without the
+// search; one that is not good gets the coarse search as well, and the better is delivered.
+TEST(Pipeline, TheCoarseFallbackSearchesOnlyWhenTheResultIsNotGood) {
+  const sim::Scene scene = lprnet::testing::UtmScene(3);
+  const cloud::PointCloud& target = scene.lidar;
+  const StayingSolver solver;
+  RegisterSettings s = LearnedStaying();
+  s.coarse = CoarseMode::kFallback;
+  EXPECT_EQ(ParseCoarseMode("fallback"), CoarseMode::kFallback);
+  auto moved = [&](double yaw, const Eigen::Vector3d& shift) {
+    cloud::PointCloud source = target;
+    const Eigen::Matrix4d motion =
+        cloud::RigidAboutPivot(Eigen::Vector3d(0, 0, 1), yaw, cloud::Centroid(target), shift);
+    cloud::TransformInPlace(source, motion);
+    return std::make_pair(source, Eigen::Matrix4d(motion.inverse()));
+  };
+  const auto [near, near_truth] = moved(0.02, Eigen::Vector3d(0.3, -0.2, 0.1));
+  const RegisterResult kept = Register(near, target, s, &solver);
+  EXPECT_FALSE(kept.coarse_searched);
+  EXPECT_EQ(kept.quality.verdict, Verdict::kGood);
+  for (const auto& stage : kept.stage_ms) EXPECT_NE(stage.first, "coarse");
+
+  const auto [far, far_truth] = moved(40 * M_PI / 180, Eigen::Vector3d(6, -4, 0.5));
+  RegisterSettings off = s;
+  off.coarse = CoarseMode::kOff;
+  const RegisterResult stuck = Register(far, target, off, &solver);
+  ASSERT_NE(stuck.quality.verdict, Verdict::kGood);  // ICP alone from 40 deg / 7 m
+  const RegisterResult searched = Register(far, target, s, &solver);
+  EXPECT_TRUE(searched.coarse_searched);
+  EXPECT_EQ(searched.quality.verdict, Verdict::kGood);
+  EXPECT_LT(eval::RotationErrorDeg(searched.transform, far_truth), 0.1);
+  EXPECT_LT(eval::TranslationErrorM(searched.transform, far_truth, cloud::Centroid(far)), 0.05);
+  const bool from_the_search =
+      std::any_of(searched.stage_ms.begin(), searched.stage_ms.end(),
+                  [](const auto& stage) { return stage.first == "coarse"; });
+  EXPECT_TRUE(from_the_search);
 }
 
 // The learned solve compares the clouds with their ground (issue 12: CSF cuts a surface model

@@ -52,12 +52,25 @@ std::vector<cloud::PointCloud> BenchClouds(const std::string& data_dir) {
 }
 
 const std::vector<std::string>& BenchMethods() {
-  static const std::vector<std::string> names = {"start",       "default",     "default+surface",
-                                                 "default+dsm", "default-dsm", "default+learned",
-                                                 "learned",     "paper",       "lprnet-alone",
-                                                 "our-icp",     "fmr",         "pointnetlk",
-                                                 "icp",         "icp-plane",   "gicp",
-                                                 "ndt",         "fpfh-ransac", "robust-icp"};
+  static const std::vector<std::string> names = {"start",
+                                                 "default",
+                                                 "default+surface",
+                                                 "default+dsm",
+                                                 "default-dsm",
+                                                 "default+learned",
+                                                 "learned",
+                                                 "learned+coarse",
+                                                 "paper",
+                                                 "lprnet-alone",
+                                                 "our-icp",
+                                                 "fmr",
+                                                 "pointnetlk",
+                                                 "icp",
+                                                 "icp-plane",
+                                                 "gicp",
+                                                 "ndt",
+                                                 "fpfh-ransac",
+                                                 "robust-icp"};
   return names;
 }
 
@@ -83,6 +96,11 @@ RegisterSettings MethodSettings(const std::string& m) {
   if (m == "learned") {  // the learned solve in place of the coarse stage, then the default's
     s.learned = true;    // refinement (ground pass, height matching)
     s.coarse = CoarseMode::kOff;
+    return s;
+  }
+  if (m == "learned+coarse") {  // the same, with the coarse search when it is not good
+    s.learned = true;
+    s.coarse = CoarseMode::kFallback;
     return s;
   }
   // The comparison chains below are the published ones: no height matching.
@@ -261,6 +279,7 @@ BenchResult RunBench(const BenchOptions& o) {
             if (stage == "solve") run.solve_ms = ms;
           }
           run.tiles = static_cast<int>(r.tiles.size());
+          run.verdict = VerdictName(r.quality.verdict);
         } catch (const Cancelled&) {
           throw;
         } catch (const std::exception& e) {

@@ -50,7 +50,8 @@ const Names<Method>& MethodNames() {
   return names;
 }
 const Names<CoarseMode>& CoarseNames() {
-  static const Names<CoarseMode> names = {{CoarseMode::kAuto, "auto"}, {CoarseMode::kOff, "off"}};
+  static const Names<CoarseMode> names = {
+      {CoarseMode::kAuto, "auto"}, {CoarseMode::kOff, "off"}, {CoarseMode::kFallback, "fallback"}};
   return names;
 }
 const Names<solve::IcpMetric>& MetricNames() {
@@ -755,8 +756,26 @@ RegisterResult Register(const cloud::PointCloud& source, const cloud::PointCloud
                                 " needs a model (a learned solver)");
   }
   // A classical chain ignores a solver it was handed: its results never depend on a model.
-  Chain chain(s, learned_stage ? learned : nullptr);
-  return chain.Run(source, target);
+  const solve::LearnedSolver* solver = learned_stage ? learned : nullptr;
+  if (s.coarse != CoarseMode::kFallback) return Chain(s, solver).Run(source, target);
+  RegisterSettings first = s;
+  first.coarse = CoarseMode::kOff;
+  RegisterResult r = Chain(first, solver).Run(source, target);
+  if (!r.quality.solved || AtLeast(r.quality.verdict, Verdict::kGood)) return r;
+  // Not good from the delivered (or learned) start: the coarse search as well, and the result
+  // with the better verdict, on a tie the one that explains more of the source, is delivered.
+  RegisterSettings searched = s;
+  searched.coarse = CoarseMode::kAuto;
+  RegisterResult alt = Chain(searched, solver).Run(source, target);
+  const auto rank = [](const RegisterResult& x) {
+    return std::make_pair(x.quality.verdict == Verdict::kGood        ? 2
+                          : x.quality.verdict == Verdict::kUncertain ? 1
+                                                                     : 0,
+                          x.quality.inliers_after);
+  };
+  alt.coarse_searched = r.coarse_searched = true;
+  alt.ms = r.ms = r.ms + alt.ms;  // what the call cost
+  return rank(alt) > rank(r) ? alt : r;
 }
 
 cloud::PointCloud SourceInTargetCrs(const cloud::PointCloud& source,

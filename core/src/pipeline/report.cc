@@ -207,6 +207,7 @@ json RegisterJson(const RegisterResult& r) {
           {"coarse_share", r.coarse_share},
           {"coarse_converged", r.coarse_converged},
           {"learned_accepted", r.learned_accepted},
+          {"coarse_searched", r.coarse_searched},
           {"ground_source", r.ground_source},
           {"ground_target", r.ground_target},
           {"ground_kept", r.ground_kept},
@@ -345,6 +346,7 @@ json BenchJson(const BenchResult& r) {
       run["solve_ms"] = x.solve_ms;
       run["tiles"] = x.tiles;
     }
+    if (!x.verdict.empty()) run["verdict"] = x.verdict;
     if (!x.error.empty()) run["error"] = x.error;
     runs.push_back(run);
   }

@@ -51,6 +51,7 @@ struct BenchRun {
   double rre_deg = 0, rte_m = 0, ms = 0;
   double solve_ms = 0;  ///< The learned solve's stage alone (0: the method has none).
   int tiles = 0;        ///< Tiles the learned solve solved.
+  std::string verdict;  ///< The registration's quality verdict ("" for `start` and errors).
   /// The translation error at the source's centroid split into its horizontal and vertical
   /// parts (where a registration goes wrong: sliding on a surface or sitting above it).
   double rte_horizontal_m = 0, rte_vertical_m = 0;

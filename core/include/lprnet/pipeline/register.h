@@ -39,8 +39,10 @@ enum class Method {
   kFpfhRansac,
   kRobustIcp
 };
-/// The coarse stage: kAuto searches and verifies the start, kOff keeps the delivered pose.
-enum class CoarseMode { kAuto, kOff };
+/// The coarse stage: kAuto searches and verifies the start, kOff keeps the delivered pose,
+/// kFallback keeps it and searches only when the result's verdict is not good (then the better
+/// of the two results is delivered: the learned chain with the classical one behind it).
+enum class CoarseMode { kAuto, kOff, kFallback };
 /// Matching heights against the target's DSM after ICP (solve/surface.h): kAuto does it when
 /// the source looks like a surface model (LooksLikeSurfaceModel).
 enum class SurfaceMatch { kAuto, kOn, kOff };
@@ -197,6 +199,8 @@ struct RegisterResult {
   /// less of the source than the coarse pose refined); otherwise the result is refined from
   /// the coarse stage's pose.
   bool learned_accepted = false;
+  /// CoarseMode::kFallback: the first result was not good, so the coarse search ran too.
+  bool coarse_searched = false;
   std::size_t ground_source = 0, ground_target = 0;
   bool ground_kept = false;      ///< Ground removal would have left too few points; it was skipped.
   bool surface_matched = false;  ///< Heights were matched against the target's DSM after ICP.
