@@ -17,6 +17,8 @@
 #include <thread>
 
 #include "lprnet/client/client.h"
+#include "lprnet/cloud/transform.h"
+#include "lprnet/eval/metrics.h"
 #include "lprnet/io/formats.h"
 #include "lprnet/model/model.h"
 #include "lprnet/pipeline/register.h"
@@ -217,6 +219,38 @@ TEST(Service, TheLearnedSolvesGroundSwitchTravels) {
     EXPECT_EQ(e.code, grpc::StatusCode::INVALID_ARGUMENT) << e.what();
     EXPECT_NE(std::string(e.what()).find("learned_target_surface_m"), std::string::npos);
   }
+}
+
+// COARSE_FALLBACK travels: from a start beyond the learned solve's reach the learned chain's
+// result is not good, so the coarse search runs too and the response says so; the same
+// request with COARSE_OFF does not search.
+TEST(Service, TheCoarseFallbackTravels) {
+  TempDir dir;
+  Server server(Options(dir));
+  client::Client cl(Address(server));
+  const sim::Scene& scene = SmallScene();
+  cloud::PointCloud far = scene.photo;
+  const Eigen::Matrix4d push = cloud::RigidAboutPivot(
+      Eigen::Vector3d(0, 0, 1), 40 * M_PI / 180, cloud::Centroid(far), Eigen::Vector3d(6, -4, 0));
+  cloud::TransformInPlace(far, push);
+  const Eigen::Matrix4d truth = scene.gt * push.inverse();
+  auto reg = [&](v1::CoarseMode mode) {
+    client::RegisterOptions o;
+    o.settings.set_learned(true);
+    o.settings.set_coarse(mode);
+    return cl.Register(far, scene.lidar, o).response;
+  };
+  const v1::RegisterResponse off = reg(v1::COARSE_OFF);
+  EXPECT_FALSE(off.coarse_searched());
+  ASSERT_NE(off.quality().verdict(), v1::VERDICT_GOOD);
+  const v1::RegisterResponse fallback = reg(v1::COARSE_FALLBACK);
+  EXPECT_TRUE(fallback.coarse_searched());
+  EXPECT_EQ(fallback.quality().verdict(), v1::VERDICT_GOOD);
+  EXPECT_TRUE(nlohmann::json::parse(fallback.report_json())["coarse_searched"].get<bool>());
+  Eigen::Matrix4d t;
+  for (int k = 0; k < 16; ++k) t(k / 4, k % 4) = fallback.transform(k);
+  EXPECT_LT(eval::RotationErrorDeg(t, truth), 0.5);
+  EXPECT_LT(eval::TranslationErrorM(t, truth, cloud::Centroid(far)), 0.2);
 }
 
 // A valid request is answered OK whatever its verdict, unless the client asks for good only;
