@@ -47,6 +47,9 @@ void AddTrain(CLI::App& app) {
   cmd->add_option("--input-points", s->input_points,
                   "Points per block the network sees (fresh models; 0 keeps the preset's)");
   cmd->add_option("--groups", s->groups, "Patches per block (fresh models; 0 keeps the preset's)");
+  cmd->add_option("--embed-dim", s->embed_dim,
+                  "PointNet embedding width per patch (fresh models; 0 keeps the preset's; the "
+                  "per-member products, most of a solve's cost, scale with it)");
   cmd->add_option("--group-size", s->group_size,
                   "Points per patch (fresh models; 0 keeps the preset's)");
   cmd->add_option("--levels", s->levels,

@@ -425,12 +425,17 @@ TEST(Train, AblationSwitchesShapeTheFreshModel) {
   s.grouping = "knn";
   s.embedding = "pe";
   s.integrator = "smlp";
+  s.embed_dim = 32;
   Train(s);
   const ModelConfig c = Model::Load(s.out).config();
   EXPECT_EQ(c.grouping, "knn");
   EXPECT_EQ(c.embedding, "pe");
   EXPECT_EQ(c.integrator, "smlp");
+  EXPECT_EQ(c.embed_dim, 32);
   s.integrator = "lstm";
+  EXPECT_THROW(Train(s), std::invalid_argument);
+  s.integrator = "smlp";
+  s.embed_dim = 4;  // below any useful width
   EXPECT_THROW(Train(s), std::invalid_argument);
 }
 

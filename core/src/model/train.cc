@@ -531,6 +531,7 @@ ModelConfig FreshConfig(const TrainSettings& s) {
   if (s.input_points > 0) c.input_points = s.input_points;
   if (s.groups > 0) c.groups = s.groups;
   if (s.group_size > 0) c.group_size = s.group_size;
+  if (s.embed_dim > 0) c.embed_dim = s.embed_dim;
   if (s.levels > 0) c.levels = s.levels;
   if (!s.embedding.empty()) c.embedding = s.embedding;
   if (!s.integrator.empty()) c.integrator = s.integrator;
