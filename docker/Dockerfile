@@ -36,6 +36,7 @@ COPY models/default /usr/local/share/lprnet/models/default
 COPY models/fmr /usr/local/share/lprnet/models/fmr
 COPY models/pointnetlk /usr/local/share/lprnet/models/pointnetlk
 COPY models/lk /usr/local/share/lprnet/models/lk
+COPY models/fast /usr/local/share/lprnet/models/fast
 ENV LPRNET_DEFAULT_MODEL=/usr/local/share/lprnet/models/default/3
 USER lprnet
 WORKDIR /var/lib/lprnet

@@ -10,11 +10,14 @@
 #            compares a surface model, with the LiDAR view's highest point per 0.5 m cell
 #            (`--lk-surface-reference`, 0.5 by default since session 16; docs/BENCHMARKS.md).
 #            Session 16 trained it with this command into /tmp/d3 (its log says so).
+#   fast     models/fast/1 (session 16): default's recipe at half the PointNet embedding width
+#            (`--embed-dim 64`): a third less time per tile, a little less accurate on surface
+#            models (docs/BENCHMARKS.md). Session 16 trained it with this command into /tmp/e64.
 #   default2 models/default/2 (session 15's default, session 14's models/lk/3): the same with
 #            the surface views compared with the whole LiDAR view (`--lk-surface-reference 0`).
 # models/lk/1 (session 10) is lk/2's recipe with `--lk-coverage 0`, four steps and without
 # `--lk-mask-attention`.
-# Usage: models/train_lk.sh [STEPS=600] [2|default|default2]   (from the repository root, after
+# Usage: models/train_lk.sh [STEPS=600] [2|default|fast|default2]   (from the repository root, after
 # ./setup.sh; ~8 min on 2 cores for 2, ~20 min for default on a slower machine)
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -23,11 +26,12 @@ which=${2:-2}
 case "$which" in
   2) extra=() out=models/lk/2 log=models/lk/training-2.json ;;
   default) extra=(--lk-surface-share 0.5) out=models/default/3 log=models/default/training-3.json ;;
+  fast) extra=(--lk-surface-share 0.5 --embed-dim 64) out=models/fast/1 log=models/fast/training-1.json ;;
   default2)
     extra=(--lk-surface-share 0.5 --lk-surface-reference 0)
     out=models/default/2 log=models/default/training-2.json
     ;;
-  *) echo "the second argument must be 2, default or default2" >&2; exit 2 ;;
+  *) echo "the second argument must be 2, default, fast or default2" >&2; exit 2 ;;
 esac
 lprnet=build/core/cli/lprnet
 source models/training_scenes.sh

@@ -118,6 +118,24 @@ TEST(LearnedChain, ICPDoesNotSlideAVerifiedLearnedStartAway) {
   EXPECT_LT(eval::TranslationErrorM(r.transform, p.gt, pivot), 0.1);
 }
 
+// models/fast/1 (the default's recipe at half the embedding width) ships as a working model:
+// its solve alone registers paper pair 4 of the benchmark (a pc.las tile) strictly.
+TEST(LearnedChain, TheFastModelShipsAndSolves) {
+  const model::Model fast = model::Model::Load(std::string(LPRNET_DEFAULT_MODEL) + "/../../fast/1");
+  EXPECT_EQ(fast.config().embed_dim, 64);
+  EXPECT_EQ(fast.config().embed_dim * 2,
+            model::Model::Load(LPRNET_DEFAULT_MODEL).config().embed_dim);
+  cloud::PointCloud lidar = io::ReadCloud(lprnet::testing::DataFile("cross_source/pc.las"));
+  preprocess::ToMetres(lidar);
+  lidar.crs = cloud::Crs{};
+  const sim::SimulatedPair p = sim::SimulatePaper(BenchTile(lidar, 104, 3000), 1004);
+  const auto solver = solve::MakeLearnedSolver(fast);
+  const RegisterResult r =
+      Register(p.source, p.target, MethodSettings("lprnet-alone"), solver.get());
+  EXPECT_LT(eval::RotationErrorDeg(r.transform_learned, p.gt), 1.0);
+  EXPECT_LT(eval::TranslationErrorM(r.transform_learned, p.gt, cloud::Centroid(p.source)), 0.1);
+}
+
 TEST(LearnedChain, MostlyGroundTilesKeepTheirGround) {
   sim::SceneSettings s;
   s.size_m = 60;
