@@ -19,6 +19,31 @@
 namespace lprnet::pipeline {
 namespace {
 
+// Pair k of `lprnet bench --protocol P` cut from one of its files (tile 100 + k, seed 1000 + k).
+sim::SimulatedPair BenchPair(const char* file, const std::string& protocol, int k) {
+  cloud::PointCloud lidar = io::ReadCloud(lprnet::testing::DataFile(file));
+  preprocess::ToMetres(lidar);
+  lidar.crs = cloud::Crs{};
+  const cloud::PointCloud tile = BenchTile(lidar, 100 + k, 3000);
+  const auto seed = static_cast<uint64_t>(1000 + k);
+  return protocol == "paper"    ? sim::SimulatePaper(tile, seed)
+         : protocol == "hetero" ? sim::SimulateHetero(tile, seed)
+                                : sim::SimulateSurface(tile, seed);
+}
+
+// A bench pair through a chain with the embedded model, whose learned pose is right (< 1 deg):
+// the learned start is accepted and the chain ends strict (1 deg / 0.1 m).
+RegisterResult ExpectTheRightLearnedStartKept(const sim::SimulatedPair& p,
+                                              const std::string& method) {
+  const auto solver = solve::MakeLearnedSolver(model::Model::Load(LPRNET_DEFAULT_MODEL));
+  const RegisterResult r = Register(p.source, p.target, MethodSettings(method), solver.get());
+  EXPECT_LT(eval::RotationErrorDeg(r.transform_learned, p.gt), 1.0);
+  EXPECT_TRUE(r.learned_accepted);
+  EXPECT_LT(eval::RotationErrorDeg(r.transform, p.gt), 1.0);
+  EXPECT_LT(eval::TranslationErrorM(r.transform, p.gt, cloud::Centroid(p.source)), 0.1);
+  return r;
+}
+
 // An exact copy moved by a known transform, through the whole chain (unify, crop, CSF, tiles,
 // IC-LK of models/lk/2, consensus, ICP) at UTM-sized coordinates: nothing may be lost to precision.
 TEST(LearnedChain, RecoversAKnownMotionThroughTheWholeChain) {
@@ -53,10 +78,7 @@ TEST(LearnedChain, RecoversAKnownMotionThroughTheWholeChain) {
 // of the source, so it is delivered instead. With the ground (the default) the learned start
 // is right and is kept.
 TEST(LearnedChain, ALearnedStartThatRefinesWorseIsDropped) {
-  cloud::PointCloud lidar = io::ReadCloud(lprnet::testing::DataFile("lidar/autzen_trim.las"));
-  preprocess::ToMetres(lidar);
-  lidar.crs = cloud::Crs{};
-  const sim::SimulatedPair p = sim::SimulateHetero(BenchTile(lidar, 157, 3000), 1057);
+  const sim::SimulatedPair p = BenchPair("lidar/autzen_trim.las", "hetero", 57);
   const model::Model m = model::Model::Load(std::string(LPRNET_DEFAULT_MODEL) + "/../../lk/2");
   const auto solver = solve::MakeLearnedSolver(m);
   const Eigen::Vector3d pivot = cloud::Centroid(p.source);
@@ -84,17 +106,8 @@ TEST(LearnedChain, ALearnedStartThatRefinesWorseIsDropped) {
 // start it then ended 1.6 deg / 1.07 m off. Judged with every point counted, the consensus is
 // kept.
 TEST(LearnedChain, ARightLearnedPoseIsNotJudgedOnlyOnThePointsWithinReach) {
-  cloud::PointCloud lidar = io::ReadCloud(lprnet::testing::DataFile("cross_source/pc.las"));
-  preprocess::ToMetres(lidar);
-  lidar.crs = cloud::Crs{};
-  const sim::SimulatedPair p = sim::SimulateHetero(BenchTile(lidar, 134, 3000), 1034);
-  const auto solver = solve::MakeLearnedSolver(model::Model::Load(LPRNET_DEFAULT_MODEL));
-  const Eigen::Vector3d pivot = cloud::Centroid(p.source);
-  const RegisterResult r = Register(p.source, p.target, MethodSettings("paper"), solver.get());
-  ASSERT_LT(eval::RotationErrorDeg(r.transform_learned, p.gt), 1.0);
-  EXPECT_TRUE(r.learned_accepted);
-  EXPECT_LT(eval::RotationErrorDeg(r.transform, p.gt), 1.0);
-  EXPECT_LT(eval::TranslationErrorM(r.transform, p.gt, pivot), 0.1);
+  const RegisterResult r =
+      ExpectTheRightLearnedStartKept(BenchPair("cross_source/pc.las", "hetero", 34), "paper");
   EXPECT_TRUE(std::isnan(r.rmse_initial));  // no source point within 1 m at the start
   EXPECT_LT(r.rmse_unrefined, 0.5);
 }
@@ -105,17 +118,7 @@ TEST(LearnedChain, ARightLearnedPoseIsNotJudgedOnlyOnThePointsWithinReach) {
 // start failed too, so the pair ended 138 deg / 11 m off. A non-ground pass that moves a
 // verified learned start beyond the learned solve's own error is dropped.
 TEST(LearnedChain, ICPDoesNotSlideAVerifiedLearnedStartAway) {
-  cloud::PointCloud lidar = io::ReadCloud(lprnet::testing::DataFile("cross_source/pc.las"));
-  preprocess::ToMetres(lidar);
-  lidar.crs = cloud::Crs{};
-  const sim::SimulatedPair p = sim::SimulateSurface(BenchTile(lidar, 122, 3000), 1022);
-  const auto solver = solve::MakeLearnedSolver(model::Model::Load(LPRNET_DEFAULT_MODEL));
-  const Eigen::Vector3d pivot = cloud::Centroid(p.source);
-  const RegisterResult r = Register(p.source, p.target, MethodSettings("learned"), solver.get());
-  ASSERT_LT(eval::RotationErrorDeg(r.transform_learned, p.gt), 1.0);
-  EXPECT_TRUE(r.learned_accepted);
-  EXPECT_LT(eval::RotationErrorDeg(r.transform, p.gt), 1.0);
-  EXPECT_LT(eval::TranslationErrorM(r.transform, p.gt, pivot), 0.1);
+  ExpectTheRightLearnedStartKept(BenchPair("cross_source/pc.las", "surface", 22), "learned");
 }
 
 // models/fast/1 (the default's recipe at half the embedding width) ships as a working model:
@@ -125,10 +128,7 @@ TEST(LearnedChain, TheFastModelShipsAndSolves) {
   EXPECT_EQ(fast.config().embed_dim, 64);
   EXPECT_EQ(fast.config().embed_dim * 2,
             model::Model::Load(LPRNET_DEFAULT_MODEL).config().embed_dim);
-  cloud::PointCloud lidar = io::ReadCloud(lprnet::testing::DataFile("cross_source/pc.las"));
-  preprocess::ToMetres(lidar);
-  lidar.crs = cloud::Crs{};
-  const sim::SimulatedPair p = sim::SimulatePaper(BenchTile(lidar, 104, 3000), 1004);
+  const sim::SimulatedPair p = BenchPair("cross_source/pc.las", "paper", 4);
   const auto solver = solve::MakeLearnedSolver(fast);
   const RegisterResult r =
       Register(p.source, p.target, MethodSettings("lprnet-alone"), solver.get());

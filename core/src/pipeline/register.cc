@@ -24,15 +24,6 @@ namespace {
 
 using Clock = std::chrono::steady_clock;
 
-// cloud::Centroid of the points at `indices` (the same sums, without the subset's copy).
-Eigen::Vector3d Centroid(const cloud::PointCloud& c, const std::vector<std::size_t>& indices) {
-  Eigen::Vector3d sum = Eigen::Vector3d::Zero();
-  if (indices.empty()) return sum;
-  const Eigen::Vector3d base = c.xyz[indices.front()];
-  for (const std::size_t i : indices) sum += c.xyz[i] - base;
-  return base + sum / static_cast<double>(indices.size());
-}
-
 // One table per enum: the name each value has on the command line and the wire.
 template <class E>
 using Names = std::vector<std::pair<E, const char*>>;
@@ -410,15 +401,17 @@ class Chain {
       if (target_members[k].size() >= min_points && source_members[k].size() >= min_points)
         solved.push_back(k);
     }
-    std::vector<Eigen::Vector3d> centres;
+    std::vector<Eigen::Vector3d> centres(solved.size());
     std::vector<solve::IclkResult> results;
     if (!solved.empty()) {
       results = solver_->SolveTiles(
           solved.size(),
           [&](std::size_t i) {
             const std::size_t k = solved[i];
-            return solve::TilePair{preprocess::Subset(source, source_members[k]),
-                                   preprocess::Subset(target, target_members[k])};
+            solve::TilePair tile{preprocess::Subset(source, source_members[k]),
+                                 preprocess::Subset(target, target_members[k])};
+            centres[i] = cloud::Centroid(tile.target);
+            return tile;
           },
           s_.iclk, cloud::DefaultThreads(), [&] { Check(); });
       for (const std::size_t k : solved) {
@@ -426,7 +419,6 @@ class Chain {
         tr.rect = rects[k];
         tr.source_points = source_members[k].size();
         tr.target_points = target_members[k].size();
-        centres.push_back(Centroid(target, target_members[k]));
       }
     } else {  // too small to tile: one solve over everything
       Check();
@@ -767,15 +759,12 @@ RegisterResult Register(const cloud::PointCloud& source, const cloud::PointCloud
   RegisterSettings searched = s;
   searched.coarse = CoarseMode::kAuto;
   RegisterResult alt = Chain(searched, solver).Run(source, target);
-  const auto rank = [](const RegisterResult& x) {
-    return std::make_pair(x.quality.verdict == Verdict::kGood        ? 2
-                          : x.quality.verdict == Verdict::kUncertain ? 1
-                                                                     : 0,
-                          x.quality.inliers_after);
-  };
+  const Verdict a = alt.quality.verdict, b = r.quality.verdict;
+  const bool better = alt.quality.solved && AtLeast(a, b) &&
+                      (!AtLeast(b, a) || alt.quality.inliers_after > r.quality.inliers_after);
   alt.coarse_searched = r.coarse_searched = true;
   alt.ms = r.ms = r.ms + alt.ms;  // what the call cost
-  return rank(alt) > rank(r) ? alt : r;
+  return better ? alt : r;
 }
 
 cloud::PointCloud SourceInTargetCrs(const cloud::PointCloud& source,

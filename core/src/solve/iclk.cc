@@ -21,7 +21,7 @@ namespace {
 // Holds the calling thread's OpenMP team (libtorch's and OpenBLAS's intra-op threads) at one
 // for a scope: the solve spreads its passes over threads itself, and intra-op threads left
 // spinning between a pass's small products took the cores those threads needed (a bench
-// tile's solve 337 -> 255 ms on 2 cores without them; docs/BENCHMARKS.md). libtorch sets a
+// tile's solve 337 -> 244 ms on 2 cores without them; docs/BENCHMARKS.md). libtorch sets a
 // thread's team from its global count at the thread's first call (get_num_threads makes that
 // call, inside libtorch); what is set after it is this thread's own, so the global count that
 // concurrent requests share is left alone.
