@@ -9,6 +9,8 @@
 #include <functional>
 #include <random>
 #include <stdexcept>
+#include <tuple>
+#include <utility>
 
 #include "lprnet/cloud/parallel.h"
 #include "lprnet/cloud/transform.h"
@@ -100,12 +102,26 @@ using FeatureFn = std::function<std::vector<Eigen::VectorXd>(const std::vector<E
 // Per-token coverage (sum of member weights) of the compared cloud at one motion; soft only.
 using CoverageFn = std::function<std::vector<double>(const Eigen::Matrix4f&)>;
 
+// The target's features under its motions and the source's at one pose, in one evaluation
+// (a lone tile's threads then share the Jacobian's passes and the source's first one).
+using JointFn = std::function<std::pair<std::vector<Eigen::VectorXd>, Eigen::VectorXd>(
+    const std::vector<Eigen::Matrix4f>&, const Eigen::Matrix4f&)>;
+
+// What one IC-LK run compares: feature functions of both sides, and for soft models their
+// coverage and a joint first evaluation.
+struct LkSides {
+  FeatureFn target, source;
+  CoverageFn target_coverage, source_coverage;
+  JointFn joint;  // empty: the two sides one after the other
+};
+
 // One IC-LK run on one pair of feature functions, from and into `current` (network frame).
 // `reach` scales the Jacobian's step and the step clamp (a coarse level's patches are wider).
-void RunLk(const FeatureFn& target_features, const FeatureFn& source_features,
-           const IclkSettings& s, double reach, bool first, Eigen::Matrix4d* current, IclkResult* r,
-           bool full_step_first = false, const CoverageFn& target_coverage = {},
-           const CoverageFn& source_coverage = {}) {
+void RunLk(const LkSides& sides, const IclkSettings& s, double reach, bool first,
+           Eigen::Matrix4d* current, IclkResult* r, bool full_step_first = false) {
+  const FeatureFn& source_features = sides.source;
+  const CoverageFn& target_coverage = sides.target_coverage;
+  const CoverageFn& source_coverage = sides.source_coverage;
   // Eq. 10: the Jacobian once, on the target, from six perturbed passes batched with the plain one.
   const double h_step = s.jacobian_step * reach;
   std::vector<Eigen::Matrix4f> motions = {Eigen::Matrix4f::Identity()};
@@ -114,7 +130,14 @@ void RunLk(const FeatureFn& target_features, const FeatureFn& source_features,
     xi[i] = h_step;
     motions.push_back(Exp(xi).cast<float>());
   }
-  const auto ft_all = target_features(motions);
+  std::vector<Eigen::VectorXd> ft_all;
+  Eigen::VectorXd fs;
+  if (sides.joint) {
+    std::tie(ft_all, fs) = sides.joint(motions, current->cast<float>());
+  } else {
+    ft_all = sides.target(motions);
+    fs = source_features({current->cast<float>()})[0];
+  }
   const Eigen::VectorXd& ft = ft_all[0];
   Eigen::MatrixXd j(ft.size(), 6);
   for (int i = 0; i < 6; ++i) j.col(i) = (ft_all[static_cast<std::size_t>(i + 1)] - ft) / h_step;
@@ -140,7 +163,6 @@ void RunLk(const FeatureFn& target_features, const FeatureFn& source_features,
   auto distance = [&](const Eigen::VectorXd& f) {
     return mask.size() ? (f - ft).cwiseProduct(mask).norm() : (f - ft).norm();
   };
-  Eigen::VectorXd fs = source_features({current->cast<float>()})[0];
   make_mask();
   Eigen::LDLT<Eigen::Matrix<double, 6, 6>> solver;
   auto factor = [&] {
@@ -258,9 +280,12 @@ IclkResult RegisterIclk(const model::Model& model, const cloud::PointCloud& sour
     // Own centres (the paper, PointNetLK): each cloud grouped once, its patches moved rigidly.
     const auto target_sets = Groupings(target_points, g, s.subsamples, s.seed);
     const auto source_sets = Groupings(source_points, g, s.subsamples, s.seed + 1);
-    RunLk([&](const auto& m) { return Features(model, target_sets, m); },
-          [&](const auto& m) { return Features(model, source_sets, m); }, s, 1.0, true, &current,
-          &r);
+    RunLk({[&](const auto& m) { return Features(model, target_sets, m); },
+           [&](const auto& m) { return Features(model, source_sets, m); },
+           {},
+           {},
+           {}},
+          s, 1.0, true, &current, &r);
   } else if (g.grouping == patch::Grouping::kSoft) {
     // Soft anchored patches (issue 12): both sides regrouped at every evaluation, which is
     // continuous in the pose; coarse to fine when the model has levels; the radii are the
@@ -288,16 +313,19 @@ IclkResult RegisterIclk(const model::Model& model, const cloud::PointCloud& sour
       // Coverage (each token's member weight) of the last batch a pool was grouped for: the
       // solver asks for the accepted candidate's, which needs no second grouping.
       using Covered = std::vector<std::pair<Eigen::Matrix4f, std::vector<double>>>;
+      auto pass = [&, radius](const patch::Points& pool, const Eigen::Matrix4f& motion,
+                              std::pair<Eigen::Matrix4f, std::vector<double>>* covered) {
+        const patch::PatchSet set =
+            patch::SoftGroup(patch::Transformed(pool, motion), centres, g.group_size, radius);
+        *covered = {motion, patch::TokenWeights(set)};
+        return compare_one(set);
+      };
       auto grouped = [&](const patch::Points& pool, Covered* covered) {
-        return [&, radius, covered](const std::vector<Eigen::Matrix4f>& motions) {
+        return [&, covered](const std::vector<Eigen::Matrix4f>& motions) {
           std::vector<Eigen::VectorXd> out(motions.size());
           covered->assign(motions.size(), {});
-          for_each(motions.size(), [&](std::size_t k) {
-            const patch::PatchSet set = patch::SoftGroup(patch::Transformed(pool, motions[k]),
-                                                         centres, g.group_size, radius);
-            (*covered)[k] = {motions[k], patch::TokenWeights(set)};
-            out[k] = compare_one(set);
-          });
+          for_each(motions.size(),
+                   [&](std::size_t k) { out[k] = pass(pool, motions[k], &(*covered)[k]); });
           return out;
         };
       };
@@ -322,31 +350,48 @@ IclkResult RegisterIclk(const model::Model& model, const cloud::PointCloud& sour
         ignored = patch::Uncovered(cs, ct, s.min_coverage);
       }
       Covered covered_target, covered_source;
+      const patch::Points& tpool = target_levels[l].pool;
+      const patch::Points& spool = source_levels[l].pool;
+      auto joint = [&](const std::vector<Eigen::Matrix4f>& motions, const Eigen::Matrix4f& at) {
+        std::vector<Eigen::VectorXd> out(motions.size() + 1);
+        covered_target.assign(motions.size(), {});
+        covered_source.assign(1, {});
+        for_each(out.size(), [&](std::size_t k) {
+          out[k] = k < motions.size() ? pass(tpool, motions[k], &covered_target[k])
+                                      : pass(spool, at, &covered_source[0]);
+        });
+        Eigen::VectorXd fs = std::move(out.back());
+        out.pop_back();
+        return std::make_pair(std::move(out), std::move(fs));
+      };
+      IclkSettings level = s;
+      level.backtrack = l + 1 == g.levels ? s.fine_backtrack : s.coarse_backtrack;
       // The Jacobian's step a tenth of the radius: well inside the patches' smooth range.
-      RunLk(grouped(target_levels[l].pool, &covered_target),
-            grouped(source_levels[l].pool, &covered_source), s,
-            kSoftJacobianStepRadii * radius / s.jacobian_step, l == g.levels - solved, &current, &r,
-            true, coverage(target_levels[l].pool, &covered_target),
-            coverage(source_levels[l].pool, &covered_source));
+      RunLk({grouped(tpool, &covered_target), grouped(spool, &covered_source),
+             coverage(tpool, &covered_target), coverage(spool, &covered_source), joint},
+            level, kSoftJacobianStepRadii * radius / s.jacobian_step, l == g.levels - solved,
+            &current, &r, true);
     }
   } else {
     // Anchored KNN / msFPS / ball models regroup the whole moved source.
     const patch::PatchSet anchor = patch::Group(target_points, g);
     const patch::PatchSet fixed = patch::GroupAround(target_points, anchor.centres, g);
-    RunLk(
-        [&](const std::vector<Eigen::Matrix4f>& motions) {
-          std::vector<patch::PatchSet> sets;
-          for (const auto& m : motions) sets.push_back(MoveMembers(fixed, m));
-          return compare(sets);
-        },
-        [&](const std::vector<Eigen::Matrix4f>& motions) {
-          std::vector<patch::PatchSet> sets;
-          for (const auto& m : motions)
-            sets.push_back(
-                patch::GroupAround(patch::Transformed(source_points, m), anchor.centres, g));
-          return compare(sets);
-        },
-        s, 1.0, true, &current, &r);
+    RunLk({[&](const std::vector<Eigen::Matrix4f>& motions) {
+             std::vector<patch::PatchSet> sets;
+             for (const auto& m : motions) sets.push_back(MoveMembers(fixed, m));
+             return compare(sets);
+           },
+           [&](const std::vector<Eigen::Matrix4f>& motions) {
+             std::vector<patch::PatchSet> sets;
+             for (const auto& m : motions)
+               sets.push_back(
+                   patch::GroupAround(patch::Transformed(source_points, m), anchor.centres, g));
+             return compare(sets);
+           },
+           {},
+           {},
+           {}},
+          s, 1.0, true, &current, &r);
   }
   // Back to the clouds' frame: undo the scale on the translation, then the centring.
   Eigen::Matrix4d metric = current;

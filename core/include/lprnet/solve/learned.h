@@ -25,7 +25,13 @@ struct IclkSettings {
   double jacobian_step = 0.02;  ///< Finite-difference twist (rad, network units), Eq. 10.
   double damping = 1e-2;        ///< Levenberg-Marquardt: lambda = damping * trace(J^T J) / 6.
   double max_step = 0.5;        ///< Twists are clamped to this length.
-  int backtrack = 4;            ///< Halvings tried when a step does not lower the mismatch.
+  int backtrack = 4;  ///< Halvings tried when a step does not lower the mismatch (one level).
+  /// Soft models with levels: halvings at the finest level and at each coarser one. Their
+  /// training unrolls plain full steps and a coarse level's minimum is only the next level's
+  /// start: with one halving at the finest and none above, a 60 m tile's solve costs a fifth
+  /// to a quarter less with the same figures on 60 pairs per protocol (docs/BENCHMARKS.md).
+  int fine_backtrack = 1;
+  int coarse_backtrack = 0;
   /// Soft models: tokens whose source side holds less than this share of the target side's
   /// member weight are left out of the solve (occlusion, holes); 0 keeps every token.
   /// Measured with models/lk/1 on 60 paper pairs from 30 deg / 2 m: 0.45 gives 90 % loose,
