@@ -79,6 +79,11 @@ void AddBenchCommand(CLI::App& app) {
                   "cross: the target's files or folders, e.g. LiDAR tiles (default: the shipped "
                   "pc.las)")
       ->expected(1, -1);
+  cmd->add_option("--clouds", o->clouds,
+                  "paper / hetero / surface: cut the pairs' 60 m tiles from these files in turn "
+                  "(e.g. your own, before and after a fine-tune on them; default: the shipped "
+                  "autzen_trim, pc.las and Haus29 under --data)")
+      ->expected(1, -1);
   cmd->add_option("--model", *model_dir, "Model directory (default: the embedded model)");
   cmd->add_flag("--json", *as_json, "Print the JSON result");
   cmd->callback([=] {
@@ -86,6 +91,11 @@ void AddBenchCommand(CLI::App& app) {
     o->learned_with_ground = !*without_ground;
     if ((!o->cross_source.empty() || !o->cross_target.empty()) && o->protocol != "cross")
       throw std::invalid_argument("--source / --target name the pair of --protocol cross");
+    if (!o->clouds.empty() && o->protocol != "paper" && o->protocol != "hetero" &&
+        o->protocol != "surface")
+      throw std::invalid_argument(
+          "--clouds names the files of the paper, hetero and surface "
+          "protocols' pairs");
     o->methods.clear();
     std::stringstream list(*methods);
     for (std::string m; std::getline(list, m, ',');)

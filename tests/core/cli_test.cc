@@ -653,6 +653,40 @@ TEST(Cli, BenchRunsCarryTheLearnedSolvesTimeAndTiles) {
   EXPECT_LT(learned["solve_ms"].get<double>(), learned["ms"].get<double>());
 }
 
+// --clouds cuts the pairs from the named files (the user's own), recorded with the result:
+// naming the shipped three reproduces the default pairs, one other file gives other pairs.
+TEST(Cli, BenchCutsItsPairsFromTheNamedClouds) {
+  lprnet::testing::TempDir dir;
+  const std::string data = lprnet::testing::DataDir().string();
+  auto bench = [&](const std::string& name, const std::string& extra) {
+    const CliRun r = RunCli("bench --protocol paper --pairs 2 --methods start --out " +
+                                dir.File(name) + " --data " + data + " --json" + extra,
+                            dir);
+    EXPECT_EQ(r.code, 0) << r.err;
+    return nlohmann::json::parse(r.out);
+  };
+  const std::string autzen = data + "/lidar/autzen_trim.las", pc = data + "/cross_source/pc.las",
+                    haus = data + "/lidar/Haus29_ID04_FWF_V13_amp.las";
+  const auto shipped = bench("a", "");
+  const auto named = bench("b", " --clouds " + autzen + " " + pc + " " + haus);
+  const auto other = bench("c", " --clouds " + pc);
+  EXPECT_EQ(shipped["clouds"], nlohmann::json({autzen, pc, haus}));
+  EXPECT_EQ(other["clouds"], nlohmann::json({pc}));
+  ASSERT_EQ(shipped["runs"].size(), 2u);
+  ASSERT_EQ(other["runs"].size(), 2u);
+  for (int k = 0; k < 2; ++k) {
+    EXPECT_EQ(named["runs"][k]["rte_m"], shipped["runs"][k]["rte_m"]) << k;
+    // The same seed's misalignment, about another tile's centroid on pair 0 (autzen there).
+    EXPECT_EQ(other["runs"][k]["rre_deg"], shipped["runs"][k]["rre_deg"]) << k;
+  }
+  EXPECT_NE(other["runs"][0]["rte_m"], shipped["runs"][0]["rte_m"]);
+  EXPECT_EQ(other["runs"][1]["rte_m"], shipped["runs"][1]["rte_m"]);  // pc.las in both
+  const CliRun cross = RunCli(
+      "bench --protocol cross --methods start --out " + dir.File("d") + " --clouds " + pc, dir);
+  EXPECT_NE(cross.code, 0);
+  EXPECT_NE(cross.err.find("--clouds"), std::string::npos) << cross.err;
+}
+
 // --max-rotation / --max-translation bound the simulated misalignment (a solver's basin) and
 // are recorded with the result.
 TEST(Cli, BenchMisalignmentRangeBoundsTheStart) {

@@ -39,16 +39,27 @@ cloud::PointCloud BenchTile(const cloud::PointCloud& c, uint64_t seed, std::size
   }
 }
 
-std::vector<cloud::PointCloud> BenchClouds(const std::string& data_dir) {
-  std::vector<cloud::PointCloud> clouds;
+std::vector<std::string> BenchCloudFiles(const std::string& data_dir) {
+  std::vector<std::string> files;
   for (const char* f :
-       {"lidar/autzen_trim.las", "cross_source/pc.las", "lidar/Haus29_ID04_FWF_V13_amp.las"}) {
-    cloud::PointCloud c = io::ReadCloud(data_dir + "/" + f);
+       {"lidar/autzen_trim.las", "cross_source/pc.las", "lidar/Haus29_ID04_FWF_V13_amp.las"})
+    files.push_back(data_dir + "/" + f);
+  return files;
+}
+
+std::vector<cloud::PointCloud> BenchClouds(const std::vector<std::string>& files) {
+  std::vector<cloud::PointCloud> clouds;
+  for (const std::string& f : files) {
+    cloud::PointCloud c = io::ReadCloud(f);
     preprocess::ToMetres(c);
     c.crs = cloud::Crs{};
     clouds.push_back(std::move(c));
   }
   return clouds;
+}
+
+std::vector<cloud::PointCloud> BenchClouds(const std::string& data_dir) {
+  return BenchClouds(BenchCloudFiles(data_dir));
 }
 
 const std::vector<std::string>& BenchMethods() {
@@ -229,8 +240,9 @@ BenchResult RunBench(const BenchOptions& o) {
   out.max_scale_ppm = o.max_scale_ppm;
   out.max_translation_m = o.max_translation_m;
   const bool scenes = o.protocol == "scene";
+  if (!scenes) out.clouds = o.clouds.empty() ? BenchCloudFiles(o.data_dir) : o.clouds;
   const std::vector<cloud::PointCloud> clouds =
-      scenes ? std::vector<cloud::PointCloud>{} : BenchClouds(o.data_dir);
+      scenes ? std::vector<cloud::PointCloud>{} : BenchClouds(out.clouds);
   std::vector<Acc> acc(o.methods.size());
   const int total = o.pairs * static_cast<int>(o.methods.size());
   int done = 0;

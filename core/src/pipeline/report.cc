@@ -375,6 +375,7 @@ json BenchJson(const BenchResult& r) {
     out["max_rotation_deg"] = r.max_rotation_deg;
     out["max_translation_m"] = r.max_translation_m;
     out["max_scale_ppm"] = r.max_scale_ppm;
+    out["clouds"] = r.clouds;
   }
   return out;
 }

@@ -28,6 +28,9 @@ struct BenchOptions {
   /// cross: the pair's files or folders a side, each side read as one cloud (as `register`
   /// reads them); empty: the shipped pair (data_dir/cross_source).
   std::vector<std::string> cross_source, cross_target;
+  /// paper / hetero / surface: the files the pairs' tiles are cut from, in turn (e.g. the
+  /// user's own, before and after a fine-tune on them); empty: the three shipped clouds.
+  std::vector<std::string> clouds;
   /// paper / hetero / surface: the misalignment's range (the protocols' 30 deg / 2 m); smaller
   /// ranges measure a solver's basin.
   double max_rotation_deg = 30, max_translation_m = 2;
@@ -95,6 +98,7 @@ struct BenchResult {
   std::vector<BenchRow> methods;
   std::vector<CrossRow> cross;
   std::vector<std::string> cross_source, cross_target;  ///< cross: the files read a side.
+  std::vector<std::string> clouds;  ///< paper / hetero / surface: the files the tiles came from.
   std::vector<BenchRun> runs;
 };
 
@@ -150,8 +154,13 @@ nlohmann::json QualityBenchJson(const QualityBenchResult& result);
 /// The held-out confusion tables (calibrated and shipped thresholds) and the thresholds.
 std::string QualityMarkdown(const QualityBenchResult& result);
 
-/// The real clouds the simulated pairs come from (metres, CRS dropped: pairs share one frame).
+/// The real clouds the simulated pairs come from (metres, CRS dropped: pairs share one frame):
+/// the three shipped ones under data_dir.
 std::vector<cloud::PointCloud> BenchClouds(const std::string& data_dir);
+/// The same for the named files.
+std::vector<cloud::PointCloud> BenchClouds(const std::vector<std::string>& files);
+/// The shipped clouds' files under data_dir.
+std::vector<std::string> BenchCloudFiles(const std::string& data_dir);
 
 /// Runs the benchmark; a failed registration is a run with its error, never a skip.
 BenchResult RunBench(const BenchOptions& options);
