@@ -95,6 +95,16 @@ void AddTrain(CLI::App& app) {
   cmd->add_flag("--lk-mask-attention", s->lk_mask_attention,
                 "lk objective, fresh soft models: those tokens are left out of attention too "
                 "(the solver then does the same)");
+  auto view_noise = std::make_shared<double>(0.03), view_occlusion = std::make_shared<double>(0.2);
+  auto* noise_opt = cmd->add_option("--view-noise", *view_noise,
+                                    "anchor and lk objectives: Gaussian noise of the training "
+                                    "views (m; default: the --init model's, else 0.03)")
+                        ->check(CLI::Range(0.0, 1.0));
+  auto* occlusion_opt =
+      cmd->add_option("--view-occlusion", *view_occlusion,
+                      "anchor and lk objectives: largest share of a block an occlusion disc "
+                      "hides in a view (default: the --init model's, else 0.2)")
+          ->check(CLI::Range(0.0, 0.9));
   auto unroll = std::make_shared<int>(4);
   auto* unroll_opt = cmd->add_option("--unroll-steps", *unroll,
                                      "pose and lk objectives: IC-LK steps unrolled per sample "
@@ -114,6 +124,8 @@ void AddTrain(CLI::App& app) {
     if (surface_opt->count()) s->lk_surface_share = *surface_share;
     if (reference_opt->count()) s->lk_surface_reference_m = *surface_reference;
     if (unroll_opt->count()) s->unroll_steps = *unroll;
+    if (noise_opt->count()) s->view_noise_m = *view_noise;
+    if (occlusion_opt->count()) s->view_occlusion_max = *view_occlusion;
     s->progress = ProgressBar;
     const Stopwatch clock;
     const model::TrainResult r = model::Train(*s);

@@ -197,6 +197,8 @@ TEST(Train, AFineTuneContinuesItsModelsRecipe) {
   EXPECT_EQ(recorded.unroll_steps, 2);
   EXPECT_DOUBLE_EQ(recorded.lk_surface_share, 0.5);
   EXPECT_DOUBLE_EQ(recorded.lk_surface_reference_m, 0.5);  // a fresh model's: as served
+  EXPECT_DOUBLE_EQ(recorded.view_noise_m, 0.03);           // the views of before
+  EXPECT_DOUBLE_EQ(recorded.view_occlusion_max, 0.2);
 
   TrainSettings tune;
   tune.data = fresh.data;
@@ -214,16 +216,28 @@ TEST(Train, AFineTuneContinuesItsModelsRecipe) {
   tune.unroll_steps = 1;  // what is named wins
   tune.lk_surface_share = 0.25;
   tune.lk_surface_reference_m = 0;  // the whole LiDAR view: nothing recorded
+  tune.view_noise_m = 0.1;
+  tune.view_occlusion_max = 0.5;
   tune.out = dir.File("named");
   const ModelMetadata named = Model::Load(Train(tune).out).metadata();
   EXPECT_EQ(named.unroll_steps, 1);
   EXPECT_DOUBLE_EQ(named.lk_surface_share, 0.25);
   EXPECT_DOUBLE_EQ(named.lk_surface_reference_m, -1);
+  EXPECT_DOUBLE_EQ(named.view_noise_m, 0.1);
+  EXPECT_DOUBLE_EQ(named.view_occlusion_max, 0.5);
   TrainSettings again = tune;  // a model that records none compared with the whole view
   again.init = tune.out;
   again.lk_surface_reference_m.reset();
+  again.view_noise_m.reset();
+  again.view_occlusion_max.reset();
   again.out = dir.File("again");
-  EXPECT_DOUBLE_EQ(Model::Load(Train(again).out).metadata().lk_surface_reference_m, -1);
+  const ModelMetadata continued_again = Model::Load(Train(again).out).metadata();
+  EXPECT_DOUBLE_EQ(continued_again.lk_surface_reference_m, -1);
+  EXPECT_DOUBLE_EQ(continued_again.view_noise_m, 0.1);  // the init model's views, continued
+  EXPECT_DOUBLE_EQ(continued_again.view_occlusion_max, 0.5);
+  again.view_noise_m = 2;  // beyond any survey's noise
+  again.out = dir.File("noisy");
+  EXPECT_THROW(Train(again), std::invalid_argument);
   tune.objective = "pose";
   tune.out = dir.File("pose");
   EXPECT_THROW(Train(tune), std::invalid_argument);

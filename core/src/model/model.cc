@@ -49,6 +49,8 @@ nlohmann::json MetadataJson(const ModelMetadata& m) {
   if (m.unroll_steps > 0) j["unroll_steps"] = m.unroll_steps;
   if (m.lk_surface_share >= 0) j["lk_surface_share"] = m.lk_surface_share;
   if (m.lk_surface_reference_m > 0) j["lk_surface_reference_m"] = m.lk_surface_reference_m;
+  if (m.view_noise_m >= 0) j["view_noise_m"] = m.view_noise_m;
+  if (m.view_occlusion_max >= 0) j["view_occlusion_max"] = m.view_occlusion_max;
   return j;
 }
 
@@ -60,6 +62,8 @@ ModelMetadata MetadataFromJson(const nlohmann::json& j) {
   m.unroll_steps = j.value("unroll_steps", 0);
   m.lk_surface_share = j.value("lk_surface_share", -1.0);
   m.lk_surface_reference_m = j.value("lk_surface_reference_m", -1.0);
+  m.view_noise_m = j.value("view_noise_m", -1.0);
+  m.view_occlusion_max = j.value("view_occlusion_max", -1.0);
   m.steps = j.value("steps", 0L);
   m.epochs = j.value("epochs", 0);
   m.loss_first = j.value("loss_first", 0.0);

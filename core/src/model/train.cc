@@ -231,9 +231,11 @@ namespace {
 std::pair<patch::Points, patch::Points> TwoViews(const patch::Points& block,
                                                  const ModelConfig& config,
                                                  const patch::GroupSettings& grouping,
-                                                 std::mt19937_64& rng) {
+                                                 const TrainSettings& s, std::mt19937_64& rng) {
+  ViewSettings vs;
+  vs.noise_m = *s.view_noise_m;
+  vs.occlusion_max = *s.view_occlusion_max;
   auto view = [&] {
-    const ViewSettings vs;
     const std::size_t least = 2 * std::max(grouping.groups, grouping.group_size);
     for (int attempt = 0; attempt < 4; ++attempt) {
       patch::Points v = MakeView(block, config.scale_m, vs, rng());
@@ -271,7 +273,7 @@ void AnchorCandidates(const patch::Points& block, const ModelConfig& config,
                       const patch::GroupSettings& grouping, const TrainSettings& s,
                       std::mt19937_64& rng, std::vector<patch::PatchSet>* anchors,
                       std::vector<patch::PatchSet>* candidates) {
-  const auto [a, b] = TwoViews(block, config, grouping, rng);
+  const auto [a, b] = TwoViews(block, config, grouping, s, rng);
   const bool soft = grouping.grouping == patch::Grouping::kSoft;
   patch::Points pool_b;
   float radius = 0;
@@ -387,7 +389,7 @@ struct LkItem {
 LkItem DrawLkItem(const patch::Points& block, const ModelConfig& config,
                   const patch::GroupSettings& grouping, const TrainSettings& s,
                   std::mt19937_64& rng) {
-  auto [a, b] = TwoViews(block, config, grouping, rng);
+  auto [a, b] = TwoViews(block, config, grouping, s, rng);
   if (std::uniform_real_distribution<double>(0, 1)(rng) < *s.lk_surface_share) {
     b = SurfaceView(block, config, rng);
     if (*s.lk_surface_reference_m > 0) a = UpperSurfaceView(a, config, *s.lk_surface_reference_m);
@@ -580,6 +582,11 @@ TrainSettings WithRecipe(TrainSettings s, const ModelMetadata* base) {
                                : base->lk_surface_reference_m > 0 ? base->lk_surface_reference_m
                                                                   : 0.0;
   }
+  // The views of before session 17 where none are recorded.
+  if (!s.view_noise_m) s.view_noise_m = base && base->view_noise_m >= 0 ? base->view_noise_m : 0.03;
+  if (!s.view_occlusion_max) {
+    s.view_occlusion_max = base && base->view_occlusion_max >= 0 ? base->view_occlusion_max : 0.2;
+  }
   return s;
 }
 
@@ -601,6 +608,10 @@ TrainResult Train(const TrainSettings& requested) {
     throw std::invalid_argument(
         "lk reach must be in (0, 10] radii, the surface share in [0, 1], the surface reference's "
         "cell in [0, 5] m and the coverage in [0, 1)");
+  }
+  if (!(*s.view_noise_m >= 0 && *s.view_noise_m <= 1) ||
+      !(*s.view_occlusion_max >= 0 && *s.view_occlusion_max <= 0.9)) {
+    throw std::invalid_argument("view noise must be in [0, 1] m and view occlusion in [0, 0.9]");
   }
   if (s.lk_mask_attention && (s.objective != "lk" || !(s.lk_coverage > 0) || !s.init.empty())) {
     throw std::invalid_argument(
@@ -783,6 +794,10 @@ TrainResult Train(const TrainSettings& requested) {
   meta.lk_surface_share = *s.lk_surface_share;
   if (s.objective == "lk" && *s.lk_surface_share > 0)
     meta.lk_surface_reference_m = *s.lk_surface_reference_m;
+  if (use_lk || use_anchor) {
+    meta.view_noise_m = *s.view_noise_m;
+    meta.view_occlusion_max = *s.view_occlusion_max;
+  }
   meta.steps = total;
   meta.epochs = epochs;
   meta.loss_first = result.loss_first;

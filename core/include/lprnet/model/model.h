@@ -25,6 +25,9 @@ struct ModelMetadata {
   /// lk models with surface items: the cell of the LiDAR reference's upper surface (-1: the
   /// whole LiDAR view, or not recorded).
   double lk_surface_reference_m = -1;
+  /// anchor / lk models: their training views' noise (m) and occlusion share (-1: not
+  /// recorded, i.e. 0.03 and 0.2).
+  double view_noise_m = -1, view_occlusion_max = -1;
   long steps = 0;
   int epochs = 0;
   double loss_first = 0;

@@ -54,6 +54,10 @@ struct TrainSettings {
   /// 0 compares with the whole LiDAR view. Unset: the init model's (0 where it records none,
   /// as the models before session 16), else 0.5.
   std::optional<double> lk_surface_reference_m;
+  /// Views of a block (the anchor and lk objectives): Gaussian noise (m) and the largest share
+  /// of the block an occlusion disc hides. Unset: the init model's recorded ones, else 0.03 and
+  /// 0.2 (the models before session 17).
+  std::optional<double> view_noise_m, view_occlusion_max;
   /// lk objective: tokens whose moving side holds under this share of the reference side's
   /// member weight are left out of each unrolled step, as the solver leaves them out
   /// (IclkSettings::min_coverage, the default: trained as it is served); 0 counts every token.
