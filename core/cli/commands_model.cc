@@ -70,10 +70,11 @@ void AddTrain(CLI::App& app) {
   cmd->add_option("--embedding", s->embedding, "Table V switch: pe | fe | re (fresh models)");
   cmd->add_option("--integrator", s->integrator,
                   "Table V switch: smlp | transformer (fresh models)");
-  cmd->add_option("--lk-reach", s->lk_reach,
-                  "lk objective: largest drawn misalignment, in patch radii")
-      ->capture_default_str()
-      ->check(CLI::Range(0.05, 10.0));
+  auto reach = std::make_shared<double>(1.0);
+  auto* reach_opt = cmd->add_option("--lk-reach", *reach,
+                                    "lk objective: largest drawn misalignment, in patch radii "
+                                    "(default: the --init model's, else 1)")
+                        ->check(CLI::Range(0.05, 10.0));
   auto surface_share = std::make_shared<double>(0.0);
   auto* surface_opt = cmd->add_option("--lk-surface-share", *surface_share,
                                       "lk objective: share of samples whose moving view is a "
@@ -124,6 +125,7 @@ void AddTrain(CLI::App& app) {
     if (surface_opt->count()) s->lk_surface_share = *surface_share;
     if (reference_opt->count()) s->lk_surface_reference_m = *surface_reference;
     if (unroll_opt->count()) s->unroll_steps = *unroll;
+    if (reach_opt->count()) s->lk_reach = *reach;
     if (noise_opt->count()) s->view_noise_m = *view_noise;
     if (occlusion_opt->count()) s->view_occlusion_max = *view_occlusion;
     s->progress = ProgressBar;

@@ -149,11 +149,12 @@ TEST(Train, LkObjectiveTrainsTheSolverItServes) {
   knn.grouping = "knn";
   knn.out = dir.File("knn");
   EXPECT_THROW(Train(knn), std::invalid_argument);
-  for (auto bad : {&TrainSettings::lk_reach, &TrainSettings::lk_coverage}) {
-    TrainSettings b = s;
-    b.*bad = -1;
-    EXPECT_THROW(Train(b), std::invalid_argument);
-  }
+  TrainSettings reach = s;
+  reach.lk_reach = -1;
+  EXPECT_THROW(Train(reach), std::invalid_argument);
+  TrainSettings coverage = s;
+  coverage.lk_coverage = -1;
+  EXPECT_THROW(Train(coverage), std::invalid_argument);
   TrainSettings share = s;
   share.lk_surface_share = -1;
   EXPECT_THROW(Train(share), std::invalid_argument);
@@ -199,6 +200,7 @@ TEST(Train, AFineTuneContinuesItsModelsRecipe) {
   EXPECT_DOUBLE_EQ(recorded.lk_surface_reference_m, 0.5);  // a fresh model's: as served
   EXPECT_DOUBLE_EQ(recorded.view_noise_m, 0.03);           // the views of before
   EXPECT_DOUBLE_EQ(recorded.view_occlusion_max, 0.2);
+  EXPECT_DOUBLE_EQ(recorded.lk_reach, 1.0);
 
   TrainSettings tune;
   tune.data = fresh.data;
@@ -218,6 +220,7 @@ TEST(Train, AFineTuneContinuesItsModelsRecipe) {
   tune.lk_surface_reference_m = 0;  // the whole LiDAR view: nothing recorded
   tune.view_noise_m = 0.1;
   tune.view_occlusion_max = 0.5;
+  tune.lk_reach = 0.5;
   tune.out = dir.File("named");
   const ModelMetadata named = Model::Load(Train(tune).out).metadata();
   EXPECT_EQ(named.unroll_steps, 1);
@@ -225,16 +228,19 @@ TEST(Train, AFineTuneContinuesItsModelsRecipe) {
   EXPECT_DOUBLE_EQ(named.lk_surface_reference_m, -1);
   EXPECT_DOUBLE_EQ(named.view_noise_m, 0.1);
   EXPECT_DOUBLE_EQ(named.view_occlusion_max, 0.5);
+  EXPECT_DOUBLE_EQ(named.lk_reach, 0.5);
   TrainSettings again = tune;  // a model that records none compared with the whole view
   again.init = tune.out;
   again.lk_surface_reference_m.reset();
   again.view_noise_m.reset();
   again.view_occlusion_max.reset();
+  again.lk_reach.reset();
   again.out = dir.File("again");
   const ModelMetadata continued_again = Model::Load(Train(again).out).metadata();
   EXPECT_DOUBLE_EQ(continued_again.lk_surface_reference_m, -1);
   EXPECT_DOUBLE_EQ(continued_again.view_noise_m, 0.1);  // the init model's views, continued
   EXPECT_DOUBLE_EQ(continued_again.view_occlusion_max, 0.5);
+  EXPECT_DOUBLE_EQ(continued_again.lk_reach, 0.5);
   again.view_noise_m = 2;  // beyond any survey's noise
   again.out = dir.File("noisy");
   EXPECT_THROW(Train(again), std::invalid_argument);

@@ -51,6 +51,7 @@ nlohmann::json MetadataJson(const ModelMetadata& m) {
   if (m.lk_surface_reference_m > 0) j["lk_surface_reference_m"] = m.lk_surface_reference_m;
   if (m.view_noise_m >= 0) j["view_noise_m"] = m.view_noise_m;
   if (m.view_occlusion_max >= 0) j["view_occlusion_max"] = m.view_occlusion_max;
+  if (m.lk_reach > 0) j["lk_reach"] = m.lk_reach;
   return j;
 }
 
@@ -64,6 +65,7 @@ ModelMetadata MetadataFromJson(const nlohmann::json& j) {
   m.lk_surface_reference_m = j.value("lk_surface_reference_m", -1.0);
   m.view_noise_m = j.value("view_noise_m", -1.0);
   m.view_occlusion_max = j.value("view_occlusion_max", -1.0);
+  m.lk_reach = j.value("lk_reach", -1.0);
   m.steps = j.value("steps", 0L);
   m.epochs = j.value("epochs", 0);
   m.loss_first = j.value("loss_first", 0.0);

@@ -401,7 +401,7 @@ LkItem DrawLkItem(const patch::Points& block, const ModelConfig& config,
   // Log-uniform 0.02-lk_reach radii, a rotation of the same displacement at half the block's
   // size: as many starts near the truth (the precision asked for) as at the patches' reach.
   auto reach = [&] {
-    return static_cast<float>(0.02 * std::pow(s.lk_reach / 0.02, u(rng))) * item.pair.radius;
+    return static_cast<float>(0.02 * std::pow(*s.lk_reach / 0.02, u(rng))) * item.pair.radius;
   };
   const auto half_block = static_cast<float>(config.block_size_m / (2 * config.scale_m));
   item.truth.topLeftCorner<3, 3>() = AxisAngle(dir(), reach() / half_block);
@@ -582,6 +582,7 @@ TrainSettings WithRecipe(TrainSettings s, const ModelMetadata* base) {
                                : base->lk_surface_reference_m > 0 ? base->lk_surface_reference_m
                                                                   : 0.0;
   }
+  if (!s.lk_reach) s.lk_reach = base && base->lk_reach > 0 ? base->lk_reach : 1.0;
   // The views of before session 17 where none are recorded.
   if (!s.view_noise_m) s.view_noise_m = base && base->view_noise_m >= 0 ? base->view_noise_m : 0.03;
   if (!s.view_occlusion_max) {
@@ -601,7 +602,7 @@ TrainResult Train(const TrainSettings& requested) {
     throw std::invalid_argument(why);
   // Each unrolled step holds a batch of network activations for the backward pass.
   if (*s.unroll_steps > 32) throw std::invalid_argument("unroll steps must be at most 32");
-  if (!(s.lk_reach > 0 && s.lk_reach <= 10) ||
+  if (!(*s.lk_reach > 0 && *s.lk_reach <= 10) ||
       !(*s.lk_surface_share >= 0 && *s.lk_surface_share <= 1) ||
       !(*s.lk_surface_reference_m >= 0 && *s.lk_surface_reference_m <= 5) ||
       !(s.lk_coverage >= 0 && s.lk_coverage < 1)) {
@@ -794,6 +795,7 @@ TrainResult Train(const TrainSettings& requested) {
   meta.lk_surface_share = *s.lk_surface_share;
   if (s.objective == "lk" && *s.lk_surface_share > 0)
     meta.lk_surface_reference_m = *s.lk_surface_reference_m;
+  if (use_lk) meta.lk_reach = *s.lk_reach;
   if (use_lk || use_anchor) {
     meta.view_noise_m = *s.view_noise_m;
     meta.view_occlusion_max = *s.view_occlusion_max;

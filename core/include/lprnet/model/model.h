@@ -28,6 +28,7 @@ struct ModelMetadata {
   /// anchor / lk models: their training views' noise (m) and occlusion share (-1: not
   /// recorded, i.e. 0.03 and 0.2).
   double view_noise_m = -1, view_occlusion_max = -1;
+  double lk_reach = -1;  ///< lk models: the largest drawn misalignment in radii (-1: 1).
   long steps = 0;
   int epochs = 0;
   double loss_first = 0;

@@ -43,8 +43,9 @@ struct TrainSettings {
   int anchor_negatives = 16;         ///< Offsets the anchor objective contrasts with the true pose.
   double anchor_min_shift_m = 0.05;  ///< Smallest drawn shift (log-uniform up to 2 m).
   double anchor_min_rotation_deg = 1.0;  ///< Smallest drawn rotation (log-uniform up to 20 deg).
-  /// lk objective: largest drawn misalignment, in patch radii of the level drawn.
-  double lk_reach = 1.0;
+  /// lk objective: largest drawn misalignment, in patch radii of the level drawn. Unset: the
+  /// init model's recorded one, else 1.
+  std::optional<double> lk_reach;
   /// lk objective: share of items whose moving view is a simulated surface model (hetero
   /// training: LiDAR against photogrammetry, still no ground truth).
   /// Unset: the init model's recorded share, else 0.
