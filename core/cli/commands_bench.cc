@@ -91,11 +91,6 @@ void AddBenchCommand(CLI::App& app) {
     o->learned_with_ground = !*without_ground;
     if ((!o->cross_source.empty() || !o->cross_target.empty()) && o->protocol != "cross")
       throw std::invalid_argument("--source / --target name the pair of --protocol cross");
-    if (!o->clouds.empty() && o->protocol != "paper" && o->protocol != "hetero" &&
-        o->protocol != "surface")
-      throw std::invalid_argument(
-          "--clouds names the files of the paper, hetero and surface "
-          "protocols' pairs");
     o->methods.clear();
     std::stringstream list(*methods);
     for (std::string m; std::getline(list, m, ',');)

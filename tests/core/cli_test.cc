@@ -36,6 +36,17 @@ CliRun RunCli(const std::string& args, const lprnet::testing::TempDir& dir,
   return r;
 }
 
+// `lprnet bench ARGS --out DIR/NAME --data DATA --json` on the shipped data, which must
+// succeed: its JSON.
+nlohmann::json BenchJson(const std::string& args, const std::string& name,
+                         const lprnet::testing::TempDir& dir) {
+  const CliRun r = RunCli("bench " + args + " --out " + dir.File(name) + " --data " +
+                              lprnet::testing::DataDir().string() + " --json",
+                          dir);
+  EXPECT_EQ(r.code, 0) << r.err;
+  return nlohmann::json::parse(r.out);
+}
+
 TEST(Cli, InfoJsonContract) {
   lprnet::testing::TempDir dir;
   const std::string file = lprnet::testing::DataFile("cross_source/pc.las");
@@ -632,14 +643,8 @@ TEST(Cli, BenchStartScoresTheMisalignmentItself) {
 // cost the benchmarks report), a classical run neither; every registered run its verdict.
 TEST(Cli, BenchRunsCarryTheLearnedSolvesTimeAndTiles) {
   lprnet::testing::TempDir dir;
-  const std::string data = lprnet::testing::DataDir().string();
-  const CliRun r = RunCli(
-      "bench --protocol paper --pairs 1 --seed 1000 --methods "
-      "default,lprnet-alone --out " +
-          dir.File("b") + " --data " + data + " --json",
-      dir);
-  ASSERT_EQ(r.code, 0) << r.err;
-  const auto j = nlohmann::json::parse(r.out);
+  const auto j =
+      BenchJson("--protocol paper --pairs 1 --seed 1000 --methods default,lprnet-alone", "b", dir);
   ASSERT_EQ(j["runs"].size(), 2u);
   EXPECT_FALSE(j["runs"][0].contains("solve_ms"));
   for (const auto& run : j["runs"]) {
@@ -659,11 +664,7 @@ TEST(Cli, BenchCutsItsPairsFromTheNamedClouds) {
   lprnet::testing::TempDir dir;
   const std::string data = lprnet::testing::DataDir().string();
   auto bench = [&](const std::string& name, const std::string& extra) {
-    const CliRun r = RunCli("bench --protocol paper --pairs 2 --methods start --out " +
-                                dir.File(name) + " --data " + data + " --json" + extra,
-                            dir);
-    EXPECT_EQ(r.code, 0) << r.err;
-    return nlohmann::json::parse(r.out);
+    return BenchJson("--protocol paper --pairs 2 --methods start" + extra, name, dir);
   };
   const std::string autzen = data + "/lidar/autzen_trim.las", pc = data + "/cross_source/pc.las",
                     haus = data + "/lidar/Haus29_ID04_FWF_V13_amp.las";
@@ -685,20 +686,26 @@ TEST(Cli, BenchCutsItsPairsFromTheNamedClouds) {
       "bench --protocol cross --methods start --out " + dir.File("d") + " --clouds " + pc, dir);
   EXPECT_NE(cross.code, 0);
   EXPECT_NE(cross.err.find("--clouds"), std::string::npos) << cross.err;
+  const CliRun quality =
+      RunCli("bench --protocol quality --pairs 2 --out " + dir.File("e") + " --clouds " + pc, dir);
+  EXPECT_NE(quality.code, 0);
+  EXPECT_NE(quality.err.find("--clouds"), std::string::npos) << quality.err;
+  // A cloud too small to cut a tile from is refused by name, before any pair is made.
+  const std::string bunny = data + "/bunny/bun0.pcd";
+  const CliRun small = RunCli("bench --protocol paper --pairs 1 --methods start --out " +
+                                  dir.File("f") + " --clouds " + bunny,
+                              dir);
+  EXPECT_NE(small.code, 0);
+  EXPECT_NE(small.err.find(bunny + ": 397 points"), std::string::npos) << small.err;
 }
 
 // --max-rotation / --max-translation bound the simulated misalignment (a solver's basin) and
 // are recorded with the result.
 TEST(Cli, BenchMisalignmentRangeBoundsTheStart) {
   lprnet::testing::TempDir dir;
-  const std::string data = lprnet::testing::DataDir().string();
-  const CliRun r = RunCli(
-      "bench --protocol paper --pairs 4 --methods start --max-rotation 2 "
-      "--max-translation 0.3 --out " +
-          dir.File("b") + " --data " + data + " --json",
-      dir);
-  ASSERT_EQ(r.code, 0) << r.err;
-  const auto j = nlohmann::json::parse(r.out);
+  const auto j =
+      BenchJson("--protocol paper --pairs 4 --methods start --max-rotation 2 --max-translation 0.3",
+                "b", dir);
   EXPECT_EQ(j["max_rotation_deg"], 2.0);
   EXPECT_EQ(j["max_translation_m"], 0.3);
   ASSERT_EQ(j["runs"].size(), 4u);

@@ -19,6 +19,9 @@
 namespace lprnet::pipeline {
 namespace {
 
+// Points a bench tile is cut with (fewer only where the cloud holds no such 60 m square).
+constexpr std::size_t kBenchTilePoints = 3000;
+
 double Median(std::vector<double> v) {
   if (v.empty()) return 0;
   std::sort(v.begin(), v.end());
@@ -230,6 +233,11 @@ BenchResult RunBench(const BenchOptions& o) {
       o.protocol != "scene" && o.protocol != "cross")
     throw std::invalid_argument("protocol must be paper, hetero, surface, scene or cross");
   if (o.pairs < 1) throw std::invalid_argument("pairs must be positive");
+  if (!o.clouds.empty() && (o.protocol == "scene" || o.protocol == "cross")) {
+    throw std::invalid_argument(
+        "the clouds to cut pairs from (--clouds) are for the paper, hetero and surface "
+        "protocols");
+  }
   const auto solvers = Solvers(o);
   if (o.protocol == "cross") return RunCross(o, solvers);
   BenchResult out;
@@ -243,6 +251,13 @@ BenchResult RunBench(const BenchOptions& o) {
   if (!scenes) out.clouds = o.clouds.empty() ? BenchCloudFiles(o.data_dir) : o.clouds;
   const std::vector<cloud::PointCloud> clouds =
       scenes ? std::vector<cloud::PointCloud>{} : BenchClouds(out.clouds);
+  for (std::size_t i = 0; i < clouds.size(); ++i) {
+    if (clouds[i].size() < kBenchTilePoints) {
+      throw std::invalid_argument(out.clouds[i] + ": " + std::to_string(clouds[i].size()) +
+                                  " points; a bench tile needs at least " +
+                                  std::to_string(kBenchTilePoints));
+    }
+  }
   std::vector<Acc> acc(o.methods.size());
   const int total = o.pairs * static_cast<int>(o.methods.size());
   int done = 0;
@@ -260,7 +275,7 @@ BenchResult RunBench(const BenchOptions& o) {
       p.gt = scene.gt;
     } else {
       const cloud::PointCloud tile =
-          BenchTile(clouds[static_cast<std::size_t>(k) % clouds.size()], 100 + k, 3000);
+          BenchTile(clouds[static_cast<std::size_t>(k) % clouds.size()], 100 + k, kBenchTilePoints);
       const sim::Misalignment range{o.max_rotation_deg, o.max_translation_m, o.max_scale_ppm};
       sim::PaperProtocol paper;
       sim::HeteroProtocol hetero;

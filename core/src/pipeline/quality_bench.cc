@@ -123,6 +123,12 @@ QualitySettings CalibrateQuality(const std::vector<QualityRun>& runs, const Qual
 
 QualityBenchResult RunQualityBench(const BenchOptions& o) {
   if (o.pairs < 2) throw std::invalid_argument("the quality protocol needs at least 2 pairs");
+  // Its negatives lay one shipped place over another; it calibrates on those three.
+  if (!o.clouds.empty()) {
+    throw std::invalid_argument(
+        "the clouds to cut pairs from (--clouds) are for the paper, hetero and surface "
+        "protocols");
+  }
   const std::vector<cloud::PointCloud> clouds = BenchClouds(o.data_dir);
   QualityBenchResult out;
   out.pairs = o.pairs;

@@ -9,7 +9,6 @@
 #include <functional>
 #include <random>
 #include <stdexcept>
-#include <tuple>
 #include <utility>
 
 #include "lprnet/cloud/parallel.h"
@@ -102,20 +101,29 @@ using FeatureFn = std::function<std::vector<Eigen::VectorXd>(const std::vector<E
 // Per-token coverage (sum of member weights) of the compared cloud at one motion; soft only.
 using CoverageFn = std::function<std::vector<double>(const Eigen::Matrix4f&)>;
 
-// The target's features under its motions and the source's at one pose, in one evaluation
-// (a lone tile's threads then share the Jacobian's passes and the source's first one).
-using JointFn = std::function<std::pair<std::vector<Eigen::VectorXd>, Eigen::VectorXd>(
+// The target's features under its motions and the source's at one pose: the run's first
+// evaluation, in one go (a lone tile's threads then share the Jacobian's passes and the
+// source's first one).
+using FirstFn = std::function<std::pair<std::vector<Eigen::VectorXd>, Eigen::VectorXd>(
     const std::vector<Eigen::Matrix4f>&, const Eigen::Matrix4f&)>;
 
-// What one IC-LK run compares: feature functions of both sides, and for soft models their
-// coverage and a joint first evaluation.
+// The first evaluation as the target's, then the source's.
+FirstFn OneAfterTheOther(FeatureFn target, FeatureFn source) {
+  return [target = std::move(target), source = std::move(source)](
+             const std::vector<Eigen::Matrix4f>& motions, const Eigen::Matrix4f& at) {
+    return std::make_pair(target(motions), source({at})[0]);
+  };
+}
+
+// What one IC-LK run compares: the first evaluation, the source's features under candidate
+// motions, and for soft models both sides' coverage.
 struct LkSides {
-  FeatureFn target, source;
-  CoverageFn target_coverage, source_coverage;
-  JointFn joint;  // empty: the two sides one after the other
+  FirstFn first;
+  FeatureFn source;
+  CoverageFn target_coverage = {}, source_coverage = {};
 };
 
-// One IC-LK run on one pair of feature functions, from and into `current` (network frame).
+// One IC-LK run on one pair of sides, from and into `current` (network frame).
 // `reach` scales the Jacobian's step and the step clamp (a coarse level's patches are wider).
 void RunLk(const LkSides& sides, const IclkSettings& s, double reach, bool first,
            Eigen::Matrix4d* current, IclkResult* r, bool full_step_first = false) {
@@ -130,14 +138,7 @@ void RunLk(const LkSides& sides, const IclkSettings& s, double reach, bool first
     xi[i] = h_step;
     motions.push_back(Exp(xi).cast<float>());
   }
-  std::vector<Eigen::VectorXd> ft_all;
-  Eigen::VectorXd fs;
-  if (sides.joint) {
-    std::tie(ft_all, fs) = sides.joint(motions, current->cast<float>());
-  } else {
-    ft_all = sides.target(motions);
-    fs = source_features({current->cast<float>()})[0];
-  }
+  auto [ft_all, fs] = sides.first(motions, current->cast<float>());
   const Eigen::VectorXd& ft = ft_all[0];
   Eigen::MatrixXd j(ft.size(), 6);
   for (int i = 0; i < 6; ++i) j.col(i) = (ft_all[static_cast<std::size_t>(i + 1)] - ft) / h_step;
@@ -280,11 +281,12 @@ IclkResult RegisterIclk(const model::Model& model, const cloud::PointCloud& sour
     // Own centres (the paper, PointNetLK): each cloud grouped once, its patches moved rigidly.
     const auto target_sets = Groupings(target_points, g, s.subsamples, s.seed);
     const auto source_sets = Groupings(source_points, g, s.subsamples, s.seed + 1);
-    RunLk({[&](const auto& m) { return Features(model, target_sets, m); },
-           [&](const auto& m) { return Features(model, source_sets, m); },
-           {},
-           {},
-           {}},
+    const FeatureFn source_features = [&](const auto& m) {
+      return Features(model, source_sets, m);
+    };
+    RunLk({OneAfterTheOther([&](const auto& m) { return Features(model, target_sets, m); },
+                            source_features),
+           source_features},
           s, 1.0, true, &current, &r);
   } else if (g.grouping == patch::Grouping::kSoft) {
     // Soft anchored patches (issue 12): both sides regrouped at every evaluation, which is
@@ -367,8 +369,8 @@ IclkResult RegisterIclk(const model::Model& model, const cloud::PointCloud& sour
       IclkSettings level = s;
       level.backtrack = l + 1 == g.levels ? s.fine_backtrack : s.coarse_backtrack;
       // The Jacobian's step a tenth of the radius: well inside the patches' smooth range.
-      RunLk({grouped(tpool, &covered_target), grouped(spool, &covered_source),
-             coverage(tpool, &covered_target), coverage(spool, &covered_source), joint},
+      RunLk({joint, grouped(spool, &covered_source), coverage(tpool, &covered_target),
+             coverage(spool, &covered_source)},
             level, kSoftJacobianStepRadii * radius / s.jacobian_step, l == g.levels - solved,
             &current, &r, true);
     }
@@ -376,22 +378,19 @@ IclkResult RegisterIclk(const model::Model& model, const cloud::PointCloud& sour
     // Anchored KNN / msFPS / ball models regroup the whole moved source.
     const patch::PatchSet anchor = patch::Group(target_points, g);
     const patch::PatchSet fixed = patch::GroupAround(target_points, anchor.centres, g);
-    RunLk({[&](const std::vector<Eigen::Matrix4f>& motions) {
-             std::vector<patch::PatchSet> sets;
-             for (const auto& m : motions) sets.push_back(MoveMembers(fixed, m));
-             return compare(sets);
-           },
-           [&](const std::vector<Eigen::Matrix4f>& motions) {
-             std::vector<patch::PatchSet> sets;
-             for (const auto& m : motions)
-               sets.push_back(
-                   patch::GroupAround(patch::Transformed(source_points, m), anchor.centres, g));
-             return compare(sets);
-           },
-           {},
-           {},
-           {}},
-          s, 1.0, true, &current, &r);
+    const FeatureFn source_features = [&](const std::vector<Eigen::Matrix4f>& motions) {
+      std::vector<patch::PatchSet> sets;
+      for (const auto& m : motions)
+        sets.push_back(patch::GroupAround(patch::Transformed(source_points, m), anchor.centres, g));
+      return compare(sets);
+    };
+    const FeatureFn target_features = [&](const std::vector<Eigen::Matrix4f>& motions) {
+      std::vector<patch::PatchSet> sets;
+      for (const auto& m : motions) sets.push_back(MoveMembers(fixed, m));
+      return compare(sets);
+    };
+    RunLk({OneAfterTheOther(target_features, source_features), source_features}, s, 1.0, true,
+          &current, &r);
   }
   // Back to the clouds' frame: undo the scale on the translation, then the centring.
   Eigen::Matrix4d metric = current;
