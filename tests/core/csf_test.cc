@@ -117,6 +117,13 @@ TEST(Csf, ThreadsAndParticleBudgetKeepTheLabels) {
   const BinaryAgreement a = CompareLabels(coarse.ground, GroundTruth(lidar));
   EXPECT_GE(a.accuracy, 0.97);
   EXPECT_GE(a.kappa, 0.93);
+
+  // A bound on the spacing wins over the budget: the cloth stops at it with more particles.
+  budget.coarsest_resolution = 0.8;
+  const CsfResult bounded = ClothSimulationFilter(lidar, budget);
+  EXPECT_DOUBLE_EQ(bounded.resolution, 0.8);
+  EXPECT_GT(bounded.particles, 60000u);
+  EXPECT_GE(CompareLabels(bounded.ground, GroundTruth(lidar)).kappa, 0.93);
 }
 
 }  // namespace

@@ -293,5 +293,24 @@ TEST(Pipeline, PointToPlaneIcpAvoidsTheScanLatticeOnRealData) {
   EXPECT_GT(eval::TranslationErrorM(point.transform, gt, pivot), 0.2);
 }
 
+// A cross-source method that failed is scored as the clouds were delivered; its Markdown row
+// must say so (0 % within 1 m would otherwise read as a measured registration).
+TEST(Bench, AFailedCrossMethodSaysSoInItsRow) {
+  BenchResult r;
+  r.protocol = "cross";
+  CrossRow ok;
+  ok.method = "default";
+  ok.within_1m = 0.65;
+  CrossRow failed;
+  failed.method = "icp";
+  failed.error = "too few points left";
+  r.cross = {ok, failed};
+  const std::string md = BenchMarkdown(r);
+  EXPECT_NE(md.find("| default | 65.0 %"), std::string::npos) << md;
+  EXPECT_NE(md.find("| icp (failed, scored as delivered: too few points left) | 0.0 %"),
+            std::string::npos)
+      << md;
+}
+
 }  // namespace
 }  // namespace lprnet::pipeline

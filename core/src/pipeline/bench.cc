@@ -380,9 +380,12 @@ std::string BenchMarkdown(const BenchResult& r) {
                       g.dsm_diff);
         regions += cell;
       }
-      std::snprintf(line, sizeof line, "| %s | %.1f %% | %.3f | %.3f | %.0f | %s|\n",
-                    row.method.c_str(), 100 * row.within_1m, row.nn_rmse, row.dsm_diff, row.ms,
-                    regions.c_str());
+      // A method that failed is scored as delivered; its row says so, and why.
+      const std::string name =
+          row.error.empty() ? row.method
+                            : row.method + " (failed, scored as delivered: " + row.error + ")";
+      std::snprintf(line, sizeof line, "| %s | %.1f %% | %.3f | %.3f | %.0f | %s|\n", name.c_str(),
+                    100 * row.within_1m, row.nn_rmse, row.dsm_diff, row.ms, regions.c_str());
       md += line;
     }
     return md;

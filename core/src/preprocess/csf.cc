@@ -163,8 +163,12 @@ CsfResult ClothSimulationFilter(const cloud::PointCloud& cloud, const CsfSetting
     c.ny = static_cast<int>(std::ceil(height / c.step)) + 2 * margin + 1;
   };
   size_cloth();
-  while (s.max_particles > 0 && static_cast<double>(c.nx) * c.ny > s.max_particles) {
-    c.step *= std::sqrt(static_cast<double>(c.nx) * c.ny / s.max_particles) * 1.01;
+  const double coarsest = s.coarsest_resolution > 0 ? std::max(s.coarsest_resolution, c.step)
+                                                    : std::numeric_limits<double>::infinity();
+  while (s.max_particles > 0 && static_cast<double>(c.nx) * c.ny > s.max_particles &&
+         c.step < coarsest) {
+    c.step = std::min(
+        coarsest, c.step * std::sqrt(static_cast<double>(c.nx) * c.ny / s.max_particles) * 1.01);
     size_cloth();
   }
   result.resolution = c.step;

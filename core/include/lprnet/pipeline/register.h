@@ -84,12 +84,14 @@ struct VerifySettings {
 };
 
 /// Every stage's switches, with the defaults the CLI uses.
-/// The chain's CSF: the published settings, with the cloth coarsened beyond 0.5 M particles
-/// (a block of ~350 m at 0.5 m) so ground removal costs the same for any larger block (1 km:
-/// 11 -> 3.7 s, the pose within 1 mm of the 1.5 M-particle cloth's; docs/BENCHMARKS.md).
+/// The chain's CSF: the published settings, with the cloth coarsened beyond 0.25 M particles
+/// (a block of ~250 m at 0.5 m) up to 2 m (a 1 km block). A cloth's cost is its particles times
+/// its iterations, which grow as it refines (500 m: 2.1 -> 0.6 s, the pose unchanged); beyond
+/// 1 km the cloth stays at 2 m and its cost grows with the area (docs/BENCHMARKS.md).
 inline preprocess::CsfSettings ChainCsf() {
   preprocess::CsfSettings c;
-  c.max_particles = 500000;
+  c.max_particles = 250000;
+  c.coarsest_resolution = 2.0;
   return c;
 }
 

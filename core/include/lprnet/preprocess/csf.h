@@ -23,6 +23,9 @@ struct CsfSettings {
   /// > 0: a cloth that would hold more particles is made coarser until it fits (survey blocks:
   /// the cost follows the cloth, and ground removal before ICP needs no 0.5 m cloth there).
   std::size_t max_particles = 0;
+  /// > 0: max_particles coarsens the cloth at most to this spacing (m); a larger block then
+  /// gets more particles, so its cost grows with its area instead of its cloth coarsening.
+  double coarsest_resolution = 0;
 };
 
 /// Labels and a few facts about the run.
