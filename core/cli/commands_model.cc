@@ -54,6 +54,9 @@ void AddTrain(CLI::App& app) {
                   "Points per patch (fresh models; 0 keeps the preset's)");
   cmd->add_option("--levels", s->levels,
                   "Soft models: coarse-to-fine levels (fresh models; issue 12)");
+  cmd->add_option("--solve-levels", s->solve_levels,
+                  "Soft models: how many of the levels the solver runs, the finest last (fresh "
+                  "models; 0: all)");
   cmd->add_option("--centres", s->centres,
                   "own | anchored: compare clouds around the reference's patch centres (fresh "
                   "models; anchored trains with the anchor objective)")

@@ -245,7 +245,7 @@ TEST(Cli, AFineTuneOfTheDefaultModelContinuesItsRecipe) {
   lprnet::testing::TempDir dir;
   ASSERT_EQ(RunCli("scene --seed 5 --size 60 " + dir.File("s"), dir).code, 0);
   const std::string data = dir.File("s/lidar.las");  // blocks of the 4 096 points it takes
-  const std::string init = std::string(LPRNET_SOURCE_DIR) + "/models/default/3";
+  const std::string init = std::string(LPRNET_SOURCE_DIR) + "/models/default/4";
   const std::string base = "train --json --steps 1 --batch 1 --data " + data + " --init " + init;
   CliRun r = RunCli(base + " --out " + dir.File("m/1"), dir);
   ASSERT_EQ(r.code, 0) << r.err;
@@ -256,6 +256,11 @@ TEST(Cli, AFineTuneOfTheDefaultModelContinuesItsRecipe) {
   EXPECT_EQ(meta["unroll_steps"], shipped["unroll_steps"]);
   EXPECT_EQ(meta["lk_surface_share"], shipped["lk_surface_share"]);
   EXPECT_EQ(meta["lk_surface_reference_m"], shipped["lk_surface_reference_m"]);
+  nlohmann::json config, shipped_config;  // and it is served as its model is (three levels)
+  std::ifstream(dir.File("m/1/config.json")) >> config;
+  std::ifstream(init + "/config.json") >> shipped_config;
+  EXPECT_EQ(config["solve_levels"], 3);
+  EXPECT_EQ(config, shipped_config);
   r = RunCli(base + " --unroll-steps 1 --lk-surface-share 0.5 --lk-surface-reference 1 --out " +
                  dir.File("m/2"),
              dir);

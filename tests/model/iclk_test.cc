@@ -152,7 +152,19 @@ TEST(Iclk, SoftAnchoredSolveUndoesAMotionOfAnExactCopy) {
   UndoMotionOfExactCopy(config, 3, shift);
   IclkSettings finest;
   finest.levels = 1;
-  UndoMotionOfExactCopy(config, 3, shift, finest);
+  const IclkResult one = UndoMotionOfExactCopy(config, 3, shift, finest);
+  const IclkResult all = UndoMotionOfExactCopy(config, 3, shift);
+  ASSERT_TRUE(all.iterations != one.iterations || !all.transform.isApprox(one.transform, 1e-9));
+  // A model that asks to be solved on its finest level is solved so (the same run), unless the
+  // settings name the levels.
+  const auto same = [](const IclkResult& a, const IclkResult& b) {
+    return (a.transform.array() == b.transform.array()).all() && a.iterations == b.iterations;
+  };
+  config.solve_levels = 1;
+  EXPECT_TRUE(same(UndoMotionOfExactCopy(config, 3, shift), one));
+  IclkSettings both;
+  both.levels = 2;
+  EXPECT_TRUE(same(UndoMotionOfExactCopy(config, 3, shift, both), all));
 }
 
 // Coverage masking (issue 12): a roof the source lacks (20 m beyond the common part) is left

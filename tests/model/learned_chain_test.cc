@@ -121,13 +121,13 @@ TEST(LearnedChain, ICPDoesNotSlideAVerifiedLearnedStartAway) {
   ExpectTheRightLearnedStartKept(BenchPair("cross_source/pc.las", "surface", 22), "learned");
 }
 
-// models/fast/1 (the default's recipe at half the embedding width) ships as a working model:
+// models/fast/1 (default/3's recipe at half the embedding width) ships as a working model:
 // its solve alone registers paper pair 4 of the benchmark (a pc.las tile) strictly.
 TEST(LearnedChain, TheFastModelShipsAndSolves) {
   const model::Model fast = model::Model::Load(std::string(LPRNET_DEFAULT_MODEL) + "/../../fast/1");
   EXPECT_EQ(fast.config().embed_dim, 64);
   EXPECT_EQ(fast.config().embed_dim * 2,
-            model::Model::Load(LPRNET_DEFAULT_MODEL).config().embed_dim);
+            model::Model::Load(std::string(LPRNET_DEFAULT_MODEL) + "/../3").config().embed_dim);
   const sim::SimulatedPair p = BenchPair("cross_source/pc.las", "paper", 4);
   const auto solver = solve::MakeLearnedSolver(fast);
   const RegisterResult r =

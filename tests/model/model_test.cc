@@ -131,7 +131,8 @@ TEST(Network, PaperPresetHasThePaperSizes) {
   EXPECT_EQ(ModelConfig::FromJson(c.ToJson()).ToJson(), c.ToJson());
   EXPECT_THROW(ModelConfig::FromJson("{\"grouping\": \"voxels\"}"), std::invalid_argument);
   EXPECT_THROW(ModelConfig::FromJson("{\"input_points\": 100000000}"), std::invalid_argument);
-  EXPECT_THROW(ModelConfig::FromJson("{\"levels\": 2}"), std::invalid_argument);  // not soft
+  EXPECT_THROW(ModelConfig::FromJson("{\"levels\": 2}"), std::invalid_argument);        // not soft
+  EXPECT_THROW(ModelConfig::FromJson("{\"solve_levels\": 2}"), std::invalid_argument);  // > levels
 }
 
 // mask_uncovered models: a token left out of attention reaches no other token, exactly; the

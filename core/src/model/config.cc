@@ -47,6 +47,7 @@ std::string ModelConfig::ToJson() const {
                             {"pooling", pooling},
                             {"centres", centres},
                             {"levels", levels},
+                            {"solve_levels", solve_levels},
                             {"mask_uncovered", mask_uncovered},
                             {"soft_radius", soft_radius},
                             {"pos_frequencies", pos_frequencies},
@@ -84,6 +85,7 @@ ModelConfig ModelConfig::FromJson(const std::string& text) {
     c.pooling = j.value("pooling", c.pooling);
     c.centres = j.value("centres", c.centres);
     c.levels = j.value("levels", c.levels);
+    c.solve_levels = j.value("solve_levels", c.solve_levels);
     c.mask_uncovered = j.value("mask_uncovered", c.mask_uncovered);
     c.soft_radius = j.value("soft_radius", c.soft_radius);
     c.pos_frequencies = j.value("pos_frequencies", c.pos_frequencies);
@@ -113,6 +115,7 @@ void ModelConfig::Validate() const {
   if (centres != "own" && centres != "anchored") fail("centres must be own or anchored");
   if (levels < 1 || levels > 5) fail("levels must be 1 to 5");
   if (levels > 1 && grouping != "soft") fail("levels > 1 need soft grouping");
+  if (solve_levels < 0 || solve_levels > levels) fail("solve_levels must be 0 (all) to levels");
   if (mask_uncovered && (grouping != "soft" || integrator != "transformer"))
     fail("mask_uncovered needs soft grouping and the transformer integrator");
   if (groups < 2 || group_size < 2 || input_points < groups || input_points < group_size) {

@@ -535,6 +535,7 @@ ModelConfig FreshConfig(const TrainSettings& s) {
   if (s.group_size > 0) c.group_size = s.group_size;
   if (s.embed_dim > 0) c.embed_dim = s.embed_dim;
   if (s.levels > 0) c.levels = s.levels;
+  if (s.solve_levels > 0) c.solve_levels = s.solve_levels;
   if (!s.embedding.empty()) c.embedding = s.embedding;
   if (!s.integrator.empty()) c.integrator = s.integrator;
   if (!s.centres.empty()) c.centres = s.centres;

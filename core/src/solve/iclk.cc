@@ -308,8 +308,9 @@ IclkResult RegisterIclk(const model::Model& model, const cloud::PointCloud& sour
         patch::SoftLevels(target_points, g.input_points, g.levels, g.soft_radius);
     const auto source_levels =
         patch::SoftLevels(source_points, g.input_points, g.levels, g.soft_radius, &target_levels);
+    const int wanted = s.levels > 0 ? s.levels : model.config().solve_levels;
     const std::size_t solved =
-        s.levels <= 0 ? g.levels : std::min(g.levels, static_cast<std::size_t>(s.levels));
+        wanted <= 0 ? g.levels : std::min(g.levels, static_cast<std::size_t>(wanted));
     for (std::size_t l = g.levels - solved; l < g.levels; ++l) {
       const float radius = target_levels[l].radius;
       // Coverage (each token's member weight) of the last batch a pool was grouped for: the

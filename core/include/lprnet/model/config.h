@@ -37,6 +37,10 @@ struct ModelConfig {
   /// Soft models: coarse-to-fine levels of IC-LK (patch::SoftLevels: FPS pools 4x smaller per
   /// coarser level); training draws a level per sample. 1: the finest only.
   int levels = 1;
+  /// Soft models with levels: how many of them IC-LK solves, the finest last (0: all;
+  /// IclkSettings::levels overrides). A model may serve faster on its finer levels at the same
+  /// figures (models/default/4 solves three of four; docs/BENCHMARKS.md).
+  int solve_levels = 0;
   /// Soft transformer models: tokens the moving cloud does not cover (IclkSettings::
   /// min_coverage) are left out of attention on both sides, so the covered tokens the solve
   /// compares carry nothing of the missing ones (issue 12: trained so, served so).

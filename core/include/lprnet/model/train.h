@@ -32,8 +32,9 @@ struct TrainSettings {
   double ball_radius_m = 0;        ///< Fresh models with ball grouping; 0 keeps the preset's.
   int input_points = 0;            ///< Fresh models; 0 keeps the preset's.
   int groups = 0, group_size = 0;  ///< Fresh models' patches and members; 0 keeps the preset's.
-  int embed_dim = 0;  ///< Fresh models' PointNet embedding width; 0 keeps the preset's.
-  int levels = 0;     ///< Fresh soft models: coarse-to-fine levels; 0 keeps the preset's (1).
+  int embed_dim = 0;     ///< Fresh models' PointNet embedding width; 0 keeps the preset's.
+  int levels = 0;        ///< Fresh soft models: coarse-to-fine levels; 0 keeps the preset's (1).
+  int solve_levels = 0;  ///< Fresh soft models: levels the solver runs, finest last (0: all).
   /// mae | pose | mae+pose | anchor | mae+anchor | lk; "" continues the init model's
   /// objective (fresh models: pose).
   std::string objective;

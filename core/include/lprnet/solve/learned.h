@@ -38,7 +38,8 @@ struct IclkSettings {
   /// 52 % strict; 0.3: 90 %, 48 % (docs/BENCHMARKS.md). mask_uncovered models also keep those
   /// tokens out of attention (chosen at each level's start).
   double min_coverage = patch::kMinCoverage;
-  /// Soft models with levels: how many of them to solve, the finest last (0: all). Models
+  /// Soft models with levels: how many of them to solve, the finest last (0: the model's
+  /// ModelConfig::solve_levels, whose 0 is all). Models
   /// trained through the solver (lk objective) widen their basin coarse to fine: from 30 deg /
   /// 2 m, 85 % loose with all three levels against 25 % with the finest (20 paper pairs,
   /// docs/BENCHMARKS.md).
