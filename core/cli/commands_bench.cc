@@ -84,6 +84,10 @@ void AddBenchCommand(CLI::App& app) {
                   "(e.g. your own, before and after a fine-tune on them; default: the shipped "
                   "autzen_trim, pc.las and Haus29 under --data)")
       ->expected(1, -1);
+  cmd->add_option("--pairs-out", o->pairs_out,
+                  "paper / hetero / surface / scene: also write each pair to "
+                  "DIR/pair_NNN/{source,target}.las and gt.txt (reproduce a run with lprnet "
+                  "register)");
   cmd->add_option("--model", *model_dir, "Model directory (default: the embedded model)");
   cmd->add_flag("--json", *as_json, "Print the JSON result");
   cmd->callback([=] {

@@ -3,6 +3,7 @@
 
 #include <Eigen/LU>
 
+#include <algorithm>
 #include <array>
 #include <cmath>
 #include <cstdio>
@@ -642,6 +643,46 @@ TEST(Cli, BenchStartScoresTheMisalignmentItself) {
       EXPECT_NEAR(std::hypot(h, v), (*run)["rte_m"].get<double>(), 1e-9);
     }
   }
+}
+
+// --pairs-out writes each pair as `lprnet simulate` does, so one run can be reproduced with
+// `lprnet register`: the truth is the misalignment `start` scored, and registering the written
+// clouds lands where the bench's own run did (the files hold millimetres, not doubles).
+TEST(Cli, BenchWritesItsPairsForRegisterToReproduce) {
+  lprnet::testing::TempDir dir;
+  const std::string pairs = dir.File("pairs");
+  const auto j = BenchJson(
+      "--protocol hetero --pairs 2 --seed 1000 --methods start,default --pairs-out " + pairs, "b",
+      dir);
+  ASSERT_EQ(j["runs"].size(), 4u);
+  const auto angle_deg = [](const Eigen::Matrix3d& r) {
+    return std::acos(std::clamp((r.trace() - 1) / 2, -1.0, 1.0)) * 180 / M_PI;
+  };
+  for (int k = 0; k < 2; ++k) {
+    const std::string pair = pairs + "/pair_00" + std::to_string(k);
+    std::ifstream gt_file(pair + "/gt.txt");
+    Eigen::Matrix4d gt;
+    for (int i = 0; i < 16; ++i) ASSERT_TRUE(gt_file >> gt(i / 4, i % 4)) << pair;
+    EXPECT_NEAR(angle_deg(gt.topLeftCorner<3, 3>()), j["runs"][2 * k]["rre_deg"].get<double>(),
+                1e-6);
+    const CliRun r = RunCli(
+        "register --json --source " + pair + "/source.las --target " + pair + "/target.las", dir);
+    ASSERT_EQ(r.code, 0) << r.err;
+    const auto reg = nlohmann::json::parse(r.out);
+    Eigen::Matrix3d est;
+    for (int i = 0; i < 9; ++i) est(i / 3, i % 3) = reg["transform"][i / 3][i % 3].get<double>();
+    const double rre = angle_deg(est.transpose() * gt.topLeftCorner<3, 3>());
+    EXPECT_NEAR(rre, j["runs"][2 * k + 1]["rre_deg"].get<double>(), 0.05) << pair;
+  }
+  const CliRun cross = RunCli(
+      "bench --protocol cross --methods start --out " + dir.File("c") + " --pairs-out " + pairs,
+      dir);
+  EXPECT_NE(cross.code, 0);
+  EXPECT_NE(cross.err.find("--pairs-out"), std::string::npos) << cross.err;
+  const CliRun quality = RunCli(
+      "bench --protocol quality --pairs 2 --out " + dir.File("q") + " --pairs-out " + pairs, dir);
+  EXPECT_NE(quality.code, 0);
+  EXPECT_NE(quality.err.find("--pairs-out"), std::string::npos) << quality.err;
 }
 
 // A learned method's runs carry the learned stage's own time and tile count (the per-tile

@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <cmath>
 #include <cstdio>
+#include <filesystem>
 #include <map>
 #include <stdexcept>
 
@@ -138,6 +139,17 @@ RegisterSettings MethodSettings(const std::string& m) {
 
 namespace {
 
+// A bench pair as `lprnet simulate` writes one (clouds in metres, the truth source -> target).
+void WritePair(const sim::SimulatedPair& p, const std::string& root, int k) {
+  char name[32];
+  std::snprintf(name, sizeof name, "pair_%03d", k);
+  const std::filesystem::path dir = std::filesystem::path(root) / name;
+  std::filesystem::create_directories(dir);
+  io::WriteCloud((dir / "source.las").string(), p.source);
+  io::WriteCloud((dir / "target.las").string(), p.target);
+  sim::WriteTransform((dir / "gt.txt").string(), p.gt);
+}
+
 // The learned solver of each method that needs one, asked for before any work.
 std::vector<std::shared_ptr<const solve::LearnedSolver>> Solvers(const BenchOptions& o) {
   std::vector<std::shared_ptr<const solve::LearnedSolver>> out;
@@ -238,6 +250,8 @@ BenchResult RunBench(const BenchOptions& o) {
         "the clouds to cut pairs from (--clouds) are for the paper, hetero and surface "
         "protocols");
   }
+  if (!o.pairs_out.empty() && o.protocol == "cross")
+    throw std::invalid_argument("--pairs-out writes simulated pairs; cross has the shipped one");
   const auto solvers = Solvers(o);
   if (o.protocol == "cross") return RunCross(o, solvers);
   BenchResult out;
@@ -285,6 +299,7 @@ BenchResult RunBench(const BenchOptions& o) {
           : o.protocol == "hetero" ? sim::SimulateHetero(tile, seed, hetero)
                                    : sim::SimulateSurface(tile, seed, surface);
     }
+    if (!o.pairs_out.empty()) WritePair(p, o.pairs_out, k);
     const Eigen::Vector3d pivot = cloud::Centroid(p.source);
     for (std::size_t m = 0; m < o.methods.size(); ++m) {
       BenchRun& run = out.runs.emplace_back();

@@ -129,6 +129,9 @@ QualityBenchResult RunQualityBench(const BenchOptions& o) {
         "the clouds to cut pairs from (--clouds) are for the paper, hetero and surface "
         "protocols");
   }
+  if (!o.pairs_out.empty())
+    throw std::invalid_argument(
+        "--pairs-out is for the paper, hetero, surface and scene protocols");
   const std::vector<cloud::PointCloud> clouds = BenchClouds(o.data_dir);
   QualityBenchResult out;
   out.pairs = o.pairs;

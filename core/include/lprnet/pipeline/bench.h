@@ -35,6 +35,9 @@ struct BenchOptions {
   /// ranges measure a solver's basin.
   double max_rotation_deg = 30, max_translation_m = 2;
   double max_scale_ppm = 0;  ///< paper / hetero / surface: scale error of the source (ppm).
+  /// paper / hetero / surface / scene: each pair also written here as pair_NNN/source.las,
+  /// target.las and gt.txt (lprnet simulate's layout), so `lprnet register` reproduces a run.
+  std::string pairs_out;
   /// Applied to every method's settings: kSimilarity lets the chains solve the scale.
   TransformKind transform = TransformKind::kRigid;
   /// false: learned methods solve on the non-ground points, as the paper does.
