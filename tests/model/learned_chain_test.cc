@@ -121,6 +121,28 @@ TEST(LearnedChain, ICPDoesNotSlideAVerifiedLearnedStartAway) {
   ExpectTheRightLearnedStartKept(BenchPair("cross_source/pc.las", "surface", 22), "learned");
 }
 
+// IRLS on the tokens' residuals (IclkSettings::robust_scale, issue 12): heterogeneous pairs 6
+// (an autzen tile) and 44 (Haus29) of the benchmark, the solve alone with the embedded model
+// from 30 deg / 2 m. Their sparse photogrammetry-like sources leave some patches far from
+// their LiDAR counterparts; by least squares they pull the pose 0.11-0.12 m off, with the
+// Huber weights it ends within 0.05 m.
+TEST(LearnedChain, RobustTokenWeightsBringSparseSourcesCloser) {
+  const auto solver = solve::MakeLearnedSolver(model::Model::Load(LPRNET_DEFAULT_MODEL));
+  RegisterSettings robust = MethodSettings("lprnet-alone"), plain = robust;
+  plain.iclk.robust_scale = 0;
+  ASSERT_GT(robust.iclk.robust_scale, 0);  // the default reweights
+  for (const auto& [file, k] :
+       {std::pair{"lidar/autzen_trim.las", 6}, {"lidar/Haus29_ID04_FWF_V13_amp.las", 44}}) {
+    const sim::SimulatedPair p = BenchPair(file, "hetero", k);
+    const Eigen::Vector3d pivot = cloud::Centroid(p.source);
+    const RegisterResult r = Register(p.source, p.target, robust, solver.get());
+    const RegisterResult l = Register(p.source, p.target, plain, solver.get());
+    EXPECT_LT(eval::RotationErrorDeg(r.transform_learned, p.gt), 1.0) << k;
+    EXPECT_LT(eval::TranslationErrorM(r.transform_learned, p.gt, pivot), 0.06) << k;
+    EXPECT_GT(eval::TranslationErrorM(l.transform_learned, p.gt, pivot), 0.1) << k;
+  }
+}
+
 // models/fast/1 (default/3's recipe at half the embedding width) ships as a working model:
 // its solve alone registers paper pair 4 of the benchmark (a pc.las tile) strictly.
 TEST(LearnedChain, TheFastModelShipsAndSolves) {

@@ -150,7 +150,9 @@ void RunLk(const LkSides& sides, const IclkSettings& s, double reach, bool first
   const bool masking = s.min_coverage > 0 && target_coverage && source_coverage;
   const std::vector<double> covered_t =
       masking ? target_coverage(Eigen::Matrix4f::Identity()) : std::vector<double>();
-  Eigen::VectorXd mask;  // per feature entry; empty: every token counts
+  // Per feature entry: each token's weight (0 when left out); empty: every token counts 1.
+  Eigen::VectorXd mask, root_mask;
+  const Eigen::VectorXd* current_feature = &fs;
   auto make_mask = [&] {
     if (!masking) return;
     const std::vector<double> covered_s = source_coverage(current->cast<float>());
@@ -160,9 +162,31 @@ void RunLk(const LkSides& sides, const IclkSettings& s, double reach, bool first
     for (Eigen::Index t = 0; t < tokens; ++t) {
       if (!uncovered[static_cast<std::size_t>(t)]) mask.segment(t * width, width).setOnes();
     }
+    // IRLS on the dense residual (issue 12): one pooled vector lets a few changed or sparsely
+    // sampled patches pull the pose; Huber weights about the median covered token bound what
+    // each can pull. Held within the step, as the coverage mask is.
+    if (s.robust_scale > 0) {
+      std::vector<double> norm(static_cast<std::size_t>(tokens)), covered;
+      for (Eigen::Index t = 0; t < tokens; ++t) {
+        norm[static_cast<std::size_t>(t)] =
+            (current_feature->segment(t * width, width) - ft.segment(t * width, width)).norm();
+        if (mask[t * width] > 0) covered.push_back(norm[static_cast<std::size_t>(t)]);
+      }
+      if (!covered.empty()) {
+        const auto mid = covered.begin() + static_cast<std::ptrdiff_t>(covered.size() / 2);
+        std::nth_element(covered.begin(), mid, covered.end());
+        const double c = s.robust_scale * *mid;
+        for (Eigen::Index t = 0; t < tokens; ++t) {
+          const double n = norm[static_cast<std::size_t>(t)];
+          if (n > c && c > 0) mask.segment(t * width, width) *= c / n;
+        }
+      }
+    }
+    root_mask = mask.cwiseSqrt();
   };
+  // The weighted least-squares cost the step lowers: sum of weight x squared residual.
   auto distance = [&](const Eigen::VectorXd& f) {
-    return mask.size() ? (f - ft).cwiseProduct(mask).norm() : (f - ft).norm();
+    return mask.size() ? (f - ft).cwiseProduct(root_mask).norm() : (f - ft).norm();
   };
   make_mask();
   Eigen::LDLT<Eigen::Matrix<double, 6, 6>> solver;
