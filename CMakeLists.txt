@@ -51,7 +51,7 @@ find_package(CLI11 CONFIG REQUIRED)
 find_package(nlohmann_json 3 REQUIRED)
 
 # The model shipped in the repository; binaries fall back to it when no model is named.
-set(LPRNET_DEFAULT_MODEL_DIR ${CMAKE_SOURCE_DIR}/models/default/4)
+set(LPRNET_DEFAULT_MODEL_DIR ${CMAKE_SOURCE_DIR}/models/default/5)
 add_subdirectory(core)
 if(LPRNET_BUILD_SERVICE)
   find_package(Protobuf REQUIRED)

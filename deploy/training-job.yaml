@@ -15,7 +15,7 @@ spec:
         - name: train
           image: lprnet
           command: ["lprnet", "train", "--data", "/data/survey.las",
-                    "--init", "/usr/local/share/lprnet/models/default/4",
+                    "--init", "/usr/local/share/lprnet/models/default/5",
                     "--out", "/models/survey/2", "--resume", "--steps", "600"]
           resources:
             requests: {cpu: "4", memory: 8Gi}

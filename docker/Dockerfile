@@ -37,7 +37,7 @@ COPY models/fmr /usr/local/share/lprnet/models/fmr
 COPY models/pointnetlk /usr/local/share/lprnet/models/pointnetlk
 COPY models/lk /usr/local/share/lprnet/models/lk
 COPY models/fast /usr/local/share/lprnet/models/fast
-ENV LPRNET_DEFAULT_MODEL=/usr/local/share/lprnet/models/default/4
+ENV LPRNET_DEFAULT_MODEL=/usr/local/share/lprnet/models/default/5
 USER lprnet
 WORKDIR /var/lib/lprnet
 # The model repository (<root>/<name>/<version>/, DEFAULT, training's .jobs/): a volume, so

@@ -6,7 +6,7 @@ add_executable(lprnet main.cc commands_io.cc commands_prep.cc commands_register.
 target_link_libraries(lprnet PRIVATE lprnet::core lprnet_modules CLI11::CLI11
                                      nlohmann_json::nlohmann_json)
 lprnet_set_warnings(lprnet)
-# The embedded default model shipped in the repository (models/default/4) and the bench's data,
+# The embedded default model shipped in the repository (models/default/5) and the bench's data,
 # defined only where they are read: an absolute path in a command line makes ccache's direct
 # mode miss in another checkout (the image's build stage reuses this build's cache from /src).
 set_source_files_properties(cli_util.cc PROPERTIES

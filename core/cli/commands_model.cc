@@ -109,6 +109,13 @@ void AddTrain(CLI::App& app) {
                       "anchor and lk objectives: largest share of a block an occlusion disc "
                       "hides in a view (default: the --init model's, else 0.2)")
           ->check(CLI::Range(0.0, 0.9));
+  // Set only when given: unset, a fine-tune continues its model's recipe.
+  cmd->add_option_function<double>(
+         "--lk-robust-scale", [s](const double& v) { s->lk_robust_scale = v; },
+         "lk objective: weight each unrolled step's token residuals as the solver does (Huber "
+         "about the median token, this many times it; 0: least squares; default: the --init "
+         "model's, else 0)")
+      ->check(CLI::Range(0.0, 10.0));
   auto unroll = std::make_shared<int>(4);
   auto* unroll_opt = cmd->add_option("--unroll-steps", *unroll,
                                      "pose and lk objectives: IC-LK steps unrolled per sample "

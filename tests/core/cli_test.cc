@@ -246,7 +246,7 @@ TEST(Cli, AFineTuneOfTheDefaultModelContinuesItsRecipe) {
   lprnet::testing::TempDir dir;
   ASSERT_EQ(RunCli("scene --seed 5 --size 60 " + dir.File("s"), dir).code, 0);
   const std::string data = dir.File("s/lidar.las");  // blocks of the 4 096 points it takes
-  const std::string init = std::string(LPRNET_SOURCE_DIR) + "/models/default/4";
+  const std::string init = std::string(LPRNET_SOURCE_DIR) + "/models/default/5";
   const std::string base = "train --json --steps 1 --batch 1 --data " + data + " --init " + init;
   CliRun r = RunCli(base + " --out " + dir.File("m/1"), dir);
   ASSERT_EQ(r.code, 0) << r.err;
@@ -262,11 +262,16 @@ TEST(Cli, AFineTuneOfTheDefaultModelContinuesItsRecipe) {
   std::ifstream(init + "/config.json") >> shipped_config;
   EXPECT_EQ(config["solve_levels"], 3);
   EXPECT_EQ(config, shipped_config);
-  r = RunCli(base + " --unroll-steps 1 --lk-surface-share 0.5 --lk-surface-reference 1 --out " +
+  EXPECT_EQ(shipped["lk_robust_scale"], 1.0);  // trained as the solver weights its tokens
+  EXPECT_EQ(meta["lk_robust_scale"], shipped["lk_robust_scale"]);
+  r = RunCli(base +
+                 " --unroll-steps 1 --lk-surface-share 0.5 --lk-surface-reference 1 "
+                 "--lk-robust-scale 2 --out " +
                  dir.File("m/2"),
              dir);
   ASSERT_EQ(r.code, 0) << r.err;
   std::ifstream(dir.File("m/2/metadata.json")) >> meta;
+  EXPECT_EQ(meta["lk_robust_scale"], 2.0);
   EXPECT_EQ(meta["unroll_steps"], 1);
   EXPECT_EQ(meta["lk_surface_share"], 0.5);
   EXPECT_EQ(meta["lk_surface_reference_m"], 1.0);

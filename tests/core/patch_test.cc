@@ -367,7 +367,7 @@ TEST(Repository, TheLatestVersionIsTheHighestNumberWithAConfig) {
   EXPECT_EQ(LatestVersion(dir.File("none")), "");
   const std::string shipped = std::string(LPRNET_SOURCE_DIR) + "/models/";
   EXPECT_EQ(LatestVersion(shipped + "pointnetlk"), "3");
-  EXPECT_EQ(LatestVersion(shipped + "default"), "4");
+  EXPECT_EQ(LatestVersion(shipped + "default"), "5");
 }
 
 }  // namespace

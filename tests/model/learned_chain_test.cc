@@ -122,12 +122,13 @@ TEST(LearnedChain, ICPDoesNotSlideAVerifiedLearnedStartAway) {
 }
 
 // IRLS on the tokens' residuals (IclkSettings::robust_scale, issue 12): heterogeneous pairs 6
-// (an autzen tile) and 44 (Haus29) of the benchmark, the solve alone with the embedded model
-// from 30 deg / 2 m. Their sparse photogrammetry-like sources leave some patches far from
-// their LiDAR counterparts; by least squares they pull the pose 0.11-0.12 m off, with the
-// Huber weights it ends within 0.05 m.
+// (an autzen tile) and 44 (Haus29) of the benchmark, the solve alone with models/default/4
+// (trained by least squares, the default when the weights came) from 30 deg / 2 m. Their sparse
+// photogrammetry-like sources leave some patches far from their LiDAR counterparts; by least
+// squares they pull the pose 0.11-0.12 m off, with the Huber weights it ends within 0.05 m.
 TEST(LearnedChain, RobustTokenWeightsBringSparseSourcesCloser) {
-  const auto solver = solve::MakeLearnedSolver(model::Model::Load(LPRNET_DEFAULT_MODEL));
+  const auto solver =
+      solve::MakeLearnedSolver(model::Model::Load(std::string(LPRNET_DEFAULT_MODEL) + "/../4"));
   RegisterSettings robust = MethodSettings("lprnet-alone"), plain = robust;
   plain.iclk.robust_scale = 0;
   ASSERT_GT(robust.iclk.robust_scale, 0);  // the default reweights

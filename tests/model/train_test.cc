@@ -201,6 +201,7 @@ TEST(Train, AFineTuneContinuesItsModelsRecipe) {
   EXPECT_DOUBLE_EQ(recorded.view_noise_m, 0.03);           // the views of before
   EXPECT_DOUBLE_EQ(recorded.view_occlusion_max, 0.2);
   EXPECT_DOUBLE_EQ(recorded.lk_reach, 1.0);
+  EXPECT_DOUBLE_EQ(recorded.lk_robust_scale, -1);  // least squares
 
   TrainSettings tune;
   tune.data = fresh.data;
@@ -221,6 +222,7 @@ TEST(Train, AFineTuneContinuesItsModelsRecipe) {
   tune.view_noise_m = 0.1;
   tune.view_occlusion_max = 0.5;
   tune.lk_reach = 0.5;
+  tune.lk_robust_scale = 1.5;
   tune.out = dir.File("named");
   const ModelMetadata named = Model::Load(Train(tune).out).metadata();
   EXPECT_EQ(named.unroll_steps, 1);
@@ -229,18 +231,35 @@ TEST(Train, AFineTuneContinuesItsModelsRecipe) {
   EXPECT_DOUBLE_EQ(named.view_noise_m, 0.1);
   EXPECT_DOUBLE_EQ(named.view_occlusion_max, 0.5);
   EXPECT_DOUBLE_EQ(named.lk_reach, 0.5);
+  EXPECT_DOUBLE_EQ(named.lk_robust_scale, 1.5);
   TrainSettings again = tune;  // a model that records none compared with the whole view
   again.init = tune.out;
   again.lk_surface_reference_m.reset();
   again.view_noise_m.reset();
   again.view_occlusion_max.reset();
   again.lk_reach.reset();
+  again.lk_robust_scale.reset();
   again.out = dir.File("again");
   const ModelMetadata continued_again = Model::Load(Train(again).out).metadata();
   EXPECT_DOUBLE_EQ(continued_again.lk_surface_reference_m, -1);
   EXPECT_DOUBLE_EQ(continued_again.view_noise_m, 0.1);  // the init model's views, continued
   EXPECT_DOUBLE_EQ(continued_again.view_occlusion_max, 0.5);
   EXPECT_DOUBLE_EQ(continued_again.lk_reach, 0.5);
+  EXPECT_DOUBLE_EQ(continued_again.lk_robust_scale, 1.5);
+  // Weighted steps are other steps: least squares trains otherwise (a scale below one, so that
+  // this barely trained model's even residuals have tokens beyond it).
+  TrainSettings plain = again, weighted = again;
+  plain.lk_robust_scale = 0;
+  plain.out = dir.File("plain");
+  weighted.lk_robust_scale = 0.3;
+  weighted.out = dir.File("weighted");
+  const TrainResult unweighted = Train(plain);
+  EXPECT_DOUBLE_EQ(Model::Load(unweighted.out).metadata().lk_robust_scale, -1);
+  EXPECT_NE(unweighted.loss_last, Train(weighted).loss_last);
+  again.lk_robust_scale = -1;
+  again.out = dir.File("negative");
+  EXPECT_THROW(Train(again), std::invalid_argument);
+  again.lk_robust_scale.reset();
   again.view_noise_m = 2;  // beyond any survey's noise
   again.out = dir.File("noisy");
   EXPECT_THROW(Train(again), std::invalid_argument);

@@ -52,6 +52,7 @@ nlohmann::json MetadataJson(const ModelMetadata& m) {
   if (m.view_noise_m >= 0) j["view_noise_m"] = m.view_noise_m;
   if (m.view_occlusion_max >= 0) j["view_occlusion_max"] = m.view_occlusion_max;
   if (m.lk_reach > 0) j["lk_reach"] = m.lk_reach;
+  if (m.lk_robust_scale > 0) j["lk_robust_scale"] = m.lk_robust_scale;
   return j;
 }
 
@@ -66,6 +67,7 @@ ModelMetadata MetadataFromJson(const nlohmann::json& j) {
   m.view_noise_m = j.value("view_noise_m", -1.0);
   m.view_occlusion_max = j.value("view_occlusion_max", -1.0);
   m.lk_reach = j.value("lk_reach", -1.0);
+  m.lk_robust_scale = j.value("lk_robust_scale", -1.0);
   m.steps = j.value("steps", 0L);
   m.epochs = j.value("epochs", 0);
   m.loss_first = j.value("loss_first", 0.0);

@@ -497,22 +497,44 @@ torch::Tensor LkLoss(detail::LprNet& net, const std::vector<LkItem>& items,
     detail::Batch source_batch = detail::ToBatch(sources);
     source_batch.ignored = ignored;
     const torch::Tensor fs = net->Tokens(source_batch).flatten(1).to(torch::kDouble);
-    torch::Tensor jm = j_all, h = h_all;
-    if (s.lk_coverage > 0) {
+    torch::Tensor jm = j_all, h = h_all, residual = fs - ft;
+    if (s.lk_coverage > 0 || *s.lk_robust_scale > 0) {
+      // Per token: 1 or 0 for the coverage mask, times the solver's robust weight (Huber
+      // about the median covered token's residual norm, IclkSettings::robust_scale), from the
+      // detached residual; its square root scales the rows, so the step is the weighted one.
       std::vector<double> kept;  // per token, widened to its feature entries below
+      const torch::Tensor norms =
+          residual.detach().view({n, tokens, width}).norm(2, 2).contiguous();
+      const auto norm = norms.accessor<double, 2>();
       for (int64_t i = 0; i < n; ++i) {
         const auto uncovered =
-            patch::Uncovered(patch::TokenWeights(sources[static_cast<std::size_t>(i)]),
-                             covered_t[static_cast<std::size_t>(i)], s.lk_coverage);
-        for (const uint8_t u : uncovered) kept.push_back(u ? 0.0 : 1.0);
+            s.lk_coverage > 0
+                ? patch::Uncovered(patch::TokenWeights(sources[static_cast<std::size_t>(i)]),
+                                   covered_t[static_cast<std::size_t>(i)], s.lk_coverage)
+                : std::vector<uint8_t>(static_cast<std::size_t>(tokens), 0);
+        std::vector<double> covered;
+        for (int64_t t = 0; t < tokens; ++t)
+          if (!uncovered[static_cast<std::size_t>(t)]) covered.push_back(norm[i][t]);
+        double c = 0;
+        if (*s.lk_robust_scale > 0 && !covered.empty()) {
+          const auto mid = covered.begin() + static_cast<std::ptrdiff_t>(covered.size() / 2);
+          std::nth_element(covered.begin(), mid, covered.end());
+          c = *s.lk_robust_scale * *mid;
+        }
+        for (int64_t t = 0; t < tokens; ++t) {
+          double w = uncovered[static_cast<std::size_t>(t)] ? 0.0 : 1.0;
+          if (c > 0 && norm[i][t] > c) w *= c / norm[i][t];
+          kept.push_back(std::sqrt(w));
+        }
       }
       const torch::Tensor mask = torch::from_blob(kept.data(), {n, tokens, 1}, torch::kDouble)
                                      .expand({n, tokens, width})
                                      .reshape({n, tokens * width});
       std::tie(jm, h) = normal(mask);
+      residual = residual * mask;
     }
     torch::Tensor xi =
-        torch::linalg::solve(h, torch::bmm(jm.transpose(1, 2), (fs - ft).unsqueeze(2)), true)
+        torch::linalg::solve(h, torch::bmm(jm.transpose(1, 2), residual.unsqueeze(2)), true)
             .squeeze(2)
             .to(torch::kFloat);
     xi = xi / torch::clamp_min(xi.norm(2, 1, true) / limit, 1.0);
@@ -584,6 +606,8 @@ TrainSettings WithRecipe(TrainSettings s, const ModelMetadata* base) {
                                                                   : 0.0;
   }
   if (!s.lk_reach) s.lk_reach = base && base->lk_reach > 0 ? base->lk_reach : 1.0;
+  if (!s.lk_robust_scale)
+    s.lk_robust_scale = base && base->lk_robust_scale > 0 ? base->lk_robust_scale : 0.0;
   // The views of before session 17 where none are recorded.
   if (!s.view_noise_m) s.view_noise_m = base && base->view_noise_m >= 0 ? base->view_noise_m : 0.03;
   if (!s.view_occlusion_max) {
@@ -606,10 +630,11 @@ TrainResult Train(const TrainSettings& requested) {
   if (!(*s.lk_reach > 0 && *s.lk_reach <= 10) ||
       !(*s.lk_surface_share >= 0 && *s.lk_surface_share <= 1) ||
       !(*s.lk_surface_reference_m >= 0 && *s.lk_surface_reference_m <= 5) ||
-      !(s.lk_coverage >= 0 && s.lk_coverage < 1)) {
+      !(s.lk_coverage >= 0 && s.lk_coverage < 1) ||
+      !(*s.lk_robust_scale >= 0 && *s.lk_robust_scale <= 10)) {
     throw std::invalid_argument(
         "lk reach must be in (0, 10] radii, the surface share in [0, 1], the surface reference's "
-        "cell in [0, 5] m and the coverage in [0, 1)");
+        "cell in [0, 5] m, the coverage in [0, 1) and the robust scale in [0, 10]");
   }
   if (!(*s.view_noise_m >= 0 && *s.view_noise_m <= 1) ||
       !(*s.view_occlusion_max >= 0 && *s.view_occlusion_max <= 0.9)) {
@@ -797,6 +822,7 @@ TrainResult Train(const TrainSettings& requested) {
   if (s.objective == "lk" && *s.lk_surface_share > 0)
     meta.lk_surface_reference_m = *s.lk_surface_reference_m;
   if (use_lk) meta.lk_reach = *s.lk_reach;
+  if (use_lk && *s.lk_robust_scale > 0) meta.lk_robust_scale = *s.lk_robust_scale;
   if (use_lk || use_anchor) {
     meta.view_noise_m = *s.view_noise_m;
     meta.view_occlusion_max = *s.view_occlusion_max;

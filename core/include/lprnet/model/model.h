@@ -29,6 +29,9 @@ struct ModelMetadata {
   /// recorded, i.e. 0.03 and 0.2).
   double view_noise_m = -1, view_occlusion_max = -1;
   double lk_reach = -1;  ///< lk models: the largest drawn misalignment in radii (-1: 1).
+  /// lk models trained with the solver's robust token weights: their Huber scale (-1: least
+  /// squares, the models before session 19).
+  double lk_robust_scale = -1;
   long steps = 0;
   int epochs = 0;
   double loss_first = 0;

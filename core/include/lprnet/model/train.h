@@ -64,6 +64,10 @@ struct TrainSettings {
   /// member weight are left out of each unrolled step, as the solver leaves them out
   /// (IclkSettings::min_coverage, the default: trained as it is served); 0 counts every token.
   double lk_coverage = patch::kMinCoverage;
+  /// lk objective: each unrolled step weights the tokens' residuals as the solver does
+  /// (IclkSettings::robust_scale: Huber about the median covered token), trained as served;
+  /// 0: least squares (the models before session 19). Unset: the init model's, else 0.
+  std::optional<double> lk_robust_scale;
   /// lk objective, fresh soft transformer models: those tokens are also left out of attention
   /// on both sides (ModelConfig::mask_uncovered; needs lk_coverage > 0).
   bool lk_mask_attention = false;
