@@ -124,7 +124,9 @@ void AddTrain(CLI::App& app) {
   cmd->add_option("--epochs", s->epochs, "Epochs")->capture_default_str();
   cmd->add_option("--steps", s->steps, "Total steps (overrides epochs)");
   cmd->add_option("--batch", s->batch, "Blocks per step")->capture_default_str();
-  cmd->add_option("--lr", s->learning_rate, "Initial learning rate (cosine decay)")
+  cmd->add_option("--lr", s->learning_rate,
+                  "Initial learning rate (cosine decay; 0: 1e-3 for a fresh model, 1e-4 for a "
+                  "fine-tune with --init)")
       ->capture_default_str();
   cmd->add_option("--seed", s->seed, "Seed")->capture_default_str();
   cmd->add_option("--out", s->out, "Model directory to write")->required();

@@ -208,7 +208,14 @@ TEST(Train, AFineTuneContinuesItsModelsRecipe) {
   tune.steps = 1;
   tune.init = r.out;
   tune.out = dir.File("tuned");
+  // A fine-tune starts at a tenth of a fresh model's learning rate unless one is named.
+  double first_rate = 0;
+  tune.progress = [&](const TrainProgress& p) {
+    if (first_rate == 0) first_rate = p.learning_rate;
+  };
   const TrainResult t = Train(tune);
+  EXPECT_DOUBLE_EQ(first_rate, 1e-4);
+  tune.progress = nullptr;
   EXPECT_EQ(t.objective, "lk");
   const ModelMetadata continued = Model::Load(t.out).metadata();
   EXPECT_EQ(continued.objective, "lk");

@@ -606,6 +606,7 @@ TrainSettings WithRecipe(TrainSettings s, const ModelMetadata* base) {
                                                                   : 0.0;
   }
   if (!s.lk_reach) s.lk_reach = base && base->lk_reach > 0 ? base->lk_reach : 1.0;
+  if (s.learning_rate == 0) s.learning_rate = base ? 1e-4 : 1e-3;
   if (!s.lk_robust_scale)
     s.lk_robust_scale = base && base->lk_robust_scale > 0 ? base->lk_robust_scale : 0.0;
   // The views of before session 17 where none are recorded.
@@ -645,7 +646,7 @@ TrainResult Train(const TrainSettings& requested) {
         "--lk-mask-attention needs the lk objective, a coverage above 0 and a fresh model");
   }
   if (s.out.empty()) throw std::invalid_argument("training needs an output directory");
-  if (s.batch < 1 || s.epochs < 1 || s.learning_rate <= 0 || *s.unroll_steps < 1) {
+  if (s.batch < 1 || s.epochs < 1 || !(s.learning_rate > 0) || *s.unroll_steps < 1) {
     throw std::invalid_argument("batch, epochs, unroll steps and learning rate must be positive");
   }
   const ModelConfig& config = model.config();

@@ -77,7 +77,9 @@ struct TrainSettings {
   /// Items per forward/backward pass; gradients accumulate over the batch (the same step), and
   /// cancellation is checked between micro-batches.
   int micro_batch = 4;
-  double learning_rate = 1e-3;  ///< AdamW, cosine decay to zero.
+  /// AdamW, cosine decay to zero; 0: 1e-3 for a fresh model, 1e-4 for a fine-tune (--init),
+  /// whose model already sits in a minimum that a restart at 1e-3 leaves (docs/BENCHMARKS.md).
+  double learning_rate = 0;
   double weight_decay = 0.05;
   uint64_t seed = 1;
   std::string out;      ///< Model directory to write.
