@@ -11,13 +11,11 @@
 #   3        pointnetlk/3 (session 16): the same with the photogrammetry-like views compared
 #            with the LiDAR view's upper surface, as models/default/3 (`--lk-surface-reference`
 #            0.5 m, the trainer's default since session 16; version 2 gives 0).
-#   4        pointnetlk/4 (session 19): the same trained as the solver weights its tokens
-#            (`--lk-robust-scale 1`), as models/default/5.
-# Usage: models/train_variants.sh [VERSION=4] [STEPS]   (from the repository root, after
-# ./setup.sh; versions 2 to 4: 5-16 min on one core)
+# Usage: models/train_variants.sh [VERSION=3] [STEPS]   (from the repository root, after
+# ./setup.sh; versions 2 and 3: 5-16 min on one core)
 set -euo pipefail
 cd "$(dirname "$0")/.."
-version=${1:-4}
+version=${1:-3}
 lprnet=build/core/cli/lprnet
 source models/training_scenes.sh
 case "$version" in
@@ -34,19 +32,17 @@ case "$version" in
         tee "models/$name/training.json"
     done
     ;;
-  2 | 3 | 4)
+  2 | 3)
     steps=${2:-600}
-    reference=0.5 robust=0
+    reference=0.5
     if [ "$version" = 2 ]; then reference=0; fi
-    if [ "$version" = 4 ]; then robust=1; fi
     training_scenes 11 12 13 14 15 16
     rm -rf "models/pointnetlk/$version"
     "$lprnet" train --data "${data[@]}" --preset small --integrator smlp --centres anchored \
       --grouping soft --input-points 4096 --groups 64 --group-size 32 --levels 4 --objective lk \
       --steps "$steps" --lk-coverage 0.45 --unroll-steps 8 --lk-surface-share 0.5 \
-      --lk-surface-reference "$reference" --lk-robust-scale "$robust" --seed 3 \
-      --out "models/pointnetlk/$version" --json |
+      --lk-surface-reference "$reference" --seed 3 --out "models/pointnetlk/$version" --json |
       tee "models/pointnetlk/training-$version.json"
     ;;
-  *) echo "VERSION must be 1, 2, 3 or 4" >&2; exit 2 ;;
+  *) echo "VERSION must be 1, 2 or 3" >&2; exit 2 ;;
 esac
