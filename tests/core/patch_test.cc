@@ -277,6 +277,21 @@ TEST(Patch, TokenWeightsSumMembersAndCoverageNeedsTheReference) {
   EXPECT_THROW(Uncovered({1.0}, {1.0, 1.0}, 0.45), std::invalid_argument);
 }
 
+// IRLS weights: uncovered tokens 0; covered ones 1 up to scale x the median covered norm
+// (uncovered norms do not count towards it), beyond it the threshold over the norm.
+TEST(Patch, RobustTokenWeightsAreHuberAboutTheMedianCoveredToken) {
+  const std::vector<double> norm = {1.0, 2.0, 3.0, 8.0, 100.0};
+  const std::vector<uint8_t> uncovered = {0, 0, 0, 0, 1};
+  // Covered norms 1, 2, 3, 8: the median taken is 3 (the upper middle).
+  const auto w = RobustTokenWeights(norm, uncovered, 1.0);
+  EXPECT_EQ(w, (std::vector<double>{1.0, 1.0, 1.0, 3.0 / 8.0, 0.0}));
+  EXPECT_EQ(RobustTokenWeights(norm, uncovered, 0.0), (std::vector<double>{1, 1, 1, 1, 0}));
+  EXPECT_EQ(RobustTokenWeights(norm, {1, 1, 1, 1, 1}, 1.0), (std::vector<double>(5, 0.0)));
+  // A zero median (an exact copy at the truth) leaves every covered token at 1.
+  EXPECT_EQ(RobustTokenWeights({0, 0, 0, 5}, {0, 0, 0, 0}, 1.0), (std::vector<double>{1, 1, 1, 1}));
+  EXPECT_THROW(RobustTokenWeights({1.0}, {0, 0}, 1.0), std::invalid_argument);
+}
+
 TEST(Patch, MsFpsPatchExtentFollowsScaleNotRawDensity) {
   // A block dense on one half: KNN patches shrink where points crowd, msFPS patches do not.
   std::mt19937_64 rng(5);

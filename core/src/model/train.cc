@@ -505,27 +505,16 @@ torch::Tensor LkLoss(detail::LprNet& net, const std::vector<LkItem>& items,
       std::vector<double> kept;  // per token, widened to its feature entries below
       const torch::Tensor norms =
           residual.detach().view({n, tokens, width}).norm(2, 2).contiguous();
-      const auto norm = norms.accessor<double, 2>();
       for (int64_t i = 0; i < n; ++i) {
         const auto uncovered =
             s.lk_coverage > 0
                 ? patch::Uncovered(patch::TokenWeights(sources[static_cast<std::size_t>(i)]),
                                    covered_t[static_cast<std::size_t>(i)], s.lk_coverage)
                 : std::vector<uint8_t>(static_cast<std::size_t>(tokens), 0);
-        std::vector<double> covered;
-        for (int64_t t = 0; t < tokens; ++t)
-          if (!uncovered[static_cast<std::size_t>(t)]) covered.push_back(norm[i][t]);
-        double c = 0;
-        if (*s.lk_robust_scale > 0 && !covered.empty()) {
-          const auto mid = covered.begin() + static_cast<std::ptrdiff_t>(covered.size() / 2);
-          std::nth_element(covered.begin(), mid, covered.end());
-          c = *s.lk_robust_scale * *mid;
-        }
-        for (int64_t t = 0; t < tokens; ++t) {
-          double w = uncovered[static_cast<std::size_t>(t)] ? 0.0 : 1.0;
-          if (c > 0 && norm[i][t] > c) w *= c / norm[i][t];
+        const double* row = norms[i].data_ptr<double>();
+        for (const double w : patch::RobustTokenWeights(std::vector<double>(row, row + tokens),
+                                                        uncovered, *s.lk_robust_scale))
           kept.push_back(std::sqrt(w));
-        }
       }
       const torch::Tensor mask = torch::from_blob(kept.data(), {n, tokens, 1}, torch::kDouble)
                                      .expand({n, tokens, width})

@@ -460,6 +460,24 @@ std::vector<uint8_t> Uncovered(const std::vector<double>& moving,
   return out;
 }
 
+std::vector<double> RobustTokenWeights(const std::vector<double>& residual_norms,
+                                       const std::vector<uint8_t>& uncovered, double scale) {
+  if (residual_norms.size() != uncovered.size())
+    throw std::invalid_argument("robust weights need one residual and one flag per token");
+  std::vector<double> covered, out(uncovered.size());
+  for (std::size_t t = 0; t < out.size(); ++t) {
+    out[t] = uncovered[t] ? 0.0 : 1.0;
+    if (!uncovered[t]) covered.push_back(residual_norms[t]);
+  }
+  if (!(scale > 0) || covered.empty()) return out;
+  const auto mid = covered.begin() + static_cast<std::ptrdiff_t>(covered.size() / 2);
+  std::nth_element(covered.begin(), mid, covered.end());
+  const double c = scale * *mid;
+  for (std::size_t t = 0; t < out.size(); ++t)
+    if (c > 0 && residual_norms[t] > c) out[t] *= c / residual_norms[t];
+  return out;
+}
+
 Points Transformed(const Points& points, const Eigen::Matrix4f& m) {
   Points out;
   out.reserve(points.size());

@@ -146,42 +146,32 @@ void RunLk(const LkSides& sides, const IclkSettings& s, double reach, bool first
   // Tokens the moving cloud covers (issue 12): a target patch whose source counterpart holds
   // under min_coverage of its member weight is occluded or missing on the source side; its
   // residual says "pull points here", never "move", and biased the solve on occluded pairs.
-  // The mask follows the current pose and is held within an iteration.
-  const bool masking = s.min_coverage > 0 && target_coverage && source_coverage;
+  // IRLS on the dense residual (issue 12): one pooled vector lets a few changed or sparsely
+  // sampled patches pull the pose; Huber weights about the median covered token bound what
+  // each can pull. Mask and weights follow the current pose and are held within an iteration.
+  const bool weighting =
+      (s.min_coverage > 0 || s.robust_scale > 0) && target_coverage && source_coverage;
   const std::vector<double> covered_t =
-      masking ? target_coverage(Eigen::Matrix4f::Identity()) : std::vector<double>();
+      weighting ? target_coverage(Eigen::Matrix4f::Identity()) : std::vector<double>();
   // Per feature entry: each token's weight (0 when left out); empty: every token counts 1.
   Eigen::VectorXd mask, root_mask;
   const Eigen::VectorXd* current_feature = &fs;
   auto make_mask = [&] {
-    if (!masking) return;
-    const std::vector<double> covered_s = source_coverage(current->cast<float>());
+    if (!weighting) return;
     const auto tokens = static_cast<Eigen::Index>(covered_t.size()), width = ft.size() / tokens;
-    const std::vector<uint8_t> uncovered = patch::Uncovered(covered_s, covered_t, s.min_coverage);
-    mask = Eigen::VectorXd::Zero(ft.size());
+    const std::vector<uint8_t> uncovered =
+        s.min_coverage > 0
+            ? patch::Uncovered(source_coverage(current->cast<float>()), covered_t, s.min_coverage)
+            : std::vector<uint8_t>(covered_t.size(), 0);
+    std::vector<double> norm(covered_t.size());
     for (Eigen::Index t = 0; t < tokens; ++t) {
-      if (!uncovered[static_cast<std::size_t>(t)]) mask.segment(t * width, width).setOnes();
+      norm[static_cast<std::size_t>(t)] =
+          (current_feature->segment(t * width, width) - ft.segment(t * width, width)).norm();
     }
-    // IRLS on the dense residual (issue 12): one pooled vector lets a few changed or sparsely
-    // sampled patches pull the pose; Huber weights about the median covered token bound what
-    // each can pull. Held within the step, as the coverage mask is.
-    if (s.robust_scale > 0) {
-      std::vector<double> norm(static_cast<std::size_t>(tokens)), covered;
-      for (Eigen::Index t = 0; t < tokens; ++t) {
-        norm[static_cast<std::size_t>(t)] =
-            (current_feature->segment(t * width, width) - ft.segment(t * width, width)).norm();
-        if (mask[t * width] > 0) covered.push_back(norm[static_cast<std::size_t>(t)]);
-      }
-      if (!covered.empty()) {
-        const auto mid = covered.begin() + static_cast<std::ptrdiff_t>(covered.size() / 2);
-        std::nth_element(covered.begin(), mid, covered.end());
-        const double c = s.robust_scale * *mid;
-        for (Eigen::Index t = 0; t < tokens; ++t) {
-          const double n = norm[static_cast<std::size_t>(t)];
-          if (n > c && c > 0) mask.segment(t * width, width) *= c / n;
-        }
-      }
-    }
+    const std::vector<double> w = patch::RobustTokenWeights(norm, uncovered, s.robust_scale);
+    mask.resize(ft.size());
+    for (Eigen::Index t = 0; t < tokens; ++t)
+      mask.segment(t * width, width).setConstant(w[static_cast<std::size_t>(t)]);
     root_mask = mask.cwiseSqrt();
   };
   // The weighted least-squares cost the step lowers: sum of weight x squared residual.
@@ -203,7 +193,7 @@ void RunLk(const LkSides& sides, const IclkSettings& s, double reach, bool first
   const int done = r->iterations;
   r->converged = false;  // what the last level reports
   for (int it = 0; it < s.max_iterations; ++it) {
-    if (masking && it > 0) {
+    if (weighting && it > 0) {
       make_mask();
       factor();
       mismatch = distance(fs);

@@ -105,6 +105,11 @@ inline bool Covers(double moving, double reference, double min_share) {
 /// not cover the reference's token: the tokens the solve, the trainer and the probe leave out.
 std::vector<uint8_t> Uncovered(const std::vector<double>& moving,
                                const std::vector<double>& reference, double min_share);
+/// Per token, the weight of its residual in a solve step (IRLS): 0 where `uncovered`, else 1,
+/// or, beyond `scale` times the median of the covered tokens' residual norms, that threshold
+/// over its norm (Huber); scale 0: every covered token 1. The solver and the lk trainer alike.
+std::vector<double> RobustTokenWeights(const std::vector<double>& residual_norms,
+                                       const std::vector<uint8_t>& uncovered, double scale);
 
 /// The points moved by a rigid motion (4x4), for regrouping after the move.
 Points Transformed(const Points& points, const Eigen::Matrix4f& motion);

@@ -38,11 +38,11 @@ struct IclkSettings {
   /// 52 % strict; 0.3: 90 %, 48 % (docs/BENCHMARKS.md). mask_uncovered models also keep those
   /// tokens out of attention (chosen at each level's start).
   double min_coverage = patch::kMinCoverage;
-  /// Soft models with coverage masking: the covered tokens' residuals reweighted at every step
-  /// (IRLS, Huber weights: a token beyond this many times the median covered token's residual
-  /// norm weighs the threshold over its norm), so changed, sparse or half-seen patches count
-  /// less than one pooled least-squares fit lets them; 0: least squares. From 30 deg / 2 m with
-  /// models/default/4, 60 pairs: hetero 53 -> 68 % strict, paper 90 -> 93 %, the held-out
+  /// Soft models: the covered tokens' residuals reweighted at every step (IRLS, Huber weights,
+  /// patch::RobustTokenWeights: a token beyond this many times the median covered token's
+  /// residual norm weighs the threshold over its norm), so changed, sparse or half-seen patches
+  /// count less than one pooled least-squares fit lets them; 0: least squares. From 30 deg / 2 m
+  /// with models/default/4, 60 pairs: hetero 53 -> 68 % strict, paper 90 -> 93 %, the held-out
   /// brighton cloud 50 -> 57 % (docs/BENCHMARKS.md).
   double robust_scale = 1.0;
   /// Soft models with levels: how many of them to solve, the finest last (0: the model's
