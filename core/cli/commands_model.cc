@@ -201,12 +201,18 @@ void AddProbe(CLI::App& app) {
                   "reference's weight, as the solve does (0: every token)")
       ->check(CLI::Range(0.0, 0.95))
       ->capture_default_str();
+  auto robust = std::make_shared<double>(patch::kRobustScale);
+  cmd->add_option("--robust-scale", *robust,
+                  "Soft anchored models: weigh token residuals as the solve's IRLS does (Huber "
+                  "about this many times the median covered token; 0: the plain norm)")
+      ->check(CLI::Range(0.0, 10.0))
+      ->capture_default_str();
   cmd->add_flag("--json", *as_json, "Print one JSON object");
   cmd->callback([=] {
     const model::Model m = model::Model::Load(*dir);
     cloud::PointCloud c = io::ReadCloud(*file);
     preprocess::ToMetres(c);
-    const model::ProbeResult r = model::Probe(m, c, *seed, *coverage);
+    const model::ProbeResult r = model::Probe(m, c, *seed, *coverage, *robust);
     const json j = {{"yaw_deg", r.yaw_deg},   {"mismatch", r.mismatch},
                     {"tilt_deg", r.tilt_deg}, {"tilt_mismatch", r.tilt_mismatch},
                     {"shift_m", r.shift_m},   {"shift_mismatch", r.shift_mismatch}};

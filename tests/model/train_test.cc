@@ -314,12 +314,35 @@ TEST(Train, TheProbeLeavesOutTheTokensTheSolveLeavesOut) {
     return p.shift_m[static_cast<std::size_t>(i)];
   };
   for (uint64_t seed : {3, 8}) {
-    EXPECT_DOUBLE_EQ(shift_minimum(Probe(m, tile, seed, 0.0)), 0.25) << "seed " << seed;
-    const ProbeResult masked = Probe(m, tile, seed);
+    EXPECT_DOUBLE_EQ(shift_minimum(Probe(m, tile, seed, 0.0, 0.0)), 0.25) << "seed " << seed;
+    const ProbeResult masked = Probe(m, tile, seed, patch::kMinCoverage, 0.0);
     EXPECT_DOUBLE_EQ(shift_minimum(masked), 0.0) << "seed " << seed;
     const auto yaw = std::min_element(masked.mismatch.begin(), masked.mismatch.end());
     EXPECT_DOUBLE_EQ(masked.yaw_deg[static_cast<std::size_t>(yaw - masked.mismatch.begin())], 0.0);
   }
+}
+
+// The probe weighs the covered tokens' residuals as the solve's IRLS does: on this view pair of
+// pc.las default/5's plain norm has its shift minimum at -0.25 m, the cost the solve lowers at
+// zero (docs/BENCHMARKS.md, issue 12), with the yaw minimum at zero either way.
+TEST(Train, TheProbeWeighsTokensAsTheSolveDoes) {
+  const Model m = Model::Load(std::string(LPRNET_DEFAULT_MODEL) + "/../5");
+  cloud::PointCloud tile = io::ReadCloud(testing::DataFile("cross_source/pc.las"));
+  preprocess::ToMetres(tile);
+  auto minimum = [](const std::vector<double>& at, const std::vector<double>& cost) {
+    return at[static_cast<std::size_t>(std::min_element(cost.begin(), cost.end()) - cost.begin())];
+  };
+  const ProbeResult plain = Probe(m, tile, 5, patch::kMinCoverage, 0.0);
+  const ProbeResult robust = Probe(m, tile, 5);
+  EXPECT_DOUBLE_EQ(minimum(plain.shift_m, plain.shift_mismatch), -0.25);
+  EXPECT_DOUBLE_EQ(minimum(robust.shift_m, robust.shift_mismatch), 0.0);
+  EXPECT_DOUBLE_EQ(minimum(plain.yaw_deg, plain.mismatch), 0.0);
+  EXPECT_DOUBLE_EQ(minimum(robust.yaw_deg, robust.mismatch), 0.0);
+  // And the cost rises more steeply about the truth: 1.80x at +-2 m against 1.63x.
+  auto rise = [](const ProbeResult& p) {
+    return (p.shift_mismatch.front() + p.shift_mismatch.back()) / (2 * p.shift_mismatch[8]);
+  };
+  EXPECT_GT(rise(robust), rise(plain) + 0.1);
 }
 
 TEST(Train, PoseTrainingPutsTheProbeMinimumAtZero) {

@@ -1,4 +1,5 @@
 #include <algorithm>
+#include <cmath>
 #include <stdexcept>
 
 #include "lprnet/model/blocks.h"
@@ -7,7 +8,7 @@
 namespace lprnet::model {
 
 ProbeResult Probe(const Model& model, const cloud::PointCloud& c, uint64_t seed,
-                  double min_coverage) {
+                  double min_coverage, double robust_scale) {
   const ModelConfig& config = model.config();
   const patch::GroupSettings g = model.Grouping();
   const bool soft = g.grouping == patch::Grouping::kSoft;
@@ -52,6 +53,11 @@ ProbeResult Probe(const Model& model, const cloud::PointCloud& c, uint64_t seed,
   }
   fa = fa.cwiseProduct(keep);
   const double norm = std::max(1e-12, static_cast<double>(fa.norm()));
+  // Robust weights need the dense residual's tokens: soft anchored models have them.
+  const bool robust = robust_scale > 0 && soft && anchored;
+  const std::vector<uint8_t> uncovered = !robust           ? std::vector<uint8_t>()
+                                         : ignored.empty() ? std::vector<uint8_t>(a.groups, 0)
+                                                           : ignored;
 
   ProbeResult r;
   auto sweep = [&](auto make, const std::vector<double>& offsets, std::vector<double>* out) {
@@ -70,7 +76,23 @@ ProbeResult Probe(const Model& model, const cloud::PointCloud& c, uint64_t seed,
     } else {
       features = model.FeaturesUnderMotions(bb, motions);
     }
-    for (const auto& f : features) out->push_back((f.cwiseProduct(keep) - fa).norm() / norm);
+    for (const auto& f : features) {
+      if (!robust) {
+        out->push_back((f.cwiseProduct(keep) - fa).norm() / norm);
+        continue;
+      }
+      // The cost IC-LK lowers at this pose: Huber weights about the median covered token.
+      const auto width = f.size() / static_cast<Eigen::Index>(uncovered.size());
+      std::vector<double> res(uncovered.size());
+      for (std::size_t t = 0; t < res.size(); ++t) {
+        const auto at = static_cast<Eigen::Index>(t) * width;
+        res[t] = (f.segment(at, width) - fa.segment(at, width)).norm();
+      }
+      const std::vector<double> w = patch::RobustTokenWeights(res, uncovered, robust_scale);
+      double sum = 0;
+      for (std::size_t t = 0; t < res.size(); ++t) sum += w[t] * res[t] * res[t];
+      out->push_back(std::sqrt(sum) / norm);
+    }
   };
   for (int d = -30; d <= 30; d += 5) {
     r.yaw_deg.push_back(d);

@@ -127,8 +127,10 @@ struct ProbeResult {
 /// Two independently subsampled, occluded and noised views of the central block; mismatch =
 /// ||F(A) - F(offset * B)|| / ||F(A)|| for yaw and tilt in -30..30 deg and shifts in -2..2 m.
 /// Soft models compare only the tokens B covers with >= min_coverage of A's weight at the truth,
-/// as the solve does (0: every token).
+/// as the solve does (0: every token), and weigh their residuals as its IRLS does
+/// (patch::RobustTokenWeights at each offset; robust_scale 0: the plain norm).
 ProbeResult Probe(const Model& model, const cloud::PointCloud& cloud_in_metres, uint64_t seed = 1,
-                  double min_coverage = patch::kMinCoverage);
+                  double min_coverage = patch::kMinCoverage,
+                  double robust_scale = patch::kRobustScale);
 
 }  // namespace lprnet::model

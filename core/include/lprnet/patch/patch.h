@@ -110,6 +110,8 @@ std::vector<uint8_t> Uncovered(const std::vector<double>& moving,
 /// over its norm (Huber); scale 0: every covered token 1. The solver and the lk trainer alike.
 std::vector<double> RobustTokenWeights(const std::vector<double>& residual_norms,
                                        const std::vector<uint8_t>& uncovered, double scale);
+/// The solver's Huber scale, which the probe follows (docs/BENCHMARKS.md, issue 12).
+inline constexpr double kRobustScale = 1.0;
 
 /// The points moved by a rigid motion (4x4), for regrouping after the move.
 Points Transformed(const Points& points, const Eigen::Matrix4f& motion);

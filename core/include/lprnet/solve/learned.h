@@ -44,7 +44,7 @@ struct IclkSettings {
   /// count less than one pooled least-squares fit lets them; 0: least squares. From 30 deg / 2 m
   /// with models/default/4, 60 pairs: hetero 53 -> 68 % strict, paper 90 -> 93 %, the held-out
   /// brighton cloud 50 -> 57 % (docs/BENCHMARKS.md).
-  double robust_scale = 1.0;
+  double robust_scale = patch::kRobustScale;
   /// Soft models with levels: how many of them to solve, the finest last (0: the model's
   /// ModelConfig::solve_levels, whose 0 is all). Models
   /// trained through the solver (lk objective) widen their basin coarse to fine: from 30 deg /
