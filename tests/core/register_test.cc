@@ -223,6 +223,30 @@ TEST(Pipeline, TheCoarseFallbackSearchesOnlyWhenTheResultIsNotGood) {
   EXPECT_TRUE(from_the_search);
 }
 
+// Clouds that do not overlap as delivered leave nothing to solve from there: --coarse off says
+// so, --coarse fallback searches (the real cross-source pair is delivered 380 m apart).
+TEST(Pipeline, TheCoarseFallbackSearchesWhenNothingOverlapsAsDelivered) {
+  const sim::Scene scene = lprnet::testing::UtmScene(3);
+  const cloud::PointCloud& target = scene.lidar;
+  const cloud::Bounds b = target.ComputeBounds();
+  const Eigen::Vector3d shift(b.max.x() - b.min.x() + 40, 15, 3);
+  const Eigen::Matrix4d motion =
+      cloud::RigidAboutPivot(Eigen::Vector3d(0, 0, 1), 0.15, cloud::Centroid(target), shift);
+  cloud::PointCloud source = target;
+  cloud::TransformInPlace(source, motion);
+  const Eigen::Matrix4d truth = motion.inverse();
+  const StayingSolver solver;
+  RegisterSettings s = LearnedStaying();
+  EXPECT_THROW(Register(source, target, s, &solver), std::invalid_argument);
+  s.coarse = CoarseMode::kFallback;
+  const RegisterResult r = Register(source, target, s, &solver);
+  EXPECT_TRUE(r.coarse_searched);
+  EXPECT_EQ(r.quality.verdict, Verdict::kGood);
+  EXPECT_LT(eval::RotationErrorDeg(r.transform, truth), 0.1);
+  EXPECT_LT(eval::TranslationErrorM(r.transform, truth, cloud::Centroid(source)), 0.05);
+  EXPECT_GT(r.ms, 0.0);
+}
+
 // The learned solve compares the clouds with their ground (issue 12: CSF cuts a surface model
 // and multi-return LiDAR differently); the paper's switch gives it the non-ground points, and
 // neither changes what ICP refines on.

@@ -188,6 +188,13 @@ cloud::PointCloud NonGround(const cloud::PointCloud& c, const preprocess::CsfSet
 
 // The state the stages hand on. Clouds are unified (one CRS, metres); `source` has been moved
 // by `coarse`, and `start` is the pose (on top of it) refinement begins from.
+// Nothing (or too little) of a side is left to register, e.g. clouds that do not overlap as
+// delivered: `--coarse fallback` searches then, every other mode reports it.
+class TooFewPointsLeft : public std::invalid_argument {
+ public:
+  using std::invalid_argument::invalid_argument;
+};
+
 class Chain {
  public:
   Chain(const RegisterSettings& s, const solve::LearnedSolver* learned)
@@ -369,10 +376,10 @@ class Chain {
 
   void CheckEnough() const {
     if (source_.size() < s_.min_points || target_.size() < s_.min_points) {
-      throw std::invalid_argument(
-          "too few points left to register after cropping and ground removal (" +
-          std::to_string(source_.size()) + " source, " + std::to_string(target_.size()) +
-          " target; at least " + std::to_string(s_.min_points) + " each)");
+      throw TooFewPointsLeft("too few points left to register after cropping and ground removal (" +
+                             std::to_string(source_.size()) + " source, " +
+                             std::to_string(target_.size()) + " target; at least " +
+                             std::to_string(s_.min_points) + " each)");
     }
   }
 
@@ -750,14 +757,23 @@ RegisterResult Register(const cloud::PointCloud& source, const cloud::PointCloud
   // A classical chain ignores a solver it was handed: its results never depend on a model.
   const solve::LearnedSolver* solver = learned_stage ? learned : nullptr;
   if (s.coarse != CoarseMode::kFallback) return Chain(s, solver).Run(source, target);
-  RegisterSettings first = s;
+  RegisterSettings first = s, searched = s;
   first.coarse = CoarseMode::kOff;
-  RegisterResult r = Chain(first, solver).Run(source, target);
+  searched.coarse = CoarseMode::kAuto;
+  const auto start = Clock::now();
+  RegisterResult r;
+  try {
+    r = Chain(first, solver).Run(source, target);
+  } catch (const TooFewPointsLeft&) {
+    // No overlap as delivered: only the search can tell where the source lies.
+    RegisterResult alt = Chain(searched, solver).Run(source, target);
+    alt.coarse_searched = true;
+    alt.ms = MsSince(start);
+    return alt;
+  }
   if (!r.quality.solved || AtLeast(r.quality.verdict, Verdict::kGood)) return r;
   // Not good from the delivered (or learned) start: the coarse search as well, and the result
   // with the better verdict, on a tie the one that explains more of the source, is delivered.
-  RegisterSettings searched = s;
-  searched.coarse = CoarseMode::kAuto;
   RegisterResult alt = Chain(searched, solver).Run(source, target);
   const Verdict a = alt.quality.verdict, b = r.quality.verdict;
   const bool better = alt.quality.solved && AtLeast(a, b) &&
