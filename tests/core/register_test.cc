@@ -237,7 +237,13 @@ TEST(Pipeline, TheCoarseFallbackSearchesWhenNothingOverlapsAsDelivered) {
   const Eigen::Matrix4d truth = motion.inverse();
   const StayingSolver solver;
   RegisterSettings s = LearnedStaying();
-  EXPECT_THROW(Register(source, target, s, &solver), std::invalid_argument);
+  try {
+    Register(source, target, s, &solver);
+    ADD_FAILURE() << "registered clouds that do not overlap, without the search";
+  } catch (const std::invalid_argument& e) {
+    EXPECT_NE(std::string(e.what()).find("must overlap as delivered"), std::string::npos)
+        << e.what();
+  }
   s.coarse = CoarseMode::kFallback;
   const RegisterResult r = Register(source, target, s, &solver);
   EXPECT_TRUE(r.coarse_searched);

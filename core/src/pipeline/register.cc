@@ -376,10 +376,13 @@ class Chain {
 
   void CheckEnough() const {
     if (source_.size() < s_.min_points || target_.size() < s_.min_points) {
-      throw TooFewPointsLeft("too few points left to register after cropping and ground removal (" +
-                             std::to_string(source_.size()) + " source, " +
-                             std::to_string(target_.size()) + " target; at least " +
-                             std::to_string(s_.min_points) + " each)");
+      throw TooFewPointsLeft(
+          "too few points left to register after cropping and ground removal (" +
+          std::to_string(source_.size()) + " source, " + std::to_string(target_.size()) +
+          " target; at least " + std::to_string(s_.min_points) + " each)" +
+          (s_.coarse == CoarseMode::kOff && s_.crop_to_overlap
+               ? "; with the coarse search off the clouds must overlap as delivered"
+               : ""));
     }
   }
 
