@@ -84,13 +84,13 @@ struct VerifySettings {
 };
 
 /// Every stage's switches, with the defaults the CLI uses.
-/// The chain's CSF: the published settings, with the cloth coarsened beyond 0.25 M particles
-/// (a block of ~250 m at 0.5 m) up to 2 m (a 1 km block). A cloth's cost is its particles times
-/// its iterations, which grow as it refines (500 m: 2.1 -> 0.6 s, the pose unchanged); beyond
-/// 1 km the cloth stays at 2 m and its cost grows with the area (docs/BENCHMARKS.md).
+/// The chain's CSF: the published settings, with the cloth coarsened beyond 125 000 particles
+/// (a block of ~175 m at 0.5 m) up to 2 m (a 700 m block). A cloth's cost is its particles
+/// times its iterations, which grow as it refines (500 m: 2.1 -> 0.35 s, the pose unchanged);
+/// beyond 700 m the cloth stays at 2 m and its cost grows with the area (docs/BENCHMARKS.md).
 inline preprocess::CsfSettings ChainCsf() {
   preprocess::CsfSettings c;
-  c.max_particles = 250000;
+  c.max_particles = 125000;
   c.coarsest_resolution = 2.0;
   return c;
 }
