@@ -149,6 +149,41 @@ TEST(Icp, ConvergedMeansThePoseSettledNotTheIterationCap) {
   EXPECT_EQ(capped.iterations, static_cast<int>(s.max_distance_m.size()));
 }
 
+// Rolling terrain of `edge` metres a side on a 4 m grid at UTM magnitude, and a copy of it moved
+// by a small rigid motion: the truth maps the copy back.
+lprnet::testing::KnownPair RollingTerrain(double edge) {
+  lprnet::testing::KnownPair p;
+  const Eigen::Vector3d origin(500000, 5800000, 40);
+  for (double x = 0; x <= edge; x += 4) {
+    for (double y = 0; y <= edge; y += 4) {
+      const double z = 3 * std::sin(x / 40) * std::cos(y / 55) + 2 * std::sin((x + y) / 23);
+      p.target.xyz.push_back(origin + Eigen::Vector3d(x, y, z));
+    }
+  }
+  p.source = p.target;
+  const Eigen::Matrix4d motion =
+      cloud::RigidAboutPivot(Eigen::Vector3d(0.2, 0.1, 1).normalized(), 0.05 * M_PI / 180,
+                             cloud::Centroid(p.target), Eigen::Vector3d(0.3, -0.2, 0.1));
+  cloud::TransformInPlace(p.source, motion);
+  p.truth = motion.inverse();
+  return p;
+}
+
+// The step's damping does not swamp a survey block's translation: an exact moved copy of smooth
+// terrain settles on the truth at 200 and at 800 m (before: 0.026 and 0.23 m off, iteration caps).
+TEST(Icp, AWideBlockOfSmoothTerrainSettlesOnTheTruth) {
+  IcpSettings s;
+  s.max_distance_m = {2.0, 1.0, 0.5};
+  for (double edge : {200.0, 800.0}) {
+    const lprnet::testing::KnownPair block = RollingTerrain(edge);
+    const IcpResult r = RefineIcp(block.source, block.target, Eigen::Matrix4d::Identity(), s);
+    EXPECT_TRUE(r.converged) << edge << " m";
+    EXPECT_LT(eval::TranslationErrorM(r.transform, block.truth, cloud::Centroid(block.source)),
+              0.01)
+        << edge << " m";
+  }
+}
+
 }  // namespace
 }  // namespace lprnet::solve
 

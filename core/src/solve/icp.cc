@@ -99,17 +99,35 @@ Nearest NearestOfStrided(const cloud::PointCloud& source, std::size_t stride,
   return out;
 }
 
+// A sample's RMS radius beyond which PlaneStep solves as if it were this wide (metres).
+constexpr double kPlaneStepRadius = 50;
+
 // Linearised point-to-plane step (small rotation w, translation d) about the current pose,
-// lightly damped so directions the planes do not constrain (flat ground) barely move.
+// lightly damped so directions the planes do not constrain (flat ground) barely move. The
+// damping follows the trace, whose rotation part grows with the lever arms squared: on a survey
+// block it swamped the translation (800 m of smooth terrain: 58 iterations, 0.23 m off), so a
+// sample wider than a tile is solved about its centroid with its lever arms scaled to a tile's
+// (4 m grid test: 17 iterations, 3 mm). Tiles (every bench protocol's) are solved as before.
 void PlaneStep(const std::vector<Eigen::Vector3d>& moved, const Eigen::Matrix3Xd& dst,
                const std::vector<Eigen::Vector3d>& normals, Eigen::Matrix3d* rot,
                Eigen::Vector3d* trans) {
   Eigen::Matrix<double, 6, 6> h = Eigen::Matrix<double, 6, 6>::Zero();
   Eigen::Matrix<double, 6, 1> g = Eigen::Matrix<double, 6, 1>::Zero();
+  Eigen::Vector3d c = Eigen::Vector3d::Zero(), mean = Eigen::Vector3d::Zero();
+  double radius = 1;  // lever arms are divided by it
+  for (const auto& p : moved) mean += p;
+  mean /= static_cast<double>(moved.size());
+  double sq = 0;
+  for (const auto& p : moved) sq += (p - mean).squaredNorm();
+  const double rms = std::sqrt(sq / static_cast<double>(moved.size()));
+  if (rms > kPlaneStepRadius) {
+    c = mean;
+    radius = rms / kPlaneStepRadius;
+  }
   for (std::size_t k = 0; k < moved.size(); ++k) {
     const Eigen::Vector3d& n = normals[k];
     Eigen::Matrix<double, 6, 1> j;
-    j.head<3>() = moved[k].cross(n);
+    j.head<3>() = (moved[k] - c).cross(n) / radius;
     j.tail<3>() = n;
     const double r = n.dot(moved[k] - dst.col(static_cast<Eigen::Index>(k)));
     h += j * j.transpose();
@@ -117,12 +135,12 @@ void PlaneStep(const std::vector<Eigen::Vector3d>& moved, const Eigen::Matrix3Xd
   }
   h.diagonal().array() += 1e-6 * h.trace() + 1e-9;
   const Eigen::Matrix<double, 6, 1> x = h.ldlt().solve(-g);
-  const Eigen::Vector3d w = x.head<3>();
+  const Eigen::Vector3d w = x.head<3>() / radius;
   const Eigen::Matrix3d dr = w.norm() > 0
                                  ? Eigen::AngleAxisd(w.norm(), w.normalized()).toRotationMatrix()
                                  : Eigen::Matrix3d::Identity();
   *rot = dr * *rot;
-  *trans = dr * *trans + x.tail<3>();
+  *trans = dr * (*trans - c) + c + x.tail<3>();
 }
 
 // The scale of the matched pairs about their centroids (Umeyama's least-squares scale on the
