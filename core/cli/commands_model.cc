@@ -213,9 +213,10 @@ void AddProbe(CLI::App& app) {
     cloud::PointCloud c = io::ReadCloud(*file);
     preprocess::ToMetres(c);
     const model::ProbeResult r = model::Probe(m, c, *seed, *coverage, *robust);
-    const json j = {{"yaw_deg", r.yaw_deg},   {"mismatch", r.mismatch},
-                    {"tilt_deg", r.tilt_deg}, {"tilt_mismatch", r.tilt_mismatch},
-                    {"shift_m", r.shift_m},   {"shift_mismatch", r.shift_mismatch}};
+    const json j = {{"yaw_deg", r.yaw_deg},          {"mismatch", r.mismatch},
+                    {"tilt_deg", r.tilt_deg},        {"tilt_mismatch", r.tilt_mismatch},
+                    {"shift_m", r.shift_m},          {"shift_mismatch", r.shift_mismatch},
+                    {"robust_scale", r.robust_scale}};
     if (*as_json) {
       std::cout << j.dump() << "\n";
       return;

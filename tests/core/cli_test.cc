@@ -236,6 +236,7 @@ TEST(Cli, TrainEmbedProbeContract) {
   EXPECT_EQ(p["yaw_deg"].size(), p["mismatch"].size());
   EXPECT_EQ(p["yaw_deg"].front().get<double>(), -30.0);
   EXPECT_EQ(p["yaw_deg"].back().get<double>(), 30.0);
+  EXPECT_EQ(p["robust_scale"].get<double>(), 0.0);  // own-centre tokens: nothing to weigh
   EXPECT_NE(RunCli("embed --model " + dir.File("missing") + " " + data, dir).code, 0);
   EXPECT_NE(RunCli("train --data " + data + " --objective nope --out " + model, dir).code, 0);
 }

@@ -334,6 +334,8 @@ TEST(Train, TheProbeWeighsTokensAsTheSolveDoes) {
   };
   const ProbeResult plain = Probe(m, tile, 5, patch::kMinCoverage, 0.0);
   const ProbeResult robust = Probe(m, tile, 5);
+  EXPECT_EQ(plain.robust_scale, 0.0);
+  EXPECT_EQ(robust.robust_scale, patch::kRobustScale);
   EXPECT_DOUBLE_EQ(minimum(plain.shift_m, plain.shift_mismatch), -0.25);
   EXPECT_DOUBLE_EQ(minimum(robust.shift_m, robust.shift_mismatch), 0.0);
   EXPECT_DOUBLE_EQ(minimum(plain.yaw_deg, plain.mismatch), 0.0);

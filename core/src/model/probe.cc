@@ -60,6 +60,7 @@ ProbeResult Probe(const Model& model, const cloud::PointCloud& c, uint64_t seed,
                                                            : ignored;
 
   ProbeResult r;
+  r.robust_scale = robust ? robust_scale : 0;
   auto sweep = [&](auto make, const std::vector<double>& offsets, std::vector<double>* out) {
     std::vector<Eigen::Matrix4f> motions;
     for (double v : offsets) motions.push_back(make(v));

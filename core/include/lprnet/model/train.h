@@ -122,6 +122,7 @@ struct ProbeResult {
   std::vector<double> yaw_deg, mismatch;  ///< Yaw offsets and the relative mismatch.
   std::vector<double> tilt_deg, tilt_mismatch;
   std::vector<double> shift_m, shift_mismatch;
+  double robust_scale = 0;  ///< The Huber scale applied (0: the plain norm, or no tokens to weigh).
 };
 
 /// Two independently subsampled, occluded and noised views of the central block; mismatch =
