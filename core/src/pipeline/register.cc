@@ -186,8 +186,6 @@ cloud::PointCloud NonGround(const cloud::PointCloud& c, const preprocess::CsfSet
   return out;
 }
 
-// The state the stages hand on. Clouds are unified (one CRS, metres); `source` has been moved
-// by `coarse`, and `start` is the pose (on top of it) refinement begins from.
 // Nothing (or too little) of a side is left to register, e.g. clouds that do not overlap as
 // delivered: `--coarse fallback` searches then, every other mode reports it.
 class TooFewPointsLeft : public std::invalid_argument {
@@ -195,6 +193,8 @@ class TooFewPointsLeft : public std::invalid_argument {
   using std::invalid_argument::invalid_argument;
 };
 
+// The state the stages hand on. Clouds are unified (one CRS, metres); `source` has been moved
+// by `coarse`, and `start` is the pose (on top of it) refinement begins from.
 class Chain {
  public:
   Chain(const RegisterSettings& s, const solve::LearnedSolver* learned)
