@@ -184,6 +184,31 @@ TEST(Icp, AWideBlockOfSmoothTerrainSettlesOnTheTruth) {
   }
 }
 
+// On a block a gate stops once the fit stops improving (block_patience): with 5 cm of noise on
+// the moved copy, fewer iterations than the 2 mm bound alone and the same pose within 5 mm.
+TEST(Icp, ABlockStopsWhenItsFitStopsImproving) {
+  lprnet::testing::KnownPair block = RollingTerrain(800);
+  std::mt19937_64 rng(3);
+  std::normal_distribution<double> noise(0, 0.05);
+  for (auto& p : block.source.xyz) p += Eigen::Vector3d(noise(rng), noise(rng), noise(rng));
+  const Eigen::Vector3d c = cloud::Centroid(block.source);
+  IcpSettings s;
+  IcpSettings bound = s;
+  bound.block_patience = 0;
+  const IcpResult patient = RefineIcp(block.source, block.target, Eigen::Matrix4d::Identity(), s);
+  const IcpResult bounded =
+      RefineIcp(block.source, block.target, Eigen::Matrix4d::Identity(), bound);
+  EXPECT_LT(patient.iterations, bounded.iterations);
+  EXPECT_LT(eval::TranslationErrorM(patient.transform, block.truth, c), 0.02);
+  EXPECT_LT(eval::TranslationErrorM(patient.transform, bounded.transform, c), 0.005);
+  // A tile is not a block: its gates run to the 2 mm bound either way.
+  lprnet::testing::KnownPair tile = RollingTerrain(200);
+  const IcpResult a = RefineIcp(tile.source, tile.target, Eigen::Matrix4d::Identity(), s);
+  const IcpResult b = RefineIcp(tile.source, tile.target, Eigen::Matrix4d::Identity(), bound);
+  EXPECT_EQ(a.iterations, b.iterations);
+  EXPECT_TRUE(a.transform == b.transform);
+}
+
 }  // namespace
 }  // namespace lprnet::solve
 

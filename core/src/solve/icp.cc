@@ -101,6 +101,8 @@ Nearest NearestOfStrided(const cloud::PointCloud& source, std::size_t stride,
 
 // A sample's RMS radius beyond which PlaneStep solves as if it were this wide (metres).
 constexpr double kPlaneStepRadius = 50;
+// A sample whose box's diagonal exceeds this is a block: IcpSettings::block_patience.
+constexpr double kBlockExtentM = 400;
 
 // Linearised point-to-plane step (small rotation w, translation d) about the current pose,
 // lightly damped so directions the planes do not constrain (flat ground) barely move. The
@@ -295,6 +297,10 @@ IcpResult RefineIcp(const cloud::PointCloud& source, const IcpTarget& prepared,
   std::vector<float> near_squared(src.size());
   std::vector<uint8_t> near(src.size());
   std::vector<Eigen::Vector3d> plane_src, plane_n;
+  Eigen::Vector3d low = src.front(), high = src.front();
+  for (const Eigen::Vector3d& p : src) low = low.cwiseMin(p), high = high.cwiseMax(p);
+  const int patience =
+      s.block_patience > 0 && (high - low).norm() > kBlockExtentM ? s.block_patience : s.patience;
   for (double gate : s.max_distance_m) {
     const bool scaled = s.estimate_scale && gate <= s.scale_gate_m;
     double best_rms = std::numeric_limits<double>::infinity();
@@ -387,7 +393,7 @@ IcpResult RefineIcp(const cloud::PointCloud& source, const IcpTarget& prepared,
       if (r.rmse_m < best_rms * (1 - s.min_gain)) {
         best_rms = r.rmse_m;
         stalled = 0;
-      } else if (s.patience > 0 && ++stalled >= s.patience) {
+      } else if (patience > 0 && ++stalled >= patience) {
         r.converged = true;
         break;
       }

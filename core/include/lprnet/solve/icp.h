@@ -21,10 +21,13 @@ enum class IcpMetric { kPlane, kPoint };
 struct IcpSettings {
   std::vector<double> max_distance_m = {8.0, 4.0, 2.0, 1.0, 0.5, 0.3};  ///< Gates, coarse to fine.
   int iterations_per_stage = 20;
-  double trim = 0.9;               ///< Keep this share of the closest pairs (partial overlap).
-  double min_update_m = 2e-3;      ///< Stop a stage when points move less than this,
-  int patience = 0;                ///< or (when > 0) when the trimmed residual has not fallen
-  double min_gain = 0.01;          ///< by this share for `patience` iterations.
+  double trim = 0.9;           ///< Keep this share of the closest pairs (partial overlap).
+  double min_update_m = 2e-3;  ///< Stop a stage when points move less than this,
+  int patience = 0;            ///< or (when > 0) when the trimmed residual has not fallen
+  double min_gain = 0.01;      ///< by this share for `patience` iterations.
+  /// `patience` on a sample wider than 400 m (its box's diagonal): a survey block's fit stops
+  /// improving long before its far corners stop moving by 2 mm (issue 13; 0: `patience`).
+  int block_patience = 3;
   std::size_t max_points = 20000;  ///< Source points used (evenly strided).
   /// Planes (IcpTarget's normals), trimming by the plane distance: no false minima a scan-line
   /// spacing away.
