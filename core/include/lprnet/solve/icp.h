@@ -48,7 +48,8 @@ struct IcpResult {
   Eigen::Matrix4d transform = Eigen::Matrix4d::Identity();  ///< Source -> target.
   int iterations = 0;
   /// The last gate stopped because the pose settled (update below min_update_m, or no gain for
-  /// `patience` iterations), not on its iteration cap, too few pairs or cancellation.
+  /// `patience`, on a block `block_patience`, iterations), not on its iteration cap, too few
+  /// pairs or cancellation.
   bool converged = false;
   double rmse_m = 0;  ///< Of the kept pairs at the last stage.
   std::size_t pairs = 0;
