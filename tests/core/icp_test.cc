@@ -136,6 +136,36 @@ TEST(Icp, SimilarityRecoversAScaleError) {
   EXPECT_GT(rigid.rmse_m, r.rmse_m);
 }
 
+// The scale's pairs count by how well they match (issue 13): a fifth of the source points sit
+// 0.3 m nearer the centre than their twins (like a blurred edge's matches, all pulling one way).
+// Counted alike, the trimmed pairs that remain fit a scale ~1 000 ppm off; weighted by their
+// distance against the median pair's, the scale is the twins'.
+TEST(Icp, TheScaleDiscountsPairsThatAreNotTheSamePoint) {
+  std::mt19937_64 rng(11);
+  std::uniform_real_distribution<double> u(0, 1);
+  std::normal_distribution<double> noise(0, 0.01);
+  const Eigen::Vector3d origin(500000, 5800000, 40), centre(30, 30, 10);
+  cloud::PointCloud target, source;
+  for (int i = 0; i < 20000; ++i) {
+    const Eigen::Vector3d p(60 * u(rng), 60 * u(rng), 20 * u(rng));
+    target.xyz.push_back(origin + p);
+    Eigen::Vector3d q = p + Eigen::Vector3d(noise(rng), noise(rng), noise(rng));
+    if (i % 5 == 0) {
+      Eigen::Vector3d radial = p - centre;
+      radial.z() = 0;
+      q -= 0.3 * radial.normalized();
+    }
+    source.xyz.push_back(origin + centre + 1.002 * (q - centre));
+  }
+  IcpSettings s;
+  s.metric = IcpMetric::kPoint;
+  s.max_distance_m = {1.0, 0.5};
+  s.scale_gate_m = 1.0;
+  s.estimate_scale = true;
+  const IcpResult r = RefineIcp(source, target, Eigen::Matrix4d::Identity(), s);
+  EXPECT_NEAR(eval::ScaleOf(r.transform), 1 / 1.002, 100e-6);
+}
+
 TEST(Icp, ConvergedMeansThePoseSettledNotTheIterationCap) {
   const lprnet::testing::KnownPair m =
       lprnet::testing::MovedScene(3.0, Eigen::Vector3d(1.2, -0.8, 0.3));

@@ -148,15 +148,25 @@ void PlaneStep(const std::vector<Eigen::Vector3d>& moved, const Eigen::Matrix3Xd
 // The scale of the matched pairs about their centroids (Umeyama's least-squares scale on the
 // point pairs, the rotation held), applied to the pose, at most `max_step` away from 1. Planes
 // cannot carry it: shrinking a source towards its centroid on the ground lowers every
-// point-to-plane distance.
+// point-to-plane distance. Each pair counts by a Cauchy weight of its distance about the median
+// one, so that pairs which are not the same surface point (an edge blurred by the
+// photogrammetry, a crown's nearest LiDAR return) pull less: 45 -> 49 of 55 strict hetero pairs
+// within 100 ppm on either of two bench seeds (docs/BENCHMARKS.md).
 void ScaleStep(const Eigen::Matrix3Xd& src, const Eigen::Matrix3Xd& dst, double max_step,
                Eigen::Matrix3d* rot, Eigen::Vector3d* trans) {
   const Eigen::Matrix3Xd moved = (*rot * src).colwise() + *trans;
   const Eigen::Vector3d mc = moved.rowwise().mean(), dc = dst.rowwise().mean();
   const Eigen::Matrix3Xd a = moved.colwise() - mc, b = dst.colwise() - dc;
-  const double spread = a.squaredNorm();
+  const Eigen::ArrayXd dist = (b - a).colwise().norm().transpose().array();
+  std::vector<double> sorted(dist.data(), dist.data() + dist.size());
+  std::nth_element(sorted.begin(), sorted.begin() + static_cast<std::ptrdiff_t>(sorted.size() / 2),
+                   sorted.end());
+  const double c = std::max(1e-6, sorted[sorted.size() / 2]);
+  const Eigen::ArrayXd w = 1 / (1 + (dist / c).square());
+  const double spread = (a.colwise().squaredNorm().transpose().array() * w).sum();
   if (!(spread > 0)) return;
-  const double f = 1 + std::clamp((a.cwiseProduct(b).sum()) / spread - 1, -max_step, max_step);
+  const double cross = (a.cwiseProduct(b).colwise().sum().transpose().array() * w).sum();
+  const double f = 1 + std::clamp(cross / spread - 1, -max_step, max_step);
   *rot = f * *rot;
   *trans = f * (*trans - mc) + mc;
 }
