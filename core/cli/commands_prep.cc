@@ -143,6 +143,11 @@ void AddScene(CLI::App& app) {
       ->capture_default_str();
   cmd->add_option("--max-translation", s->misalignment.max_translation_m, "Metres")
       ->capture_default_str();
+  cmd->add_option("--scale-ppm", s->misalignment.max_scale_ppm,
+                  "Also scale the photogrammetry by up to this many parts per million (either "
+                  "sign; photogrammetry without ground control)")
+      ->capture_default_str()
+      ->check(CLI::Range(0.0, 1e5));
   cmd->add_option("--doming", s->doming_m,
                   "Bend the photogrammetry: a bowl this deep from the centre to the corners (m)")
       ->capture_default_str();

@@ -546,6 +546,33 @@ TEST(Cli, SimilarityRegistrationReportsTheScale) {
   }
 }
 
+// Issue 13: a photogrammetric block (its samples are not the LiDAR's points) 3 934 ppm too large
+// (`scene --scale-ppm`). ICP's matched pairs barely see that scale; the height matching of a
+// block wider than a tile solves it: most of the way on 200 m (docs/BENCHMARKS.md has larger
+// blocks), where rigid leaves all of it.
+TEST(Cli, ABlocksScaleComesFromItsHeights) {
+  lprnet::testing::TempDir dir;
+  const std::string block = dir.File("block");
+  const CliRun scene = RunCli(
+      "scene --seed 6 --size 200 --buildings 10 --trees 60 --density 3 --photo-density 4 "
+      "--scale-ppm 4000 " +
+          block,
+      dir);
+  ASSERT_EQ(scene.code, 0) << scene.err;
+  std::ifstream gt_file(block + "/gt.txt");
+  Eigen::Matrix4d gt;
+  for (int i = 0; i < 16; ++i) ASSERT_TRUE(gt_file >> gt(i / 4, i % 4));
+  const double truth = std::cbrt(gt.topLeftCorner<3, 3>().determinant());
+  ASSERT_GT(std::abs(truth - 1), 3000e-6);
+  const std::string files = " --source " + block + "/photo.las --target " + block + "/lidar.las";
+  const CliRun similar = RunCli("register --json --transform similarity" + files, dir);
+  ASSERT_EQ(similar.code, 0) << similar.err;
+  const auto s = nlohmann::json::parse(similar.out);
+  EXPECT_TRUE(s["surface_matched"].get<bool>());
+  const double error = (1 + s["scale_ppm"].get<double>() * 1e-6) / truth - 1;
+  EXPECT_LT(std::abs(error), 0.3 * std::abs(truth - 1)) << s["scale_ppm"];
+}
+
 // Issue 13: a bending block cell by cell; every cell is reported and -o holds the warped source
 // fused with the target.
 TEST(Cli, PiecewiseRegistrationReportsEveryCellAndWritesTheWarpedFusion) {

@@ -86,6 +86,61 @@ TEST(Surface, AFlatFieldFixesHeightAndTiltButLeavesTheHorizontalAlone) {
   EXPECT_LT((r.transform * p - p).head<2>().norm(), 0.01);
 }
 
+// A 200 m block of flat-roofed buildings on a gentle slope, one every 25 m of varied size.
+double BlockHeight(double x, double y) {
+  double z = 100 + 0.01 * x + 0.005 * y;
+  const int i = static_cast<int>(std::floor(x / 25)), j = static_cast<int>(std::floor(y / 25));
+  const double half = 4 + (i * 7 + j * 3) % 4, tall = 5 + (i * 5 + j * 11) % 8;
+  if (std::fabs(x - (25 * i + 12.5)) < half && std::fabs(y - (25 * j + 12.5)) < half * 0.8)
+    z += tall;
+  return z;
+}
+
+// Similarity (issue 13): a photogrammetric block 4 000 ppm too large. Its samples are not the
+// LiDAR's points, so ICP's matched pairs barely see the scale; the heights' edges and relief do.
+TEST(Surface, HeightsRecoverTheScaleOfABlockButNotOfATile) {
+  std::mt19937_64 rng(8);
+  std::uniform_real_distribution<double> u(0, 200);
+  std::normal_distribution<double> n(0, 0.03), nz(0, 0.15);
+  cloud::PointCloud target, source;
+  for (int i = 0; i < 200 * 200 * 4; ++i) {
+    const double x = u(rng), y = u(rng);
+    target.xyz.emplace_back(kE + x, kN + y, BlockHeight(x, y) + n(rng));
+  }
+  for (int i = 0; i < 200 * 200 * 2; ++i) {
+    const double x = u(rng), y = u(rng);
+    double z = 0;  // blurred over 1.5 m, as a photogrammetric surface
+    for (int dx = -1; dx <= 1; ++dx)
+      for (int dy = -1; dy <= 1; ++dy) z += BlockHeight(x + 0.5 * dx, y + 0.5 * dy) / 9;
+    source.xyz.emplace_back(kE + x, kN + y, z + nz(rng));
+  }
+  const Eigen::Vector3d c(kE + 100, kN + 100, 104);
+  Eigen::Matrix4d scaling = Eigen::Matrix4d::Identity();
+  scaling.topLeftCorner<3, 3>() *= 1.004;
+  scaling.topRightCorner<3, 1>() = (1 - 1.004) * c;
+  const Eigen::Matrix4d motion =
+      cloud::RigidAboutPivot(Eigen::Vector3d::UnitZ(), 0.1 * M_PI / 180, c, {0.2, -0.1, 0.1}) *
+      scaling;
+  cloud::TransformInPlace(source, motion);
+  SurfaceMatchSettings s;
+  s.estimate_scale = true;
+  const SurfaceMatchResult r = MatchSurface(source, target, Eigen::Matrix4d::Identity(), s);
+  // The blurred edges against the DSM's highest returns leave ~200 ppm at 200 m (less on
+  // larger blocks: 49 ppm on a generated 500 m one, docs/BENCHMARKS.md).
+  EXPECT_NEAR(eval::ScaleOf(r.transform), 1 / 1.004, 300e-6);
+  EXPECT_LT(eval::TranslationErrorM(r.transform, motion.inverse(), c), 0.05);
+  s.estimate_scale = false;
+  EXPECT_NEAR(eval::ScaleOf(MatchSurface(source, target, Eigen::Matrix4d::Identity(), s).transform),
+              1.0, 1e-12);
+  // A 60 m tile of the same block: its blurred edges would bias a scale, so none is solved.
+  cloud::PointCloud tile;
+  for (const Eigen::Vector3d& p : source.xyz)
+    if ((p - c).head<2>().cwiseAbs().maxCoeff() < 30) tile.xyz.push_back(p);
+  s.estimate_scale = true;
+  EXPECT_NEAR(eval::ScaleOf(MatchSurface(tile, target, Eigen::Matrix4d::Identity(), s).transform),
+              1.0, 1e-12);
+}
+
 // One stray target point 1 000 km away must not size the DSM (memory the request controls).
 TEST(Surface, AStrayFarTargetPointDoesNotSizeTheGrid) {
   std::mt19937_64 rng(7);

@@ -560,6 +560,7 @@ class Chain {
     const bool all = ground_pass_;
     solve::SurfaceMatchSettings ss = s_.surface;
     ss.cancel = s_.cancel;
+    ss.estimate_scale = s_.transform == TransformKind::kSimilarity;
     const solve::SurfaceMatchResult m = solve::MatchSurface(
         all ? source_all_ : source_, all ? target_all_ : target_, final_ ? *final_ : start_, ss);
     r_.iterations += m.iterations;

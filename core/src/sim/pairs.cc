@@ -30,6 +30,20 @@ Eigen::Matrix4d RandomMisalignment(uint64_t seed, const Eigen::Vector3d& pivot,
   return cloud::RigidAboutPivot(axis, angle * M_PI / 180.0, pivot, shift * direction);
 }
 
+Eigen::Matrix4d RandomScaling(uint64_t seed, const Eigen::Vector3d& pivot, double max_scale_ppm,
+                              double* scale) {
+  Eigen::Matrix4d scaling = Eigen::Matrix4d::Identity();
+  double f = 1;
+  if (max_scale_ppm > 0) {
+    std::mt19937_64 rng(seed ^ 0x5ca1e5ca1eULL);
+    f = 1 + std::uniform_real_distribution<double>(-1, 1)(rng) * max_scale_ppm * 1e-6;
+    scaling.topLeftCorner<3, 3>() *= f;
+    scaling.topRightCorner<3, 1>() = (1 - f) * pivot;
+  }
+  if (scale) *scale = f;
+  return scaling;
+}
+
 namespace {
 
 // Moves the source by a random misalignment pivoting on the tile's centroid; gt undoes it.
@@ -37,16 +51,7 @@ void Misalign(SimulatedPair& pair, cloud::PointCloud source, const cloud::PointC
               uint64_t seed, const Misalignment& range) {
   const Eigen::Vector3d c = cloud::Centroid(tile);
   Eigen::Matrix4d m = RandomMisalignment(seed, c, range, &pair.rotation_deg, &pair.translation_m);
-  if (range.max_scale_ppm > 0) {
-    // Its own stream, so pairs without a scale error are the pairs they always were.
-    std::mt19937_64 rng(seed ^ 0x5ca1e5ca1eULL);
-    pair.scale =
-        1 + std::uniform_real_distribution<double>(-1, 1)(rng) * range.max_scale_ppm * 1e-6;
-    Eigen::Matrix4d scaling = Eigen::Matrix4d::Identity();
-    scaling.topLeftCorner<3, 3>() *= pair.scale;
-    scaling.topRightCorner<3, 1>() = (1 - pair.scale) * c;
-    m = m * scaling;
-  }
+  m = m * RandomScaling(seed, c, range.max_scale_ppm, &pair.scale);
   cloud::TransformInPlace(source, m);
   pair.source = std::move(source);
   pair.gt = m.inverse();

@@ -194,7 +194,9 @@ Scene MakeScene(const SceneSettings& s) {
     scene.photo.crs.epsg = s.epsg;
     if (s.doming_m != 0 || s.drift_deg_per_km != 0)
       for (auto& p : scene.photo.xyz) p = Deform(p, s);
-    const Eigen::Matrix4d m = RandomMisalignment(s.seed, cloud::Centroid(lidar), s.misalignment);
+    const Eigen::Vector3d c = cloud::Centroid(lidar);
+    const Eigen::Matrix4d m = RandomMisalignment(s.seed, c, s.misalignment) *
+                              RandomScaling(s.seed, c, s.misalignment.max_scale_ppm);
     cloud::TransformInPlace(scene.photo, m);
     scene.gt = m.inverse();
   }

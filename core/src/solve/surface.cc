@@ -63,6 +63,9 @@ bool Sample(const cloud::MaxZGrid& g, double x, double y, double* z, Eigen::Vect
   return true;
 }
 
+// The RMS radius of a ~120 m square: beyond it a sample is a block, not a tile.
+constexpr double kTileRadiusM = 50;
+
 // Cells of one DSM at most (160 MB of heights): a coarser cell beyond it.
 constexpr double kMaxCells = 2e7;
 
@@ -71,8 +74,8 @@ constexpr double kMaxCells = 2e7;
 // target point far away does not size the grid.
 void MatchLevel(const std::vector<Eigen::Vector3d>& dst, const Eigen::Vector2d& tlo,
                 const Eigen::Vector2d& thi, const std::vector<Eigen::Vector3d>& q, double cell,
-                double gate, double reach, const SurfaceMatchSettings& s, Eigen::Matrix4d& d,
-                SurfaceMatchResult& out) {
+                double gate, double reach, double radius, const SurfaceMatchSettings& s,
+                Eigen::Matrix4d& d, SurfaceMatchResult& out) {
   Eigen::Vector2d lo(1e300, 1e300), hi(-1e300, -1e300);
   for (const auto& p : q) {
     lo = lo.cwiseMin(p.head<2>());
@@ -88,12 +91,27 @@ void MatchLevel(const std::vector<Eigen::Vector3d>& dst, const Eigen::Vector2d& 
   cloud::RasterizeMaxZ(dst, &dsm);
   FillAndSmooth(dsm, 2, s.smooth_passes);
   out.converged = false;
+  // The scale (similarity) as a 7th unknown about the moved sample's centroid, in metres at
+  // the sample's reach so that its column compares with the others'.
+  using Vec7 = Eigen::Matrix<double, 7, 1>;
+  using Mat7 = Eigen::Matrix<double, 7, 7>;
+  const int n = s.estimate_scale ? 7 : 6;
+  // A scaled solve runs on blocks only: their rotation columns (lever arms of hundreds of
+  // metres) are scaled to a tile's, or the trace-based damping swamps the translation and the
+  // scale (a 1 km block's scale ended 1 719 ppm off, 94 ppm so; docs/BENCHMARKS.md). Rigid
+  // solves keep their columns (the damping steadies a tile's weak directions).
+  const double lever = s.estimate_scale && radius > kTileRadiusM ? kTileRadiusM / radius : 1.0;
   for (int it = 0; it < s.iterations; ++it) {
     if (s.cancel && s.cancel->load()) break;
-    Eigen::Matrix<double, 6, 6> h = Eigen::Matrix<double, 6, 6>::Zero();
-    Eigen::Matrix<double, 6, 1> b = Eigen::Matrix<double, 6, 1>::Zero();
+    Mat7 h = Mat7::Zero();
+    Vec7 b = Vec7::Zero();
     const Eigen::Matrix3d r = d.topLeftCorner<3, 3>();
     const Eigen::Vector3d t = d.topRightCorner<3, 1>();
+    Eigen::Vector3d mc = Eigen::Vector3d::Zero();
+    if (s.estimate_scale) {
+      for (const auto& p0 : q) mc += r * p0 + t;
+      mc /= static_cast<double>(q.size());
+    }
     double sq = 0;
     std::size_t used = 0;
     for (const auto& p0 : q) {
@@ -103,10 +121,11 @@ void MatchLevel(const std::vector<Eigen::Vector3d>& dst, const Eigen::Vector2d& 
       if (!Sample(dsm, p.x(), p.y(), &z, &grad)) continue;
       const double res = p.z() - z;
       if (std::abs(res) > gate) continue;
-      // d(res) = g . (w x p + v) with g = (-dz/dx, -dz/dy, 1): the row is (p x g, g).
+      // d(res) = g . (w x p + v + ds (p - mc)) with g = (-dz/dx, -dz/dy, 1): the row is
+      // (p x g, g, g . (p - mc) / reach).
       const Eigen::Vector3d g(-grad.x(), -grad.y(), 1.0);
-      Eigen::Matrix<double, 6, 1> row;
-      row << p.cross(g), g;
+      Vec7 row;
+      row << p.cross(g) * lever, g, g.dot(p - mc) / reach;
       const double wgt = std::abs(res) <= s.huber_m ? 1.0 : s.huber_m / std::abs(res);
       h.noalias() += wgt * row * row.transpose();
       b.noalias() += wgt * res * row;
@@ -115,13 +134,30 @@ void MatchLevel(const std::vector<Eigen::Vector3d>& dst, const Eigen::Vector2d& 
     }
     out.used = used;
     out.rmse_m = used ? std::sqrt(sq / static_cast<double>(used)) : 0.0;
-    if (used < 6) break;
+    if (used < static_cast<std::size_t>(n)) break;
     // Damped: a flat field leaves the horizontal directions free, and they should stay put.
-    h.diagonal().array() += 1e-6 * h.trace() + 1e-9;
-    const Twist xi = h.ldlt().solve(-b);
+    Twist xi;
+    double grow = 0;
+    if (s.estimate_scale) {
+      h.diagonal().array() += 1e-6 * h.trace() + 1e-9;
+      const Vec7 x = h.ldlt().solve(-b);
+      xi = x.head<6>();
+      grow = std::clamp(x(6) / reach, -s.max_scale_step, s.max_scale_step);
+    } else {
+      Eigen::Matrix<double, 6, 6> h6 = h.topLeftCorner<6, 6>();
+      h6.diagonal().array() += 1e-6 * h6.trace() + 1e-9;
+      xi = h6.ldlt().solve(-b.head<6>());
+    }
+    xi.head<3>() *= lever;
     d = Exp(xi) * d;
+    if (s.estimate_scale) {
+      Eigen::Matrix4d scale = Eigen::Matrix4d::Identity();
+      scale.topLeftCorner<3, 3>() *= 1 + grow;
+      scale.topRightCorner<3, 1>() = -grow * mc;
+      d = scale * d;
+    }
     ++out.iterations;
-    if (xi.tail<3>().norm() + xi.head<3>().norm() * reach < s.min_update_m) {
+    if (xi.tail<3>().norm() + (xi.head<3>().norm() + std::abs(grow)) * reach < s.min_update_m) {
       out.converged = true;
       break;
     }
@@ -193,12 +229,23 @@ SurfaceMatchResult MatchSurface(const cloud::PointCloud& source, const cloud::Po
   std::vector<Eigen::Vector3d> q;  // the source at `initial`, centred
   for (std::size_t i = 0; i < source.size(); i += stride) q.push_back(r0 * source.xyz[i] + t0 - c);
   double reach = 0;
-  for (const auto& p : q) reach = std::max(reach, p.head<2>().norm());
+  Eigen::Vector2d mean = Eigen::Vector2d::Zero();
+  for (const auto& p : q) {
+    reach = std::max(reach, p.head<2>().norm());
+    mean += p.head<2>();
+  }
+  double spread = 0;
+  if (!q.empty()) mean /= static_cast<double>(q.size());
+  for (const auto& p : q) spread += (p.head<2>() - mean).squaredNorm();
+  SurfaceMatchSettings level = s;
+  const double radius = q.empty() ? 0 : std::sqrt(spread / static_cast<double>(q.size()));
+  level.estimate_scale = s.estimate_scale && radius > s.scale_min_radius_m;
   // Coarse levels first (cells and gates doubled per level): wider gates reach starts a metre
   // or so off, finer cells then resolve edges.
   Eigen::Matrix4d d = Eigen::Matrix4d::Identity();  // the refinement, centred frame
   for (int l = std::max(1, s.levels) - 1; l >= 0; --l) {
-    MatchLevel(dst, tlo, thi, q, s.cell_m * (1 << l), s.gate_m * (1 << l), reach, s, d, out);
+    MatchLevel(dst, tlo, thi, q, s.cell_m * (1 << l), s.gate_m * (1 << l), reach, radius, level, d,
+               out);
   }
   Eigen::Matrix4d to = Eigen::Matrix4d::Identity(), from = Eigen::Matrix4d::Identity();
   to.topRightCorner<3, 1>() = c;

@@ -78,6 +78,11 @@ Eigen::Matrix4d RandomMisalignment(uint64_t seed, const Eigen::Vector3d& pivot,
                                    const Misalignment& range, double* rotation_deg = nullptr,
                                    double* translation_m = nullptr);
 
+/// The scale error of Misalignment::max_scale_ppm about `pivot` (identity when it is 0), from
+/// a stream of its own so that pairs without one are the pairs they always were.
+Eigen::Matrix4d RandomScaling(uint64_t seed, const Eigen::Vector3d& pivot, double max_scale_ppm,
+                              double* scale = nullptr);
+
 /// Paper protocol: target = the tile; source = noisy, occluded, misaligned copy.
 SimulatedPair SimulatePaper(const cloud::PointCloud& tile, uint64_t seed,
                             const PaperProtocol& protocol = {});

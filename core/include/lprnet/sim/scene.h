@@ -27,7 +27,7 @@ struct SceneSettings {
   double canopy_penetration = 0.4;  ///< Chance that a pulse into a crown also returns from ground.
   double photo_density = 8.0;       ///< Surface samples per m^2 before photogrammetric thinning.
   bool make_photo = true;
-  Misalignment misalignment{10.0, 2.0};  ///< Of the photogrammetry cloud.
+  Misalignment misalignment{10.0, 2.0};  ///< Of the photogrammetry cloud (and its scale error).
   /// A bending photogrammetry block (issue 13), applied before the misalignment: a bowl this
   /// many metres deep from the block's centre to its corners (z += M r^2 / r_corner^2) ...
   double doming_m = 0;

@@ -22,6 +22,14 @@ struct SurfaceMatchSettings {
   double gate_m = 1.0;    ///< Finest level: residuals beyond this are outliers (changes, errors).
   double min_update_m = 5e-4;      ///< Stop when points move less than this.
   std::size_t max_points = 40000;  ///< Source points used (evenly strided).
+  /// Also solve one scale about the sample's centroid (a similarity; issue 13), at most
+  /// max_scale_step per step, on samples wider than scale_min_radius_m (RMS horizontal radius
+  /// about their centroid; 50 m: a ~120 m square): there the heights' slopes and relief carry
+  /// it without point matches, where on a 60 m tile edges blurred by the photogrammetry bias it
+  /// by thousands of ppm (docs/BENCHMARKS.md).
+  bool estimate_scale = false;
+  double max_scale_step = 2e-3;
+  double scale_min_radius_m = 50;
   /// Automatic use needs a source at least this dense (points per m^2 of its footprint):
   /// sparser ones sample the DSM's edges too coarsely and ICP's planes do better.
   double min_density = 2.0;
