@@ -45,7 +45,7 @@ void AddBenchCommand(CLI::App& app) {
       ->capture_default_str()
       ->check(CLI::Range(0.0, 50.0));
   cmd->add_option("--scale-ppm", o->max_scale_ppm,
-                  "paper / hetero / surface: largest scale error of the source (ppm, either sign)")
+                  "largest scale error of the source (ppm, either sign; not for cross)")
       ->capture_default_str()
       ->check(CLI::Range(0.0, 1e5));
   auto transform_kind = std::make_shared<std::string>("rigid");

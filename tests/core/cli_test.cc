@@ -571,6 +571,17 @@ TEST(Cli, ABlocksScaleComesFromItsHeights) {
   EXPECT_TRUE(s["surface_matched"].get<bool>());
   const double error = (1 + s["scale_ppm"].get<double>() * 1e-6) / truth - 1;
   EXPECT_LT(std::abs(error), 0.3 * std::abs(truth - 1)) << s["scale_ppm"];
+  // The bench's generated scenes carry the scale error too.
+  const CliRun bench = RunCli(
+      "bench --protocol scene --scene-size 200 --pairs 1 --seed 6 --methods default "
+      "--scale-ppm 4000 --transform similarity --json --out " +
+          dir.File("b"),
+      dir);
+  ASSERT_EQ(bench.code, 0) << bench.err;
+  const auto run = nlohmann::json::parse(bench.out)["runs"][0];
+  EXPECT_GT(std::abs(run["true_scale_ppm"].get<double>()), 100.0);
+  EXPECT_LT(run["scale_error_ppm"].get<double>(),
+            0.3 * std::abs(run["true_scale_ppm"].get<double>()));
 }
 
 // Issue 13: a bending block cell by cell; every cell is reported and -o holds the warped source

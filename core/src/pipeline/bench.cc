@@ -283,6 +283,7 @@ BenchResult RunBench(const BenchOptions& o) {
       sim::SceneSettings ss;
       ss.seed = seed;
       ss.size_m = o.scene_size_m;
+      ss.misalignment.max_scale_ppm = o.max_scale_ppm;
       sim::Scene scene = sim::MakeScene(ss);
       p.source = std::move(scene.photo);
       p.target = std::move(scene.lidar);
@@ -376,7 +377,7 @@ std::string BenchMarkdown(const BenchResult& r) {
                   r.max_rotation_deg, r.max_translation_m);
     md += range;
   }
-  const bool scaled = r.max_scale_ppm > 0 && r.protocol != "cross" && r.protocol != "scene";
+  const bool scaled = r.max_scale_ppm > 0 && r.protocol != "cross";
   if (scaled) {
     char text[96];
     std::snprintf(text, sizeof(text), "Source scale error up to %g ppm.\n\n", r.max_scale_ppm);

@@ -34,7 +34,7 @@ struct BenchOptions {
   /// paper / hetero / surface: the misalignment's range (the protocols' 30 deg / 2 m); smaller
   /// ranges measure a solver's basin.
   double max_rotation_deg = 30, max_translation_m = 2;
-  double max_scale_ppm = 0;  ///< paper / hetero / surface: scale error of the source (ppm).
+  double max_scale_ppm = 0;  ///< Scale error of the source (ppm; not for cross).
   /// paper / hetero / surface / scene: each pair also written here as pair_NNN/source.las,
   /// target.las and gt.txt (lprnet simulate's layout), so `lprnet register` reproduces a run.
   std::string pairs_out;
