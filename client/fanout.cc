@@ -128,6 +128,9 @@ FanOutResult RegisterPiecewiseFanOut(const cloud::PointCloud& source,
   // The whole block on the first replica that answers.
   RegisterOptions whole_options;
   whole_options.settings = Unified(o.settings);
+  // As the local piecewise solve: a surface-model block's scale from its heights.
+  if (pipeline::WholeBlockSettings(pair, ps).surface_match == pipeline::SurfaceMatch::kOn)
+    whole_options.settings.set_surface_match(v1::SURFACE_MATCH_ON);
   whole_options.model = o.model;
   v1::RegisterResponse whole;
   {
@@ -180,6 +183,7 @@ FanOutResult RegisterPiecewiseFanOut(const cloud::PointCloud& source,
   RegisterOptions cell_options;
   cell_options.settings = Unified(o.settings);
   cell_options.settings.set_coarse(v1::COARSE_OFF);
+  cell_options.settings.set_transform(v1::TRANSFORM_KIND_RIGID);  // on top of the block's scale
   cell_options.settings.clear_icp_gates_m();
   for (double g : ps.cell.icp.max_distance_m) cell_options.settings.add_icp_gates_m(g);
   cell_options.model = o.model;

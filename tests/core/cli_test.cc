@@ -571,6 +571,19 @@ TEST(Cli, ABlocksScaleComesFromItsHeights) {
   EXPECT_TRUE(s["surface_matched"].get<bool>());
   const double error = (1 + s["scale_ppm"].get<double>() * 1e-6) / truth - 1;
   EXPECT_LT(std::abs(error), 0.3 * std::abs(truth - 1)) << s["scale_ppm"];
+  // Piecewise: one scale for the block (from the whole-block solve), each cell rigid on top.
+  const CliRun cells =
+      RunCli("register --json --transform similarity --piecewise 100" + files, dir);
+  ASSERT_EQ(cells.code, 0) << cells.err;
+  const auto c = nlohmann::json::parse(cells.out);
+  const double shared = c["scale_ppm"].get<double>();
+  EXPECT_LT(std::abs((1 + shared * 1e-6) / truth - 1), 0.3 * std::abs(truth - 1)) << shared;
+  ASSERT_FALSE(c["piecewise"]["cells"].empty());
+  for (const auto& cell : c["piecewise"]["cells"]) {
+    Eigen::Matrix4d t;
+    for (int i = 0; i < 16; ++i) t(i / 4, i % 4) = cell["transform"][i / 4][i % 4].get<double>();
+    EXPECT_NEAR((std::cbrt(t.topLeftCorner<3, 3>().determinant()) - 1) * 1e6, shared, 1.0);
+  }
   // The bench's generated scenes carry the scale error too.
   const CliRun bench = RunCli(
       "bench --protocol scene --scene-size 200 --pairs 1 --seed 6 --methods default "

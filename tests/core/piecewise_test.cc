@@ -155,6 +155,36 @@ TEST(Piecewise, TheSourceIsWarpedInItsFilesUnits) {
   EXPECT_THROW(WarpSource(source, target, r, RegisterSettings{}), std::invalid_argument);
 }
 
+// A similarity's whole-block solve matches a dense surface model's heights (its scale comes
+// from them) although the voxel samples it runs on are too thin to be chosen automatically;
+// rigid blocks, LiDAR-like or sparse sources and an explicit choice keep the chain's; the
+// cells are rigid on top of the block's scale.
+TEST(Piecewise, TheBlocksScaleComesFromTheWholeBlocksHeights) {
+  UnifiedPair pair;
+  for (int i = 0; i < 300; ++i)
+    for (int j = 0; j < 300; ++j) pair.source.xyz.emplace_back(0.25 * i, 0.25 * j, 0);
+  pair.target = pair.source;
+  RegisterSettings chain;
+  chain.transform = TransformKind::kSimilarity;
+  PiecewiseSettings s = PiecewiseSettings::From(chain, 40);
+  EXPECT_EQ(s.cell.transform, TransformKind::kRigid);
+  EXPECT_EQ(WholeBlockSettings(pair, s).surface_match, SurfaceMatch::kOn);
+  EXPECT_EQ(WholeBlockSettings(pair, s).transform, TransformKind::kSimilarity);
+  PiecewiseSettings rigid = PiecewiseSettings::From({}, 40);
+  EXPECT_EQ(WholeBlockSettings(pair, rigid).surface_match, SurfaceMatch::kAuto);
+  PiecewiseSettings off = s;
+  off.global.surface_match = SurfaceMatch::kOff;
+  EXPECT_EQ(WholeBlockSettings(pair, off).surface_match, SurfaceMatch::kOff);
+  UnifiedPair lidar = pair;
+  lidar.source.intensity.assign(lidar.source.size(), 100);
+  EXPECT_EQ(WholeBlockSettings(lidar, s).surface_match, SurfaceMatch::kAuto);
+  UnifiedPair sparse;
+  for (int i = 0; i < 40; ++i)
+    for (int j = 0; j < 40; ++j) sparse.source.xyz.emplace_back(2.0 * i, 2.0 * j, 0);
+  sparse.target = sparse.source;
+  EXPECT_EQ(WholeBlockSettings(sparse, s).surface_match, SurfaceMatch::kAuto);
+}
+
 TEST(Piecewise, TheSceneBendsAsAsked) {
   sim::SceneSettings s;
   s.size_m = 1000;

@@ -202,6 +202,23 @@ TEST(ServerProcess, PiecewiseFansOutOverReplicasAndSurvivesOneKilled) {
     EXPECT_LT((Moved(single["piecewise"]["cells"][k]["transform"], centre) - want).norm(), 0.005)
         << "cell " << k;
   }
+  // A similarity: one scale for the block, the cells rigid on top of it, locally and over
+  // the replicas alike.
+  const std::string sim = " register --piecewise 80 --transform similarity --json" + pair;
+  const auto local_sim = nlohmann::json::parse(Output(std::string(LPRNET_CLI) + sim));
+  const auto single_sim = nlohmann::json::parse(
+      Output(std::string(LPRNET_CLIENT) + " --server " + servers[0].address + sim));
+  EXPECT_NEAR(single_sim["scale_ppm"].get<double>(), local_sim["scale_ppm"].get<double>(), 1.0);
+  ASSERT_EQ(single_sim["piecewise"]["cells"].size(), local_sim["piecewise"]["cells"].size());
+  for (std::size_t k = 0; k < local_sim["piecewise"]["cells"].size(); ++k) {
+    const auto& lc = local_sim["piecewise"]["cells"][k];
+    const Eigen::Vector3d centre(lc["centre"][0].get<double>(), lc["centre"][1].get<double>(), 100);
+    EXPECT_LT((Moved(single_sim["piecewise"]["cells"][k]["transform"], centre) -
+               Moved(lc["transform"], centre))
+                  .norm(),
+              0.005)
+        << "cell " << k;
+  }
   for (auto& s : servers) {
     if (s.pid > 0) kill(s.pid, SIGTERM);
   }

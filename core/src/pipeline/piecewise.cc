@@ -14,6 +14,7 @@
 #include "lprnet/eval/metrics.h"
 #include "lprnet/io/crs.h"
 #include "lprnet/preprocess/filters.h"
+#include "lprnet/solve/surface.h"
 
 namespace lprnet::pipeline {
 namespace {
@@ -188,6 +189,9 @@ PiecewiseSettings PiecewiseSettings::From(const RegisterSettings& chain, double 
   // The whole-block solve puts every cell within its deformation of the answer (decimetres to
   // a metre or two at a bending block's edges): no search, and gates that start at 2 m.
   p.cell.coarse = CoarseMode::kOff;
+  // A photogrammetric block has one scale error: the whole-block solve finds it (the cells'
+  // lever arms are too short to), each cell refines the pose on top of it.
+  p.cell.transform = TransformKind::kRigid;
   p.cell.refuse_distant_footprints = false;
   std::vector<double> gates;
   for (double gate : chain.icp.max_distance_m)
@@ -352,6 +356,17 @@ RegisterSettings ForUnified(const RegisterSettings& s) {
   return u;
 }
 
+RegisterSettings WholeBlockSettings(const UnifiedPair& pair, const PiecewiseSettings& s) {
+  RegisterSettings global = ForUnified(s.global);
+  // A similarity's scale on a surface-model block comes from its heights (ICP's matched points
+  // barely see it), so the choice is made on the full source; rigid solves keep their chain.
+  if (global.transform == TransformKind::kSimilarity &&
+      global.surface_match == SurfaceMatch::kAuto && LooksLikeSurfaceModel(pair.source) &&
+      solve::PointsPerSquareMetre(pair.source) >= global.surface.min_density)
+    global.surface_match = SurfaceMatch::kOn;
+  return global;
+}
+
 std::pair<cloud::PointCloud, cloud::PointCloud> GlobalClouds(const UnifiedPair& p,
                                                              const PiecewiseSettings& s) {
   if (!(s.global_voxel_m > 0)) return {p.source, p.target};
@@ -424,7 +439,7 @@ PiecewiseResult RegisterPiecewise(const cloud::PointCloud& source, const cloud::
   };
   UnifiedPair pair;
   timed("unify", [&] { pair = UnifyPair(source, target, s.global); });
-  const RegisterSettings global = ForUnified(s.global), cell = ForUnified(s.cell);
+  const RegisterSettings global = WholeBlockSettings(pair, s), cell = ForUnified(s.cell);
   RegisterResult whole;
   timed("global", [&] {
     const auto [src, dst] = GlobalClouds(pair, s);

@@ -139,6 +139,11 @@ UnifiedPair UnifyPair(const cloud::PointCloud& source, const cloud::PointCloud& 
 /// The chain settings for clouds already unified (no overrides, no CRS needed).
 RegisterSettings ForUnified(const RegisterSettings& settings);
 
+/// The whole-block solve's settings for a unified pair: ForUnified(s.global), and for a
+/// similarity of a surface-model source its heights matched although the voxel samples are
+/// too thin for the automatic choice (the block's scale comes from them; the cells are rigid).
+RegisterSettings WholeBlockSettings(const UnifiedPair& pair, const PiecewiseSettings& s);
+
 /// The whole-block solve's clouds: voxel samples (global_voxel_m; > 0) or the pair itself.
 std::pair<cloud::PointCloud, cloud::PointCloud> GlobalClouds(const UnifiedPair& pair,
                                                              const PiecewiseSettings& settings);
