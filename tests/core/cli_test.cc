@@ -12,6 +12,7 @@
 #include <nlohmann/json.hpp>
 
 #include "lprnet/io/formats.h"
+#include "lprnet/sim/pairs.h"
 #include "test_util.h"
 
 namespace {
@@ -35,6 +36,14 @@ CliRun RunCli(const std::string& args, const lprnet::testing::TempDir& dir,
   std::ifstream e(err_file);
   r.err.assign(std::istreambuf_iterator<char>(e), std::istreambuf_iterator<char>());
   return r;
+}
+
+// `lprnet scene ARGS DIR/block`; the register flags for its photogrammetry onto its LiDAR.
+std::string SceneFiles(const std::string& args, const lprnet::testing::TempDir& dir) {
+  const std::string block = dir.File("block");
+  const CliRun scene = RunCli("scene " + args + " " + block, dir);
+  EXPECT_EQ(scene.code, 0) << scene.err;
+  return " --source " + block + "/photo.las --target " + block + "/lidar.las";
 }
 
 // `lprnet bench ARGS --out DIR/NAME --data DATA --json` on the shipped data, which must
@@ -552,19 +561,16 @@ TEST(Cli, SimilarityRegistrationReportsTheScale) {
 // blocks), where rigid leaves all of it.
 TEST(Cli, ABlocksScaleComesFromItsHeights) {
   lprnet::testing::TempDir dir;
-  const std::string block = dir.File("block");
-  const CliRun scene = RunCli(
-      "scene --seed 6 --size 200 --buildings 10 --trees 60 --density 3 --photo-density 4 "
-      "--scale-ppm 4000 " +
-          block,
+  const std::string files = SceneFiles(
+      "--seed 6 --size 200 --buildings 10 --trees 60 --density 3 --photo-density 4 "
+      "--scale-ppm 4000",
       dir);
-  ASSERT_EQ(scene.code, 0) << scene.err;
-  std::ifstream gt_file(block + "/gt.txt");
-  Eigen::Matrix4d gt;
-  for (int i = 0; i < 16; ++i) ASSERT_TRUE(gt_file >> gt(i / 4, i % 4));
+  const Eigen::Matrix4d gt = lprnet::sim::ReadTransform(dir.File("block") + "/gt.txt");
   const double truth = std::cbrt(gt.topLeftCorner<3, 3>().determinant());
   ASSERT_GT(std::abs(truth - 1), 3000e-6);
-  const std::string files = " --source " + block + "/photo.las --target " + block + "/lidar.las";
+  // Its scaled truth is a transform the tools read (metrics --gt).
+  const CliRun scored = RunCli("metrics --json --gt " + dir.File("block") + "/gt.txt" + files, dir);
+  EXPECT_EQ(scored.code, 0) << scored.err;
   const CliRun similar = RunCli("register --json --transform similarity" + files, dir);
   ASSERT_EQ(similar.code, 0) << similar.err;
   const auto s = nlohmann::json::parse(similar.out);
@@ -601,14 +607,11 @@ TEST(Cli, ABlocksScaleComesFromItsHeights) {
 // fused with the target.
 TEST(Cli, PiecewiseRegistrationReportsEveryCellAndWritesTheWarpedFusion) {
   lprnet::testing::TempDir dir;
-  const std::string block = dir.File("block");
-  const CliRun scene = RunCli(
-      "scene --seed 5 --size 160 --buildings 4 --trees 30 --density 2 --photo-density 1.5 "
-      "--doming 0.5 --drift 2 --max-rotation 2 --max-translation 1 " +
-          block,
+  const std::string files = SceneFiles(
+      "--seed 5 --size 160 --buildings 4 --trees 30 --density 2 --photo-density 1.5 "
+      "--doming 0.5 --drift 2 --max-rotation 2 --max-translation 1",
       dir);
-  ASSERT_EQ(scene.code, 0) << scene.err;
-  const std::string files = " --source " + block + "/photo.las --target " + block + "/lidar.las";
+  const std::string block = dir.File("block");
   const std::string fused = dir.File("fused.las");
   const CliRun run = RunCli("register --json --piecewise 80 -o " + fused + files, dir);
   ASSERT_EQ(run.code, 0) << run.err;

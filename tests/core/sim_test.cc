@@ -171,6 +171,13 @@ TEST(Simulation, TransformFileRoundTripAndValidation) {
   EXPECT_THROW(ReadTransform(dir.File("bad.txt")), std::runtime_error);
   testing::WriteText(dir.File("scaled.txt"), "2 0 0 0\n0 1 0 0\n0 0 1 0\n0 0 0 1\n");
   EXPECT_THROW(ReadTransform(dir.File("scaled.txt")), std::runtime_error);
+  // One uniform scale (a similarity: --scale-ppm truths, --transform similarity results) reads.
+  Eigen::Matrix4d similar = m;
+  similar.topLeftCorner<3, 3>() *= 1.004;
+  WriteTransform(dir.File("similar.txt"), similar);
+  EXPECT_LT((ReadTransform(dir.File("similar.txt")) - similar).norm(), 1e-9);
+  testing::WriteText(dir.File("mirror.txt"), "-1 0 0 0\n0 1 0 0\n0 0 1 0\n0 0 0 1\n");
+  EXPECT_THROW(ReadTransform(dir.File("mirror.txt")), std::runtime_error);
 }
 
 }  // namespace

@@ -126,7 +126,7 @@ TEST(Surface, HeightsRecoverTheScaleOfABlockButNotOfATile) {
   s.estimate_scale = true;
   const SurfaceMatchResult r = MatchSurface(source, target, Eigen::Matrix4d::Identity(), s);
   // The blurred edges against the DSM's highest returns leave ~200 ppm at 200 m (less on
-  // larger blocks: 49 ppm on a generated 500 m one, docs/BENCHMARKS.md).
+  // larger blocks: 75 ppm on a generated 500 m one, docs/BENCHMARKS.md).
   EXPECT_NEAR(eval::ScaleOf(r.transform), 1 / 1.004, 300e-6);
   EXPECT_LT(eval::TranslationErrorM(r.transform, motion.inverse(), c), 0.05);
   s.estimate_scale = false;

@@ -199,10 +199,14 @@ Eigen::Matrix4d ReadTransform(const std::string& path) {
   }
   std::string rest;
   if (s >> rest) throw std::runtime_error("'" + path + "': more than 16 numbers");
-  const Eigen::Matrix3d r = t.topLeftCorner<3, 3>();
-  if ((r.transpose() * r - Eigen::Matrix3d::Identity()).norm() > 1e-6 || r.determinant() < 0 ||
+  // A similarity too (one uniform scale: what --scale-ppm truths and similarity results are).
+  const double det = t.topLeftCorner<3, 3>().determinant();
+  const Eigen::Matrix3d r = t.topLeftCorner<3, 3>() / std::cbrt(det);
+  if (!(det > 0) || (r.transpose() * r - Eigen::Matrix3d::Identity()).norm() > 1e-6 ||
       (t.row(3) - Eigen::RowVector4d(0, 0, 0, 1)).norm() > 1e-9) {
-    throw std::runtime_error("'" + path + "': not a rigid transform (rotation + translation)");
+    throw std::runtime_error("'" + path +
+                             "': not a rigid or similarity transform (rotation, one uniform "
+                             "scale, translation)");
   }
   return t;
 }

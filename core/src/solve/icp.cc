@@ -150,8 +150,8 @@ void PlaneStep(const std::vector<Eigen::Vector3d>& moved, const Eigen::Matrix3Xd
 // cannot carry it: shrinking a source towards its centroid on the ground lowers every
 // point-to-plane distance. Each pair counts by a Cauchy weight of its distance about the median
 // one, so that pairs which are not the same surface point (an edge blurred by the
-// photogrammetry, a crown's nearest LiDAR return) pull less: 45 -> 49 of 55 strict hetero pairs
-// within 100 ppm on either of two bench seeds (docs/BENCHMARKS.md).
+// photogrammetry, a crown's nearest LiDAR return) pull less: of 55 strict hetero pairs 45 -> 49
+// and 47 -> 49 within 100 ppm on two bench seeds (docs/BENCHMARKS.md).
 void ScaleStep(const Eigen::Matrix3Xd& src, const Eigen::Matrix3Xd& dst, double max_step,
                Eigen::Matrix3d* rot, Eigen::Vector3d* trans) {
   const Eigen::Matrix3Xd moved = (*rot * src).colwise() + *trans;

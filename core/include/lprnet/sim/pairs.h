@@ -106,7 +106,8 @@ SimulatedPair SimulateNegative(const std::string& kind, const cloud::PointCloud&
 
 /// Writes a 4x4 transform as four lines of row-major numbers that read back exactly.
 void WriteTransform(const std::string& path, const Eigen::Matrix4d& transform);
-/// Reads a transform written by WriteTransform (16 numbers, rows first); throws on bad input.
+/// Reads a rigid or similarity (one uniform scale) transform written by WriteTransform (16
+/// numbers, rows first); throws on bad input.
 Eigen::Matrix4d ReadTransform(const std::string& path);
 
 }  // namespace lprnet::sim

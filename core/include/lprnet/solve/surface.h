@@ -26,7 +26,7 @@ struct SurfaceMatchSettings {
   /// max_scale_step per step, on samples wider than scale_min_radius_m (RMS horizontal radius
   /// about their centroid; 50 m: a ~120 m square): there the heights' slopes and relief carry
   /// it without point matches, where on a 60 m tile edges blurred by the photogrammetry bias it
-  /// by thousands of ppm (docs/BENCHMARKS.md).
+  /// (surface protocol: median 1 383 ppm off; docs/BENCHMARKS.md).
   bool estimate_scale = false;
   double max_scale_step = 2e-3;
   double scale_min_radius_m = 50;
